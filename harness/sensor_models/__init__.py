@@ -1,0 +1,1 @@
+"""harness/sensor_models."""
