@@ -48,3 +48,14 @@ class IKError(HarnessError):
         self.leg = leg
         self.residual_m = residual_m
         super().__init__(f"IK for leg {leg} did not converge (residual {residual_m:.4f} m)")
+
+
+class RobotParamError(HarnessError, ValueError):
+    """A robot model parameter outside its valid range."""
+
+    def __init__(self, owner: str, field: str, value: float, expected: str) -> None:
+        self.owner = owner
+        self.field = field
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{owner}.{field}: expected {expected} (got {value!r})")

@@ -1,0 +1,301 @@
+"""Trotting gait controller that tracks a commanded body twist.
+
+The controller is written against the kinematics read from a robot's URDF (:class:`LegKinematics`):
+hip positions, the nominal standing feet and the standing height come from the model, so every
+registry robot walks with it. Each control tick it
+
+1. advances the gait phase (diagonal pairs FL+HR and FR+HL, half a period apart);
+2. moves stance feet backwards in the horizontal frame at the reference twist
+   (``p_dot = -v - w x p``), which pushes the body forward at that twist when the feet grip;
+3. swings the other feet towards a touchdown point chosen by Raibert's heuristic,
+   ``p_td = p_nominal + v T_st / 2 + k_v (v_meas - v_ref)`` plus the yaw rotation of the nominal
+   point over half a stance, along a smooth horizontal profile with a sine-shaped lift;
+4. expresses the targets in the base frame (stance targets as if the body were level, so the stance
+   legs level it; swing targets through the measured roll and pitch, so feet land on the ground);
+5. solves leg IK through pinocchio and returns joint targets for PyBullet's joint PD.
+
+Frames: ``H`` is the horizontal frame at the base origin, yaw-aligned with the body, z up. ``B`` is
+the base link frame. Foot positions are those of the foot frames (the centres of the foot spheres).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from harness.robots.kinematics import LegKinematics
+from harness.robots.registry import RobotSpec
+
+# Phase offsets of FL, FR, HL, HR in a trot: the diagonals FL+HR and FR+HL alternate.
+TROT_OFFSETS = np.array([0.0, 0.5, 0.5, 0.0])
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Settings of the trot (defaults scaled to the robot by :meth:`for_robot`).
+
+    Attributes:
+        period_s: Full gait cycle [s]; each diagonal pair is in stance for ``duty * period_s``.
+        duty: Fraction of the cycle a foot is on the ground.
+        swing_height_m: Peak foot lift during swing [m].
+        raibert_gain_s: Gain k_v of the velocity feedback in the touchdown point [s].
+        velocity_filter_s: Time constant of the low-pass on the measured body velocity [s].
+        start_speed_mps: Reference speed above which the robot starts stepping [m/s].
+        start_yaw_rate_radps: Reference yaw rate above which the robot starts stepping [rad/s].
+        stand_after_s: Time at rest after which the robot stops stepping and stands [s].
+        max_step_m: Largest touchdown offset from the nominal foot point [m].
+        stance_feedback_gain: Proportional correction of the stance feet's speed by the twist error.
+        stance_integral_gain_per_s: Integral correction of the stance feet's speed [1/s].
+        max_stance_correction: Bound of the integral correction, relative to the speed limits.
+        body_height_m: Height of the base origin above the ground while walking [m]
+            (``None``: the model's standing height).
+        position_gain: PyBullet joint PD position gain (dimensionless, PyBullet's motor).
+        velocity_gain: PyBullet joint PD velocity gain.
+    """
+
+    period_s: float = 0.5
+    duty: float = 0.5
+    swing_height_m: float = 0.10
+    raibert_gain_s: float = 0.10
+    velocity_filter_s: float = 0.05
+    start_speed_mps: float = 0.02
+    start_yaw_rate_radps: float = 0.02
+    stand_after_s: float = 0.5
+    max_step_m: float = 0.25
+    stance_feedback_gain: float = 0.3
+    stance_integral_gain_per_s: float = 1.0
+    max_stance_correction: float = 0.3
+    body_height_m: float | None = None
+    position_gain: float = 0.6
+    velocity_gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        from graspe.validation import require_positive, require_range
+
+        name = type(self).__name__
+        for f in ("period_s", "swing_height_m", "velocity_filter_s", "stand_after_s", "max_step_m"):
+            require_positive(name, f, getattr(self, f))
+        require_range(name, "duty", self.duty, 0.3, 0.8)
+        require_range(name, "raibert_gain_s", self.raibert_gain_s, 0.0, 1.0)
+        require_range(name, "position_gain", self.position_gain, 0.0, 1.0)
+        require_range(name, "velocity_gain", self.velocity_gain, 0.0, 10.0)
+
+    @classmethod
+    def for_robot(cls, spec: RobotSpec, kin: LegKinematics) -> GaitParams:
+        """Defaults scaled to the robot's leg length (``spec.gait`` overrides them)."""
+        scale = kin.standing_height_m / 0.5
+        base = cls(
+            period_s=0.5 * math.sqrt(scale),
+            swing_height_m=0.10 * scale,
+            max_step_m=0.25 * scale,
+            raibert_gain_s=0.10 * math.sqrt(scale),
+        )
+        overrides = dict(getattr(spec, "gait", None) or {})
+        known = {k: v for k, v in overrides.items() if k in cls.__dataclass_fields__}
+        return cls(**{**base.__dict__, **known})
+
+
+@dataclass
+class BodyState:
+    """Measured base state the controller needs (world frame unless said otherwise).
+
+    Attributes:
+        position: Base position [m].
+        rpy: Roll, pitch, yaw [rad].
+        linear_velocity: Base linear velocity in the world frame [m/s].
+        angular_velocity: Base angular velocity in the world frame [rad/s].
+    """
+
+    position: np.ndarray
+    rpy: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+
+    def horizontal_velocity(self) -> np.ndarray:
+        """``(v_x, v_y, w_z)`` in the yaw-aligned horizontal frame."""
+        c, s = math.cos(self.rpy[2]), math.sin(self.rpy[2])
+        vx, vy = self.linear_velocity[0], self.linear_velocity[1]
+        return np.array([c * vx + s * vy, -s * vx + c * vy, self.angular_velocity[2]])
+
+
+def rotation_rp(roll: float, pitch: float) -> np.ndarray:
+    """``R = R_y(pitch) R_x(roll)``: the base frame's tilt seen from the horizontal frame."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    return ry @ rx
+
+
+@dataclass
+class _LegState:
+    stance: np.ndarray  # (4,) bool
+    feet_h: np.ndarray  # (4, 3) foot positions in H
+    liftoff_h: np.ndarray  # (4, 3) where each swing began
+    touchdown_h: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))
+
+
+class TrotController:
+    """Trot that tracks a body twist; outputs joint position targets each control tick.
+
+    Args:
+        spec: The robot.
+        kin: Its leg kinematics (pinocchio, read from the URDF).
+        dt_s: Control period [s].
+        params: Gait settings (``None``: :meth:`GaitParams.for_robot`).
+    """
+
+    def __init__(
+        self, spec: RobotSpec, kin: LegKinematics, dt_s: float, params: GaitParams | None = None
+    ) -> None:
+        self.spec = spec
+        self.kin = kin
+        self.dt_s = float(dt_s)
+        self.params = params or GaitParams.for_robot(spec, kin)
+        self.height_m = self.params.body_height_m or kin.standing_height_m
+        nominal = np.array(kin.nominal_foot_positions, dtype=float)
+        # Nominal stance points in H: under the nominal feet, at the walking height.
+        self.nominal_h = nominal.copy()
+        self.nominal_h[:, 2] = -(self.height_m - kin.foot_radius_m)
+        self.phase = 0.0
+        self.stepping = False
+        self._rest_time_s = 0.0
+        self._v_filt = np.zeros(3)
+        self._integral = np.zeros(3)
+        self.q = np.array(spec.stand_q, dtype=float)
+        self.reset()
+
+    @property
+    def stance_duration_s(self) -> float:
+        """Time a foot spends on the ground per cycle [s]."""
+        return self.params.duty * self.params.period_s
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Start standing with all feet at the nominal points."""
+        self.phase = 0.0
+        self.stepping = False
+        self._rest_time_s = 0.0
+        self._v_filt[:] = 0.0
+        self._integral[:] = 0.0
+        self.legs = _LegState(
+            stance=np.ones(4, dtype=bool),
+            feet_h=self.nominal_h.copy(),
+            liftoff_h=self.nominal_h.copy(),
+            touchdown_h=self.nominal_h.copy(),
+        )
+        self.q = self.kin.inverse_kinematics(self.nominal_h, np.asarray(q if q is not None else self.q))
+
+    def leg_phases(self) -> np.ndarray:
+        """Phase of each leg in its own cycle, in [0, 1): stance first, then swing."""
+        return (self.phase + TROT_OFFSETS) % 1.0
+
+    def _update_stepping(self, ref: np.ndarray) -> None:
+        moving = abs(ref[0]) > self.params.start_speed_mps or abs(ref[1]) > self.params.start_speed_mps
+        moving = moving or abs(ref[2]) > self.params.start_yaw_rate_radps
+        moving = moving or float(np.linalg.norm(self._v_filt[:2])) > 2 * self.params.start_speed_mps
+        if moving:
+            self._rest_time_s = 0.0
+            self.stepping = True
+        else:
+            self._rest_time_s += self.dt_s
+
+    def step(self, ref: np.ndarray, body: BodyState) -> tuple[np.ndarray, np.ndarray]:
+        """One control tick.
+
+        Args:
+            ref: Reference twist ``(v_x, v_y, w_z)`` in the body frame.
+            body: The measured base state.
+
+        Returns:
+            Joint position targets (12,) and joint velocity targets (12,), in the spec's order.
+        """
+        p = self.params
+        dt = self.dt_s
+        ref = np.asarray(ref, dtype=float)
+        alpha = dt / (p.velocity_filter_s + dt)
+        self._v_filt += alpha * (body.horizontal_velocity() - self._v_filt)
+        self._update_stepping(ref)
+
+        legs = self.legs
+        if self.stepping:
+            old = self.leg_phases()
+            new_phase = (self.phase + dt / p.period_s) % 1.0
+            # Stop at a pair switch once at rest for long enough: all four feet are down there.
+            if self._rest_time_s >= p.stand_after_s:
+                for boundary in (0.0, p.duty):
+                    crossed = (self.phase < boundary <= new_phase) or (
+                        boundary == 0.0 and new_phase < self.phase
+                    )
+                    if crossed:
+                        new_phase = boundary
+                        self.stepping = False
+                        break
+            self.phase = new_phase
+            phases = self.leg_phases()
+            stance = phases < p.duty
+            if not self.stepping:
+                stance[:] = True
+            lifting = legs.stance & ~stance
+            legs.liftoff_h[lifting] = legs.feet_h[lifting]
+            del old
+        else:
+            phases = self.leg_phases()
+            stance = np.ones(4, dtype=bool)
+        legs.stance = stance
+
+        # Stance: the feet move backwards in H at the reference twist (no slip assumed), corrected
+        # by the measured twist error (proportional and integral) for what slip and PD lag lose.
+        err = ref - self._v_filt
+        if self.stepping:
+            bound = p.max_stance_correction * np.maximum(np.abs(ref), 0.2)
+            self._integral = np.clip(self._integral + p.stance_integral_gain_per_s * err * dt, -bound, bound)
+        else:
+            self._integral[:] = 0.0
+        vx, vy, wz = ref + p.stance_feedback_gain * err + self._integral
+        feet = legs.feet_h
+        dx = -(vx - wz * feet[:, 1]) * dt
+        dy = -(vy + wz * feet[:, 0]) * dt
+        feet[stance, 0] += dx[stance]
+        feet[stance, 1] += dy[stance]
+        feet[stance, 2] = self.nominal_h[stance, 2]
+
+        # Swing: towards Raibert's touchdown point.
+        swing = ~stance
+        if np.any(swing):
+            t_st = self.stance_duration_s
+            rvx, rvy, rwz = ref
+            half_yaw = rwz * t_st / 2.0
+            c, s = math.cos(half_yaw), math.sin(half_yaw)
+            nom = self.nominal_h
+            rot_x = c * nom[:, 0] - s * nom[:, 1]
+            rot_y = s * nom[:, 0] + c * nom[:, 1]
+            # Raibert's velocity feedback, plus the outward offset that makes the centripetal force
+            # of a turn: (h / g)^(1/2) / 2 (v x w).
+            k_c = 0.5 * math.sqrt(self.height_m / 9.81)
+            td = np.empty((4, 3))
+            td[:, 0] = rot_x + rvx * t_st / 2.0 - p.raibert_gain_s * err[0] + k_c * rvy * rwz
+            td[:, 1] = rot_y + rvy * t_st / 2.0 - p.raibert_gain_s * err[1] - k_c * rvx * rwz
+            offset = td[:, :2] - nom[:, :2]
+            norm = np.linalg.norm(offset, axis=1, keepdims=True)
+            scale = np.minimum(1.0, p.max_step_m / np.maximum(norm, 1e-9))
+            td[:, :2] = nom[:, :2] + offset * scale
+            td[:, 2] = nom[:, 2]
+            legs.touchdown_h = td
+            sw = np.clip((phases - p.duty) / (1.0 - p.duty), 0.0, 1.0)
+            # Horizontal: a cycloid-like blend that lands with zero relative speed.
+            blend = sw - np.sin(2.0 * math.pi * sw) / (2.0 * math.pi)
+            lift = p.swing_height_m * np.sin(math.pi * sw)
+            lo = legs.liftoff_h
+            feet[swing, 0] = lo[swing, 0] + (td[swing, 0] - lo[swing, 0]) * blend[swing]
+            feet[swing, 1] = lo[swing, 1] + (td[swing, 1] - lo[swing, 1]) * blend[swing]
+            feet[swing, 2] = nom[swing, 2] + lift[swing]
+
+        # To the base frame: stance as if level (levels the body), swing through the tilt.
+        r_tilt = rotation_rp(float(body.rpy[0]), float(body.rpy[1]))
+        targets_b = feet.copy()
+        targets_b[swing] = feet[swing] @ r_tilt  # R^T p for each row
+        q_prev = self.q
+        self.q = self.kin.inverse_kinematics(targets_b, q_prev)
+        qd = (self.q - q_prev) / dt
+        return self.q.copy(), qd
