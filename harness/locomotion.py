@@ -22,6 +22,8 @@ from graspe.interfaces import Twist
 from graspe.planner.shaping import SPOT_LIMITS, CommandStreamer, TwistLimits
 from harness.sim_base import SimBase, SimConfig, StepRecord
 
+REST = Twist()
+
 
 @dataclass(frozen=True)
 class Segment:
@@ -36,7 +38,7 @@ class Segment:
 
     label: str
     duration_s: float
-    target: Twist = Twist()
+    target: Twist = REST
     stream: bool = True
 
 
@@ -71,11 +73,10 @@ def random_profile(
     """Random targets within ``limits``, each held for a random time in ``hold_s``."""
     segments: list[Segment] = [Segment("stand", 1.0)]
     total = 1.0
-    lim = limits.velocity
     while total < duration_s:
         hold = float(rng.uniform(*hold_s))
         kind = rng.integers(0, 4)
-        v = rng.uniform(-1.0, 1.0, size=3) * lim
+        v = rng.uniform(limits.lower, limits.upper)
         if kind == 0:  # straight
             v[1:] = 0.0
         elif kind == 1:  # arc
@@ -131,7 +132,12 @@ def run_profile(
         stream_period = base.clock.declare("command stream", command_period_s)
         streamer = CommandStreamer(base, period_s=command_period_s, expiry_s=expiry_s)
         current = [0]
-        base.on_control.append(lambda r: (records.append(r), seg_index.append(current[0])))
+
+        def log_tick(record: StepRecord) -> None:
+            records.append(record)
+            seg_index.append(current[0])
+
+        base.on_control.append(log_tick)
         starts: list[float] = []
         wall0 = time.perf_counter()
         for i, seg in enumerate(segments):
@@ -225,7 +231,8 @@ def expiry_metrics(log: WalkLog, expiry_s: float, rest_speed_mps: float = 0.05) 
         m = log.segment == s
         t = log.t[m]
         speed = np.hypot(log.measured[m, 0], log.measured[m, 1])
-        smooth = trailing_mean(np.column_stack([speed]), max(1, round(0.2 / float(np.median(np.diff(log.t))))))[:, 0]
+        n = max(1, round(0.2 / float(np.median(np.diff(log.t)))))
+        smooth = trailing_mean(np.column_stack([speed]), n)[:, 0]
         expired_at = log.segment_starts[s] + expiry_s
         after = t >= expired_at
         moving = np.nonzero(after & (smooth > rest_speed_mps))[0]
@@ -258,8 +265,8 @@ def bench_locomotion(
         "sim_s": round(log.sim_s, 3),
         "wall_s": round(log.wall_s, 3),
         "real_time_factor": round(log.sim_s / log.wall_s, 2) if log.wall_s > 0 else float("inf"),
-        "physics_dt_s": config.physics_dt_s,
-        "control_period_s": config.control_period_s,
+        "physics_dt_s": config.physics_step_s,
+        "control_period_s": config.control_step_s,
         "expiry": expiry_metrics(log, expiry_s),
     }
     return result, log

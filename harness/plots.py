@@ -9,10 +9,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from harness.locomotion import WalkLog, integrate_twist, trailing_mean  # noqa: E402
+from harness.locomotion import WalkLog, integrate_twist, trailing_mean
 
 
 def save_figure_atomic(fig: plt.Figure, path: str | os.PathLike[str], dpi: int = 120) -> Path:
@@ -37,7 +37,9 @@ def plot_walk(log: WalkLog, path: str | os.PathLike[str], title: str = "") -> Pa
     grid = fig.add_gridspec(3, 2, width_ratios=(1.1, 1.4))
     ax_map = fig.add_subplot(grid[:, 0])
     commanded_path = integrate_twist(log.t, log.commanded, log.xy_yaw[0])
-    ax_map.plot(commanded_path[:, 0], commanded_path[:, 1], "--", color="tab:blue", label="commanded (integrated)")
+    ax_map.plot(
+        commanded_path[:, 0], commanded_path[:, 1], "--", color="tab:blue", label="commanded (integrated)"
+    )
     ax_map.plot(log.xy_yaw[:, 0], log.xy_yaw[:, 1], color="tab:orange", label="achieved (base)")
     ax_map.plot(*log.xy_yaw[0, :2], "go", label="start")
     ax_map.plot(*log.xy_yaw[-1, :2], "rs", label="end")

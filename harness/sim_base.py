@@ -89,6 +89,18 @@ class SimConfig:
         if not 0.0 < self.fall_height_fraction < 1.0:
             raise ParameterError(name, "fall_height_fraction", self.fall_height_fraction, "expected (0, 1)")
 
+    @property
+    def physics_step_s(self) -> float:
+        """The physics step in force [s]."""
+        assert self.physics_dt_s is not None  # filled in __post_init__
+        return self.physics_dt_s
+
+    @property
+    def control_step_s(self) -> float:
+        """The gait control period in force [s]."""
+        assert self.control_period_s is not None  # filled in __post_init__
+        return self.control_period_s
+
 
 @dataclass
 class FallEvent:
@@ -142,14 +154,14 @@ class SimBase:
         self.rng = np.random.default_rng(config.seed)
         self._owns_client = client is None
         self.client = client if client is not None else BulletClient(connection_mode=pybullet.DIRECT)
-        self.clock = SimClock(config.physics_dt_s)
-        self.physics_period = self.clock.declare("physics", config.physics_dt_s)
-        self.control_period = self.clock.declare("gait control", config.control_period_s)
+        self.clock = SimClock(config.physics_step_s)
+        self.physics_period = self.clock.declare("physics", config.physics_step_s)
+        self.control_period = self.clock.declare("gait control", config.control_step_s)
         self.spec: RobotSpec = get_robot(config.robot)
         self.kin = LegKinematics.from_spec(self.spec)
         c = self.client
         c.setPhysicsEngineParameter(
-            fixedTimeStep=config.physics_dt_s, numSubSteps=0, deterministicOverlappingPairs=1
+            fixedTimeStep=config.physics_step_s, numSubSteps=0, deterministicOverlappingPairs=1
         )
         c.setGravity(0.0, 0.0, -9.81)
         self.ground_id: int | None = None
@@ -162,8 +174,10 @@ class SimBase:
             c, self.spec, base_position=(x, y, self.kin.standing_height_m), yaw=yaw
         )
         self.robot.disable_default_motors()
-        self.gait = TrotController(self.spec, self.kin, config.control_period_s, GaitParams.for_robot(self.spec, self.kin))
-        self.robot_shaper = VelocityShaper(config.limits, config.control_period_s)
+        self.gait = TrotController(
+            self.spec, self.kin, config.control_step_s, GaitParams.for_robot(self.spec, self.kin)
+        )
+        self.robot_shaper = VelocityShaper(config.limits, config.control_step_s)
         self._cmd = _CommandState()
         self.falls: list[FallEvent] = []
         self._fallen = False
@@ -276,7 +290,7 @@ class SimBase:
     def _settle(self, duration_s: float = 0.5) -> None:
         """Let the standing robot settle on its feet before the clock starts."""
         c = self.client
-        for _ in range(int(round(duration_s / self.config.physics_dt_s))):
+        for _ in range(round(duration_s / self.config.physics_step_s)):
             self._apply_joint_targets(self._q_target, np.zeros(12))
             c.stepSimulation()
 
@@ -311,7 +325,9 @@ class SimBase:
         low = body.position[2] < cfg.fall_height_fraction * self.kin.standing_height_m
         if tilt > cfg.fall_tilt_rad or low:
             if not self._fallen:
-                reason = f"tilt {tilt:.2f} rad" if tilt > cfg.fall_tilt_rad else f"height {body.position[2]:.2f} m"
+                reason = (
+                    f"tilt {tilt:.2f} rad" if tilt > cfg.fall_tilt_rad else f"height {body.position[2]:.2f} m"
+                )
                 self.falls.append(FallEvent(self.now(), reason))
                 warnings.warn(f"{self.spec.name} fell at t={self.now():.2f} s ({reason})", stacklevel=3)
             self._fallen = True
@@ -338,7 +354,7 @@ class SimBase:
     def _ideal_physics_step(self) -> None:
         """Integrate the reference twist exactly and place the base; legs follow the gait."""
         ref = self.robot_shaper.current
-        dt = self.config.physics_dt_s
+        dt = self.config.physics_step_s
         x, y, yaw = self._ideal_pose
         c, s = math.cos(yaw), math.sin(yaw)
         vx_w = c * ref.v_x - s * ref.v_y

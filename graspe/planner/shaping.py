@@ -27,13 +27,14 @@ class TwistLimits:
     """Velocity, acceleration and jerk limits of a body twist (the defaults are Spot's).
 
     Spot's top speed is 1.6 m/s (published). The other figures are this project's choices for a
-    robot that walks smoothly: the lateral and yaw limits follow the gait settings that public Spot
-    controllers use (0.5 m/s sideways, 1.0 rad/s yaw); the acceleration limits are a quarter of the
-    Spot SDK's fixed slew limits (4 m/s^2, 2 rad/s^2) for the linear axes and half for yaw, so a trot
-    keeps its footing; the jerk limits reach full acceleration in about 0.3 s.
+    robot that walks smoothly: backwards at half the forward speed; sideways and yaw as the gait
+    settings of public Spot controllers (0.5 m/s, 1.0 rad/s); accelerations of 1.0 m/s^2 and
+    1.0 rad/s^2, gentler than the Spot SDK's fixed slew limits (4 m/s^2, 2 rad/s^2), so a trot keeps
+    its footing; jerks of 3.0 that reach full acceleration in about 0.3 s.
 
     Attributes:
-        max_v_x_mps: Forward and backward speed limit |v_x| [m/s].
+        max_v_x_mps: Forward speed limit [m/s].
+        max_reverse_v_x_mps: Backward speed limit, as a positive number [m/s].
         max_v_y_mps: Lateral speed limit |v_y| [m/s].
         max_w_z_radps: Yaw-rate limit |w_z| [rad/s].
         max_a_x_mps2: |dv_x/dt| [m/s^2].
@@ -45,6 +46,7 @@ class TwistLimits:
     """
 
     max_v_x_mps: float = 1.6
+    max_reverse_v_x_mps: float = 0.8
     max_v_y_mps: float = 0.5
     max_w_z_radps: float = 1.0
     max_a_x_mps2: float = 1.0
@@ -59,9 +61,19 @@ class TwistLimits:
             require_positive(type(self).__name__, name, getattr(self, name))
 
     @property
-    def velocity(self) -> np.ndarray:
-        """``(|v_x|, |v_y|, |w_z|)`` limits."""
+    def upper(self) -> np.ndarray:
+        """Upper bounds of ``(v_x, v_y, w_z)``."""
         return np.array([self.max_v_x_mps, self.max_v_y_mps, self.max_w_z_radps])
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower bounds of ``(v_x, v_y, w_z)``."""
+        return -np.array([self.max_reverse_v_x_mps, self.max_v_y_mps, self.max_w_z_radps])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Largest magnitude per component (for ruckig's bookkeeping)."""
+        return np.maximum(self.upper, -self.lower)
 
     @property
     def acceleration(self) -> np.ndarray:
@@ -87,11 +99,12 @@ def clamp_twist(twist: Twist, limits: TwistLimits, *, source: str = "command") -
     for name, value in zip(_COMPONENTS, values, strict=True):
         if not math.isfinite(value):
             raise InvalidCommandError(name, value)
-    lim = limits.velocity
-    clipped = np.clip(values, -lim, lim)
+    clipped = np.clip(values, limits.lower, limits.upper)
     if np.any(clipped != values):
+        ranges = zip(_COMPONENTS, limits.lower, limits.upper, strict=True)
+        bounds = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, lo, hi in ranges)
         warnings.warn(
-            f"{source} {values} is beyond the twist limits {tuple(lim)}; clamped to {tuple(clipped)}",
+            f"{source} {values} is beyond the twist limits ({bounds}); clamped to {tuple(clipped)}",
             CommandClampedWarning,
             stacklevel=2,
         )
@@ -125,8 +138,9 @@ class VelocityShaper:
         self._inp.max_velocity = list(limits.velocity)
         self.reset()
 
-    def reset(self, twist: Twist = Twist()) -> None:
-        """Restart the profile at ``twist`` with zero acceleration."""
+    def reset(self, twist: Twist | None = None) -> None:
+        """Restart the profile at ``twist`` (default: at rest) with zero acceleration."""
+        twist = twist if twist is not None else Twist()
         self._inp.current_position = [0.0, 0.0, 0.0]
         self._inp.current_velocity = list(twist.as_tuple())
         self._inp.current_acceleration = [0.0, 0.0, 0.0]
@@ -159,7 +173,7 @@ class VelocityShaper:
             raise ShapingError(f"ruckig failed with {result!r} for input {self._inp}")
         self._out.pass_to_input(self._inp)
         # Clip the tiny numerical overshoot ruckig may leave at the limits.
-        v = np.clip(self._inp.current_velocity, -self.limits.velocity, self.limits.velocity)
+        v = np.clip(self._inp.current_velocity, self.limits.lower, self.limits.upper)
         self._inp.current_velocity = list(v)
         return self.current
 

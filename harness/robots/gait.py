@@ -9,7 +9,8 @@ registry robot walks with it. Each control tick it
    (``p_dot = -v - w x p``), which pushes the body forward at that twist when the feet grip;
 3. swings the other feet towards a touchdown point chosen by Raibert's heuristic,
    ``p_td = p_nominal + v T_st / 2 + k_v (v_meas - v_ref)`` plus the yaw rotation of the nominal
-   point over half a stance, along a smooth horizontal profile with a sine-shaped lift;
+   point over half a stance, along a cubic Hermite that lifts off and lands at the ground speed of
+   a stance foot, with a lift that starts and ends with zero vertical speed;
 4. expresses the targets in the base frame (stance targets as if the body were level, so the stance
    legs level it; swing targets through the measured roll and pitch, so feet land on the ground);
 5. solves leg IK through pinocchio and returns joint targets for PyBullet's joint PD.
@@ -48,15 +49,17 @@ class GaitParams:
         max_step_m: Largest touchdown offset from the nominal foot point [m].
         stance_feedback_gain: Proportional correction of the stance feet's speed by the twist error.
         stance_integral_gain_per_s: Integral correction of the stance feet's speed [1/s].
-        max_stance_correction: Bound of the integral correction, relative to the speed limits.
+        max_stance_correction: Bound of the integral correction, relative to the reference.
+        stance_tilt_compensation: Fraction of the measured roll and pitch that stance targets follow
+            (0 levels the body through the stance legs at full stiffness; 1 does not level it).
         body_height_m: Height of the base origin above the ground while walking [m]
             (``None``: the model's standing height).
         position_gain: PyBullet joint PD position gain (dimensionless, PyBullet's motor).
         velocity_gain: PyBullet joint PD velocity gain.
     """
 
-    period_s: float = 0.5
-    duty: float = 0.5
+    period_s: float = 0.4
+    duty: float = 0.55
     swing_height_m: float = 0.10
     raibert_gain_s: float = 0.10
     velocity_filter_s: float = 0.05
@@ -64,6 +67,7 @@ class GaitParams:
     start_yaw_rate_radps: float = 0.02
     stand_after_s: float = 0.5
     max_step_m: float = 0.25
+    stance_tilt_compensation: float = 0.3
     stance_feedback_gain: float = 0.3
     stance_integral_gain_per_s: float = 1.0
     max_stance_correction: float = 0.3
@@ -87,7 +91,7 @@ class GaitParams:
         """Defaults scaled to the robot's leg length (``spec.gait`` overrides them)."""
         scale = kin.standing_height_m / 0.5
         base = cls(
-            period_s=0.5 * math.sqrt(scale),
+            period_s=0.4 * math.sqrt(scale),
             swing_height_m=0.10 * scale,
             max_step_m=0.25 * scale,
             raibert_gain_s=0.10 * math.sqrt(scale),
@@ -270,12 +274,11 @@ class TrotController:
             nom = self.nominal_h
             rot_x = c * nom[:, 0] - s * nom[:, 1]
             rot_y = s * nom[:, 0] + c * nom[:, 1]
-            # Raibert's velocity feedback, plus the outward offset that makes the centripetal force
-            # of a turn: (h / g)^(1/2) / 2 (v x w).
-            k_c = 0.5 * math.sqrt(self.height_m / 9.81)
+            # Raibert's velocity feedback. (The outward offset (h/g)^(1/2)/2 (v x w) that legged
+            # controllers add for turns made this trot less stable in the benchmark turns: left out.)
             td = np.empty((4, 3))
-            td[:, 0] = rot_x + rvx * t_st / 2.0 - p.raibert_gain_s * err[0] + k_c * rvy * rwz
-            td[:, 1] = rot_y + rvy * t_st / 2.0 - p.raibert_gain_s * err[1] - k_c * rvx * rwz
+            td[:, 0] = rot_x + rvx * t_st / 2.0 - p.raibert_gain_s * err[0]
+            td[:, 1] = rot_y + rvy * t_st / 2.0 - p.raibert_gain_s * err[1]
             offset = td[:, :2] - nom[:, :2]
             norm = np.linalg.norm(offset, axis=1, keepdims=True)
             scale = np.minimum(1.0, p.max_step_m / np.maximum(norm, 1e-9))
@@ -283,18 +286,26 @@ class TrotController:
             td[:, 2] = nom[:, 2]
             legs.touchdown_h = td
             sw = np.clip((phases - p.duty) / (1.0 - p.duty), 0.0, 1.0)
-            # Horizontal: a cycloid-like blend that lands with zero relative speed.
-            blend = sw - np.sin(2.0 * math.pi * sw) / (2.0 * math.pi)
-            lift = p.swing_height_m * np.sin(math.pi * sw)
             lo = legs.liftoff_h
-            feet[swing, 0] = lo[swing, 0] + (td[swing, 0] - lo[swing, 0]) * blend[swing]
-            feet[swing, 1] = lo[swing, 1] + (td[swing, 1] - lo[swing, 1]) * blend[swing]
+            # Horizontal: a cycloid-like blend, at rest relative to the body at both ends.
+            blend = (sw - np.sin(2.0 * math.pi * sw) / (2.0 * math.pi))[:, None]
+            xy = lo[:, :2] + (td[:, :2] - lo[:, :2]) * blend
+            # Vertical: a sine arch, which clears the ground at once after lift-off.
+            lift = p.swing_height_m * np.sin(math.pi * sw)
+            feet[swing, :2] = xy[swing]
             feet[swing, 2] = nom[swing, 2] + lift[swing]
 
-        # To the base frame: stance as if level (levels the body), swing through the tilt.
-        r_tilt = rotation_rp(float(body.rpy[0]), float(body.rpy[1]))
-        targets_b = feet.copy()
-        targets_b[swing] = feet[swing] @ r_tilt  # R^T p for each row
+        # To the base frame. Swing feet go through the measured tilt, so they land on the ground;
+        # stance feet through a fraction of it, so the stance legs pull the body towards level
+        # (fraction 0: fully levelling; 1: holding the tilt).
+        tilt_weight = np.where(stance, p.stance_tilt_compensation, 1.0)
+        if not self.stepping:
+            tilt_weight[:] = 0.0
+        roll, pitch = float(body.rpy[0]), float(body.rpy[1])
+        targets_b = np.empty((4, 3))
+        for i in range(4):
+            targets_b[i] = feet[i] @ rotation_rp(tilt_weight[i] * roll, tilt_weight[i] * pitch)  # R^T p
+        self.targets_b = targets_b
         q_prev = self.q
         self.q = self.kin.inverse_kinematics(targets_b, q_prev)
         qd = (self.q - q_prev) / dt

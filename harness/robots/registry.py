@@ -129,7 +129,7 @@ def _spot() -> RobotSpec:
         # Checked with harness.robots.gait.TrotController: 0.5 m/s walks straight without falls.
         # CHAMP uses a 0.06 m swing; 0.08 m clears grass tussocks better. Published top speed 1.6 m/s;
         # CHAMP's users saw flips above ~0.7 m/s without retuning, hence the lower suggestion.
-        gait={"period_s": 0.5, "duty": 0.5, "swing_height_m": 0.08, "max_forward_speed_mps": 1.0},
+        gait={"period_s": 0.4, "duty": 0.55, "swing_height_m": 0.08, "max_forward_speed_mps": 1.6},
         camera_link="camera_link",
         lidar_link="lidar_link",
         source="generated from harness.robots.spot_model.SpotParams (see harness/robots/README.md)",

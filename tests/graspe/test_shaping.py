@@ -31,7 +31,7 @@ def test_shaped_profile_never_exceeds_limits() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CommandClampedWarning)
         v = _profile(targets, dt)
-    assert np.all(np.abs(v) <= SPOT_LIMITS.velocity + 1e-9)
+    assert np.all(v <= SPOT_LIMITS.upper + 1e-9) and np.all(v >= SPOT_LIMITS.lower - 1e-9)
     acc = np.diff(v, axis=0) / dt
     assert np.all(np.abs(acc) <= SPOT_LIMITS.acceleration + 1e-6)
     jerk = np.diff(acc, axis=0) / dt
