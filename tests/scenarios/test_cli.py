@@ -1,0 +1,43 @@
+"""Properties of the graspe command line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from scenarios.cli import main
+
+
+def test_help_lists_subcommands(capsys: pytest.CaptureFixture[str]) -> None:
+    """graspe --help names the walk and bench subcommands."""
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "walk" in out and "bench" in out
+
+
+def test_unknown_robot_lists_known_ones(capsys: pytest.CaptureFixture[str]) -> None:
+    """An unknown robot name fails with exit code 2 and a message that lists the registry."""
+    code = main(["bench", "locomotion", "--robot", "robby", "--json"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "robby" in err and "spot" in err and "go2" in err
+
+
+def test_walk_writes_plot_and_json(tmp_path: Path) -> None:
+    """graspe walk in ideal mode over a short random profile writes the plot and prints metrics JSON."""
+    out = tmp_path / "walk.png"
+    proc = subprocess.run(
+        [sys.executable, "-m", "scenarios.cli", "walk", "--mode", "ideal", "--profile", "random",
+         "--duration", "4", "--out", str(out), "--json", "--quiet"],
+        capture_output=True, text=True, check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout[proc.stdout.index("{"):])
+    assert result["mode"] == "ideal" and result["falls"] == 0
+    assert out.stat().st_size > 10_000
