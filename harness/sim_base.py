@@ -28,6 +28,7 @@ from graspe.interfaces import Odometry, Pose, Twist, VelocityCommand
 from graspe.planner.shaping import TwistLimits, VelocityShaper, clamp_twist
 from graspe.validation import require_positive
 from harness.clock import SimClock
+from harness.physics import direct_client
 from harness.robots.gait import BodyState, GaitParams, TrotController
 from harness.robots.kinematics import LegKinematics
 from harness.robots.loading import LoadedRobot, load_robot
@@ -53,7 +54,7 @@ class SimConfig:
         mode: ``legged`` (real gait, joint PD) or ``ideal`` (twist imposed on the base).
         physics_dt_s: Physics step [s] (``None``: 0.002 legged, 0.01 ideal).
         control_period_s: Gait control period [s], an integer multiple of the physics step
-            (``None``: 0.004 legged, 0.02 ideal; the ideal base only animates its legs).
+            (``None``: 0.004 legged, 0.04 ideal; the ideal base only animates its legs).
         limits: Robot-side twist limits (velocity caps, and the slew limits applied to commands,
             including the deceleration to rest when a command expires).
         ground_friction: Lateral friction of the ground.
@@ -83,7 +84,7 @@ class SimConfig:
         if self.physics_dt_s is None:
             object.__setattr__(self, "physics_dt_s", 0.002 if self.mode == "legged" else 0.01)
         if self.control_period_s is None:
-            object.__setattr__(self, "control_period_s", 0.004 if self.mode == "legged" else 0.02)
+            object.__setattr__(self, "control_period_s", 0.004 if self.mode == "legged" else 0.04)
         for f in ("physics_dt_s", "control_period_s", "ground_friction", "fall_tilt_rad"):
             require_positive(name, f, getattr(self, f))
         if not 0.0 < self.fall_height_fraction < 1.0:
@@ -153,7 +154,7 @@ class SimBase:
         self.config = config
         self.rng = np.random.default_rng(config.seed)
         self._owns_client = client is None
-        self.client = client if client is not None else BulletClient(connection_mode=pybullet.DIRECT)
+        self.client = client if client is not None else direct_client()
         self.clock = SimClock(config.physics_step_s)
         self.physics_period = self.clock.declare("physics", config.physics_step_s)
         self.control_period = self.clock.declare("gait control", config.control_step_s)
@@ -348,8 +349,9 @@ class SimBase:
         )
 
     def _set_joints_now(self, q: np.ndarray) -> None:
-        for idx, value in zip(self.robot.joint_indices, q, strict=True):
-            self.client.resetJointState(self.robot.body_id, idx, float(value))
+        self.client.resetJointStatesMultiDof(
+            self.robot.body_id, list(self.robot.joint_indices), [[float(v)] for v in q]
+        )
 
     def _ideal_physics_step(self) -> None:
         """Integrate the reference twist exactly and place the base; legs follow the gait."""
