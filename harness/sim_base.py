@@ -321,18 +321,23 @@ class SimBase:
             callback(record)
 
     def _check_fall(self, body: BodyState) -> None:
+        """Flag a fall (tilt or base height past the limits); it ends only once upright again.
+
+        The hysteresis (upright means tilt below half the limit and height above 80 % of standing)
+        keeps a robot lying on the ground from counting as many falls.
+        """
         cfg = self.config
         tilt = max(abs(body.rpy[0]), abs(body.rpy[1]))
-        low = body.position[2] < cfg.fall_height_fraction * self.kin.standing_height_m
-        if tilt > cfg.fall_tilt_rad or low:
-            if not self._fallen:
-                reason = (
-                    f"tilt {tilt:.2f} rad" if tilt > cfg.fall_tilt_rad else f"height {body.position[2]:.2f} m"
-                )
+        height = float(body.position[2])
+        standing = self.kin.standing_height_m
+        if not self._fallen:
+            too_tilted = tilt > cfg.fall_tilt_rad
+            if too_tilted or height < cfg.fall_height_fraction * standing:
+                reason = f"tilt {tilt:.2f} rad" if too_tilted else f"height {height:.2f} m"
                 self.falls.append(FallEvent(self.now(), reason))
                 warnings.warn(f"{self.spec.name} fell at t={self.now():.2f} s ({reason})", stacklevel=3)
-            self._fallen = True
-        else:
+                self._fallen = True
+        elif tilt < 0.5 * cfg.fall_tilt_rad and height > 0.8 * standing:
             self._fallen = False
 
     def _apply_joint_targets(self, q: np.ndarray, qd: np.ndarray) -> None:
