@@ -12,8 +12,8 @@ from pybullet_utils.bullet_client import BulletClient
 
 
 @contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence the C-level stdout (PyBullet prints ``argv[0]=`` on connect), so JSON on stdout stays clean."""
+def quiet_stdout() -> Iterator[None]:
+    """Silence the C-level stdout (PyBullet prints on connect and URDF import), so JSON stays clean."""
     try:
         fd = sys.stdout.fileno()
     except (AttributeError, OSError, ValueError):  # no real stdout (captured): nothing to silence
@@ -32,5 +32,5 @@ def _quiet_stdout() -> Iterator[None]:
 
 def direct_client() -> BulletClient:
     """A new headless (DIRECT) PyBullet client."""
-    with _quiet_stdout():
+    with quiet_stdout():
         return BulletClient(connection_mode=pybullet.DIRECT)

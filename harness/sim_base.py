@@ -28,7 +28,7 @@ from graspe.interfaces import Odometry, Pose, Twist, VelocityCommand
 from graspe.planner.shaping import TwistLimits, VelocityShaper, clamp_twist
 from graspe.validation import require_positive
 from harness.clock import SimClock
-from harness.physics import direct_client
+from harness.physics import direct_client, quiet_stdout
 from harness.robots.gait import BodyState, GaitParams, TrotController
 from harness.robots.kinematics import LegKinematics
 from harness.robots.loading import LoadedRobot, load_robot
@@ -171,9 +171,10 @@ class SimBase:
             self.ground_id = c.createMultiBody(0.0, shape)
             c.changeDynamics(self.ground_id, -1, lateralFriction=config.ground_friction)
         x, y, yaw = config.start_xy_yaw
-        self.robot: LoadedRobot = load_robot(
-            c, self.spec, base_position=(x, y, self.kin.standing_height_m), yaw=yaw
-        )
+        with quiet_stdout():
+            self.robot: LoadedRobot = load_robot(
+                c, self.spec, base_position=(x, y, self.kin.standing_height_m), yaw=yaw
+            )
         self.robot.disable_default_motors()
         self.gait = TrotController(
             self.spec, self.kin, config.control_step_s, GaitParams.for_robot(self.spec, self.kin)
