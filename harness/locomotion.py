@@ -42,14 +42,13 @@ class Segment:
     stream: bool = True
 
 
-def bench_profile(limits: TwistLimits = SPOT_LIMITS) -> list[Segment]:
+def bench_profile() -> list[Segment]:
     """The fixed profile of ``graspe bench locomotion`` (34 s).
 
     Ruckig-shaped steps through 0.5, 1.0 and 1.5 m/s forward, yaw rates of +-0.8 rad/s at 0.8 m/s,
     0.3 m/s sideways, a stop, then a command stream that goes silent: the last command expires and
     the robot must halt.
     """
-    del limits
     return [
         Segment("stand", 1.0),
         Segment("forward 0.5", 4.0, Twist(0.5, 0.0, 0.0)),

@@ -223,7 +223,6 @@ class TrotController:
 
         legs = self.legs
         if self.stepping:
-            old = self.leg_phases()
             new_phase = (self.phase + dt / p.period_s) % 1.0
             # Stop at a pair switch once at rest for long enough: all four feet are down there.
             if self._rest_time_s >= p.stand_after_s:
@@ -242,7 +241,6 @@ class TrotController:
                 stance[:] = True
             lifting = legs.stance & ~stance
             legs.liftoff_h[lifting] = legs.feet_h[lifting]
-            del old
         else:
             phases = self.leg_phases()
             stance = np.ones(4, dtype=bool)
