@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 from graspe.errors import ParameterError
-from graspe.validation import require_positive, require_range
+from graspe.validation import require_positive, require_positive_int, require_range
 
 
 def _check_unit_interval(obj: object, names: tuple[str, ...]) -> None:
@@ -35,9 +35,7 @@ class InputParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if not isinstance(value, int) or value < 1:
-                raise ParameterError(type(self).__name__, f.name, value, "expected a positive integer")
+            require_positive_int(type(self).__name__, f.name, getattr(self, f.name))
 
 
 @dataclass(frozen=True)
@@ -85,9 +83,7 @@ class GraphParams:
     def __post_init__(self) -> None:
         require_positive(type(self).__name__, "lambda_", self.lambda_)
         for name in ("n", "horizon"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ParameterError(type(self).__name__, name, value, "expected a positive integer")
+            require_positive_int(type(self).__name__, name, getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -135,8 +131,7 @@ class TrainingParams:
     def __post_init__(self) -> None:
         require_positive(type(self).__name__, "lr", self.lr)
         require_range(type(self).__name__, "weight_decay", self.weight_decay, 0.0, 1.0)
-        if not isinstance(self.epochs, int) or self.epochs < 1:
-            raise ParameterError(type(self).__name__, "epochs", self.epochs, "expected a positive integer")
+        require_positive_int(type(self).__name__, "epochs", self.epochs)
 
 
 @dataclass(frozen=True)

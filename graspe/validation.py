@@ -17,3 +17,9 @@ def require_range(owner: str, field: str, value: float, low: float, high: float)
     """Raise :class:`ParameterError` unless ``low <= value <= high``."""
     if not (isinstance(value, int | float) and math.isfinite(value) and low <= value <= high):
         raise ParameterError(owner, field, value, f"expected a number in [{low}, {high}]")
+
+
+def require_positive_int(owner: str, field: str, value: object) -> None:
+    """Raise :class:`ParameterError` unless ``value`` is an integer >= 1."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ParameterError(owner, field, value, "expected a positive integer")

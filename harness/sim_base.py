@@ -115,7 +115,6 @@ class FallEvent:
 class _CommandState:
     latest: VelocityCommand | None = None
     received: int = 0
-    expired_at_s: float | None = None
 
 
 @dataclass
@@ -213,14 +212,11 @@ class SimBase:
 
     def odometry(self) -> Odometry:
         """Ground-truth odometry of the base (noise models live in the sensor models)."""
-        pos, quat = self.client.getBasePositionAndOrientation(self.robot.body_id)
-        rpy = quaternion_to_rpy(quat)
-        lin, ang = self.client.getBaseVelocity(self.robot.body_id)
-        body = BodyState(np.asarray(pos), rpy, np.asarray(lin), np.asarray(ang))
+        body = self.body_state()
         vx, vy, wz = body.horizontal_velocity()
         return Odometry(
             stamp_s=self.now(),
-            pose=Pose(pos[0], pos[1], pos[2], float(rpy[0]), float(rpy[1]), float(rpy[2])),
+            pose=Pose(*map(float, body.position), *map(float, body.rpy)),
             twist=Twist(float(vx), float(vy), float(wz)),
         )
 
@@ -244,12 +240,7 @@ class SimBase:
         cmd = self._cmd.latest
         if cmd is None:
             return None
-        if self.now() > cmd.expires_at_s:
-            if self._cmd.expired_at_s is None:
-                self._cmd.expired_at_s = cmd.expires_at_s
-            return None
-        self._cmd.expired_at_s = None
-        return cmd
+        return None if self.now() > cmd.expires_at_s else cmd
 
     def body_state(self) -> BodyState:
         """Measured base state in the world frame."""
