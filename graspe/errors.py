@@ -40,3 +40,17 @@ class ShapingError(GraspeError):
 
 class CommandClampedWarning(UserWarning):
     """A command beyond the limits was clamped to them before it was sent on."""
+
+
+class InvalidSensorDataError(GraspeError, ValueError):
+    """Sensor data of the wrong shape or type.
+
+    Args:
+        what: The message field that was wrong.
+        reason: What was expected and what was given.
+    """
+
+    def __init__(self, what: str, reason: str) -> None:
+        self.what = what
+        self.reason = reason
+        super().__init__(f"{what}: {reason}")

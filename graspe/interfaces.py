@@ -11,7 +11,9 @@ import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-from graspe.errors import InvalidCommandError
+import numpy as np
+
+from graspe.errors import InvalidCommandError, InvalidSensorDataError
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,3 +129,186 @@ class BaseController(Protocol):
         """Bring the base to a controlled stop now."""
         ...
 
+
+
+# -- sensor messages ------------------------------------------------------------------------------
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True, slots=True)
+class MountPose:
+    """Pose of a sensor in the robot's footprint frame.
+
+    The footprint frame lies on the ground below the body: x forward, y left, z up, z = 0 on the
+    ground plane. Sensor frames share the axes convention: x is the camera's optical axis (forward)
+    and the LiDAR's azimuth zero.
+
+    Attributes:
+        x, y, z: Position [m].
+        roll, pitch, yaw: Intrinsic Z-Y-X angles [rad]; a positive pitch tilts the x axis down.
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+
+    def rotation(self) -> np.ndarray:
+        """The 3x3 rotation from the sensor frame to the footprint frame."""
+        cr, sr = math.cos(self.roll), math.sin(self.roll)
+        cp, sp = math.cos(self.pitch), math.sin(self.pitch)
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+        return rz @ ry @ rx
+
+    def translation(self) -> np.ndarray:
+        """The sensor origin in the footprint frame [m]."""
+        return np.array([self.x, self.y, self.z])
+
+
+@dataclass(frozen=True, slots=True)
+class CameraIntrinsics:
+    """A pinhole camera model (pixels; u to the right, v down, optical axis through (cx, cy)).
+
+    Attributes:
+        width, height: Image size [px].
+        fx, fy: Focal lengths [px].
+        cx, cy: Principal point [px].
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @classmethod
+    def from_hfov(cls, width: int, height: int, hfov_rad: float) -> CameraIntrinsics:
+        """Square pixels, centred principal point, horizontal field of view ``hfov_rad``."""
+        f = (width / 2.0) / math.tan(hfov_rad / 2.0)
+        return cls(width, height, f, f, width / 2.0, height / 2.0)
+
+    @property
+    def vfov_rad(self) -> float:
+        """Vertical field of view [rad]."""
+        return 2.0 * math.atan((self.height / 2.0) / self.fy)
+
+
+@dataclass(frozen=True, slots=True)
+class CameraFrame:
+    """One RGB image.
+
+    Attributes:
+        stamp_s: Capture time on the robot's clock [s].
+        image: ``(height, width, 3)`` uint8 RGB, read-only.
+        intrinsics: The pinhole model of the image.
+        mount: Camera pose in the footprint frame (x along the optical axis).
+    """
+
+    stamp_s: float
+    image: np.ndarray
+    intrinsics: CameraIntrinsics
+    mount: MountPose
+
+    def __post_init__(self) -> None:
+        img = self.image
+        expected = (self.intrinsics.height, self.intrinsics.width, 3)
+        if img.dtype != np.uint8 or img.shape != expected:
+            raise InvalidSensorDataError(
+                "CameraFrame.image", f"expected uint8 {expected} (got {img.dtype} {img.shape})"
+            )
+        object.__setattr__(self, "image", _readonly(img))
+
+
+@dataclass(frozen=True, slots=True)
+class LidarScan:
+    """One revolution of a multi-ring LiDAR, organised by ring and azimuth (LOAM's order).
+
+    Attributes:
+        stamp_s: Time of the scan (end of the revolution) on the robot's clock [s].
+        ranges_m: ``(rings, columns)`` float32 ranges [m]; NaN where a ray gave no return.
+        elevation_rad: ``(rings,)`` elevation of each ring, ascending [rad].
+        azimuth_rad: ``(columns,)`` azimuth of each column, counter-clockwise from x [rad].
+        mount: LiDAR pose in the footprint frame.
+    """
+
+    stamp_s: float
+    ranges_m: np.ndarray
+    elevation_rad: np.ndarray
+    azimuth_rad: np.ndarray
+    mount: MountPose
+
+    def __post_init__(self) -> None:
+        r = np.asarray(self.ranges_m, dtype=np.float32)
+        el = np.asarray(self.elevation_rad, dtype=np.float64)
+        az = np.asarray(self.azimuth_rad, dtype=np.float64)
+        if r.ndim != 2 or r.shape != (el.size, az.size):
+            raise InvalidSensorDataError(
+                "LidarScan.ranges_m",
+                f"expected shape (rings, columns) = ({el.size}, {az.size}) (got {r.shape})",
+            )
+        object.__setattr__(self, "ranges_m", _readonly(r))
+        object.__setattr__(self, "elevation_rad", _readonly(el))
+        object.__setattr__(self, "azimuth_rad", _readonly(az))
+
+    def points_sensor(self) -> np.ndarray:
+        """``(rings, columns, 3)`` float32 points in the sensor frame; NaN rows where no return."""
+        ce, se = np.cos(self.elevation_rad)[:, None], np.sin(self.elevation_rad)[:, None]
+        ca, sa = np.cos(self.azimuth_rad)[None, :], np.sin(self.azimuth_rad)[None, :]
+        r = self.ranges_m.astype(np.float64)
+        pts = np.stack([r * ce * ca, r * ce * sa, r * se * np.ones_like(ca)], axis=-1)
+        return pts.astype(np.float32)
+
+    def points_footprint(self) -> np.ndarray:
+        """``(N, 3)`` float32 valid points in the footprint frame (ring-major order)."""
+        pts = self.points_sensor().reshape(-1, 3).astype(np.float64)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        out = pts @ self.mount.rotation().T + self.mount.translation()
+        return out.astype(np.float32)
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """Everything the planner sees at one cycle, O_t of the paper.
+
+    A modality that did not arrive is ``None`` (an explicit input state, not an error).
+
+    Attributes:
+        stamp_s: Time the observation was assembled on the robot's clock [s].
+        odometry: Latest odometry.
+        camera: Latest camera frame, or ``None``.
+        lidar: Latest LiDAR scan, or ``None``.
+        velocity_history: ``(steps, 2)`` float32 past ``(v, w)`` [m/s, rad/s], oldest first
+            (V_t: 50 steps).
+    """
+
+    stamp_s: float
+    odometry: Odometry
+    camera: CameraFrame | None
+    lidar: LidarScan | None
+    velocity_history: np.ndarray
+
+    def __post_init__(self) -> None:
+        vh = np.asarray(self.velocity_history, dtype=np.float32)
+        if vh.ndim != 2 or vh.shape[1] != 2:
+            raise InvalidSensorDataError(
+                "Observation.velocity_history", f"expected shape (steps, 2) (got {vh.shape})"
+            )
+        object.__setattr__(self, "velocity_history", _readonly(vh))
+
+
+@runtime_checkable
+class SensorSource(Protocol):
+    """What graspe needs of a robot's sensors: the latest observation."""
+
+    def observe(self) -> Observation:
+        """Assemble the latest camera frame, LiDAR scan, odometry and velocity history."""
+        ...

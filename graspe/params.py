@@ -74,14 +74,19 @@ class GraphParams:
         n: Length N of f_vec, the number of graph nodes (120 = 40 + 40 + 20 + 20).
         lambda_: Edge weight scale lambda (15), Eq. 7.
         horizon: Prediction horizon T (10): length of E_t.
+        step_dt_s: Time step of the T-step extrapolation of a candidate (v, w) [s]. The paper does
+            not give it; 0.3 s makes the horizon 3 s, about 3 m at 1 m/s: the reach of the camera's
+            ground view and a stopping distance with margin.
     """
 
     n: int = 120
     lambda_: float = 15.0
     horizon: int = 10
+    step_dt_s: float = 0.3
 
     def __post_init__(self) -> None:
         require_positive(type(self).__name__, "lambda_", self.lambda_)
+        require_positive(type(self).__name__, "step_dt_s", self.step_dt_s)
         for name in ("n", "horizon"):
             require_positive_int(type(self).__name__, name, getattr(self, name))
 
