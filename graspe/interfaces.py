@@ -312,3 +312,37 @@ class SensorSource(Protocol):
     def observe(self) -> Observation:
         """Assemble the latest camera frame, LiDAR scan, odometry and velocity history."""
         ...
+
+
+# -- traversability prediction --------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Prediction:
+    """Success probabilities of K candidate velocities for one observation.
+
+    Attributes:
+        e_hat: ``(K, T)`` float32 in [0, 1]: E_hat, the probability that the robot is still free of
+            failure at each of the T extrapolation steps of each candidate.
+        r_img: Camera reliability r_img in [0, 1] (0 when no image).
+        r_point: Point cloud reliability r_point in [0, 1] (0 when no scan).
+        timings_ms: Wall time of the stages (for example ``reliability``, ``encoders``, ``gnn``) [ms].
+    """
+
+    e_hat: np.ndarray
+    r_img: float
+    r_point: float
+    timings_ms: dict[str, float]
+
+    def __post_init__(self) -> None:
+        e = np.asarray(self.e_hat, dtype=np.float32)
+        if e.ndim != 2:
+            raise InvalidSensorDataError("Prediction.e_hat", f"expected shape (K, T) (got {e.shape})")
+        object.__setattr__(self, "e_hat", _readonly(e))
+
+
+@runtime_checkable
+class TraversabilityPredictor(Protocol):
+    """Scores candidate velocities ``(v [m/s], w [rad/s])`` for one observation in one batch."""
+
+    def predict(self, observation: Observation, candidates: np.ndarray) -> Prediction:
+        """E_hat for ``candidates`` of shape ``(K, 2)``; image and point features computed once."""
+        ...

@@ -59,3 +59,21 @@ class RobotParamError(HarnessError, ValueError):
         self.value = value
         self.expected = expected
         super().__init__(f"{owner}.{field}: expected {expected} (got {value!r})")
+
+
+class WorldConfigError(HarnessError, ValueError):
+    """A world, scenario or sensor setting outside its valid range.
+
+    Args:
+        owner: The configuration (dataclass or file) holding the field.
+        field: The offending field.
+        value: The value given.
+        reason: What was expected.
+    """
+
+    def __init__(self, owner: str, field: str, value: object, reason: str) -> None:
+        self.owner = owner
+        self.field = field
+        self.value = value
+        self.reason = reason
+        super().__init__(f"{owner}.{field} = {value!r}: {reason}")
