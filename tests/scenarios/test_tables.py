@@ -1,0 +1,67 @@
+"""Tests of Table I/II aggregation."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import pytest
+
+from scenarios.tables import (
+    TABLE1_COLUMNS,
+    table1,
+    table1_csv,
+    table1_markdown,
+    table2,
+    table2_csv,
+    wilson_interval,
+)
+
+
+def test_wilson_interval_known_values() -> None:
+    """The Wilson interval matches the textbook value for 7 of 10 and is (0, 1) with no trials."""
+    lo, hi = wilson_interval(7, 10)
+    assert lo == pytest.approx(0.3968, abs=1e-3)
+    assert hi == pytest.approx(0.8922, abs=1e-3)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    lo, hi = wilson_interval(0, 20)
+    assert lo == 0.0 and 0.1 < hi < 0.2
+
+
+def test_wilson_interval_rejects_impossible_counts() -> None:
+    """More successes than trials is an error."""
+    with pytest.raises(ValueError, match="successes"):
+        wilson_interval(3, 2)
+
+
+def _rec(scenario: str, method: str, success: bool, fpr: float | None, nl: float) -> dict:
+    return {"scenario": scenario, "method": method, "success": success, "fpr": fpr, "fnr": None,
+            "norm_length": nl, "cycle_ms": [10.0, 20.0, 30.0]}
+
+
+def test_table1_aggregates_per_scenario_and_method() -> None:
+    """Success rate, mean length and trial-averaged FPR are computed per (scenario, method)."""
+    recs = [_rec("s1-a", "graspe", True, 0.1, 1.1), _rec("s1-a", "graspe", False, 0.3, 0.5),
+            _rec("s1-a", "dwa", False, None, 0.2)]
+    rows = {(r.scenario, r.method): r for r in table1(recs)}
+    g = rows[("s1-a", "graspe")]
+    assert g.trials == 2 and g.success_rate == 0.5
+    assert g.fpr == pytest.approx(0.2) and g.norm_traj_length == pytest.approx(0.8)
+    assert rows[("s1-a", "dwa")].fpr is None
+
+
+def test_csv_has_the_issue_columns_and_markdown_shows_the_paper() -> None:
+    """table1.csv carries exactly the required columns; the Markdown lists the paper's value beside ours."""
+    rows = table1([_rec("s3-grass", "dwa", False, None, 0.3)])
+    reader = csv.DictReader(io.StringIO(table1_csv(rows)))
+    assert tuple(reader.fieldnames or ()) == TABLE1_COLUMNS
+    assert next(reader)["fpr"] == ""
+    md = table1_markdown(rows)
+    assert "| s3-grass | dwa | 1 | 0 [0, 79] | 0 |" in md
+
+
+def test_table2_rate_is_inverse_median_latency() -> None:
+    """The inference rate is 1000 / median cycle latency."""
+    rates = table2([_rec("s1", "graspe", True, None, 1.0)])
+    assert rates["graspe"] == pytest.approx(50.0)
+    assert "graspe,50.0" in table2_csv(rates)
