@@ -77,3 +77,6 @@ class WorldConfigError(HarnessError, ValueError):
         self.value = value
         self.reason = reason
         super().__init__(f"{owner}.{field} = {value!r}: {reason}")
+
+    def __reduce__(self) -> tuple[type, tuple[str, str, object, str]]:
+        return (type(self), (self.owner, self.field, self.value, self.reason))

@@ -59,3 +59,19 @@ class WorldObject:
     def pliable(self) -> bool:
         """Whether the robot may push through this object."""
         return self.tag in PLIABLE
+
+
+DEFAULT_RGBA: dict[Tag, tuple[float, float, float, float]] = {
+    Tag.GROUND: (0.45, 0.40, 0.30, 1.0),
+    Tag.TREE: (0.40, 0.26, 0.13, 1.0),  # trunk brown (canopies are drawn darker green)
+    Tag.BUSH: (0.08, 0.28, 0.07, 1.0),  # dark green, dense
+    Tag.ROCK: (0.50, 0.50, 0.47, 1.0),  # grey
+    Tag.PLANT: (0.72, 0.85, 0.30, 1.0),  # light yellow-green
+    Tag.GRASS: (0.62, 0.74, 0.32, 1.0),  # pale straw green
+    Tag.LEAVES: (0.30, 0.58, 0.16, 1.0),  # mid green
+    Tag.ROBOT: (0.85, 0.75, 0.10, 1.0),
+}
+"""Base colour of each class (the generator jitters it per object; maps use it for the legend)."""
+
+CANOPY_RGBA: tuple[float, float, float, float] = (0.13, 0.38, 0.12, 1.0)
+"""Base colour of a tree canopy (tag TREE, far above the body)."""

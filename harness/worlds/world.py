@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from harness.errors import WorldConfigError
-from harness.worlds.objects import WorldObject
+from harness.worlds.objects import Tag, WorldObject
 
 
 @dataclass(frozen=True)
@@ -48,3 +48,10 @@ class World:
     lighting: Lighting = Lighting()
     bounds: tuple[float, float, float, float] = (-10.0, 30.0, -15.0, 15.0)
     seed: int = 0
+
+    def tag_counts(self) -> dict[str, int]:
+        """Number of objects of each semantic class, by tag name (classes absent from the world: 0)."""
+        counts = {tag.name: 0 for tag in Tag if tag not in (Tag.GROUND, Tag.ROBOT)}
+        for obj in self.objects:
+            counts[obj.tag.name] = counts.get(obj.tag.name, 0) + 1
+        return counts
