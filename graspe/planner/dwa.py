@@ -1,0 +1,918 @@
+"""Reliability-aware Dynamic Window Approach (Section IV-G, Algorithm 1).
+
+One planning cycle, in the paper's steps:
+
+1. ``V_s`` (line 4, :func:`velocity_space`): all velocities ``v in [0, v_max]``, ``w in [-w_max, w_max]``.
+2. ``V_d`` (line 6, :func:`dynamic_window`): the velocities reachable from the current ``(v, w)`` within
+   ``Δt`` at the acceleration limits; :func:`sample_window` draws the K candidates of ``V_s ∩ V_d``.
+3. :func:`predict_trajectory`: each candidate held for the horizon ``T Δt`` (closed-form arcs), the
+   trajectory the heading is judged on and GrASPE scores.
+4. ``V_a`` (line 12, :func:`admissible_velocities`): velocities from which the robot can stop before the
+   nearest obstacle on its curve (Fox et al., 1997), with the obstacles the LiDAR returns above the
+   ground (:func:`obstacle_points`). The free path is measured along the curve of curvature ``w / v``
+   for a fixed length (:func:`predict_path`, :func:`obstacle_distance`), as Fox et al. do, so slowing
+   down never pushes an obstacle past the time horizon and out of sight.
+5. ``Q = γ1 heading + γ2 vel + γ3 dist`` (lines 10, 14, :func:`objective`) with every term normalised to
+   [0, 1] (:func:`heading_term`, :func:`velocity_term`, :func:`distance_term`). The weights follow the
+   parameter table (γ2 velocity = 0.5, γ3 obstacle distance = 3.2), not Algorithm 1's printed order
+   (DESIGN item 7). Algorithm 1 wraps Q in a smoothing σ; a monotone σ does not change the argmax, so it
+   is left out and Q is reported as the plain weighted sum.
+6. When ``r_point <= r_th`` (line 8) the point cloud is unreliable: ``V_a`` and the ``dist`` term are
+   dropped and ``V_r = V_s ∩ V_d``; otherwise ``V_r = V_s ∩ V_d ∩ V_a``.
+7. Lines 16-24 take the best-Q velocity, ask GrASPE for its ``E_hat`` and, while ``min(E_hat) < e_th``,
+   remove it and take the next. Here all K candidates are scored in **one** predictor call and the
+   first candidate of ``V_r`` in descending-Q order that passes the gate is chosen
+   (:func:`select_candidate`): the same command, one batch (DESIGN item 8; a test checks the equivalence
+   with the one-at-a-time loop).
+8. V_r holds only velocities that make progress (``v >= min_speed_mps``): turning in place always looks
+   free and would win Q whenever the way ahead is blocked, a local minimum of DWA.
+9. No candidate passes (DESIGN item 9, :class:`DWAPlanner`): turn in place towards the heading with
+   the best success probability (LiDAR-only DWA: the most open heading) for at most
+   ``fallback_max_cycles`` cycles, then stop.
+
+With ``predictor=None`` the planner is the LiDAR-only DWA of Fox et al. (the ``dwa`` baseline): every
+return above the ground is an obstacle, ``V_a`` and the ``dist`` term are always on, and no scan (or a
+stale one) means no candidate is admissible (the robot stops rather than drive blind).
+
+Frames: candidates and trajectories are in the robot's footprint frame at the time of the observation
+(x forward, y left); the goal is given in the odometry frame and turned into the footprint frame with
+the observation's odometry pose.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from graspe.errors import InvalidSensorDataError, ParameterError
+from graspe.interfaces import LidarScan, Observation, Prediction, TraversabilityPredictor, Twist
+from graspe.params import GraphParams, PlannerParams, ReliabilityParams
+from graspe.validation import require_positive, require_positive_int, require_range
+
+DecisionMode = Literal[
+    "goal_reached",  # d_goal < d_th: stop (Algorithm 1, line 5)
+    "best_q",  # the best-Q velocity of V_r (and it passed e_th, when a predictor is used)
+    "e_th_gate",  # better-Q velocities failed min(E_hat) >= e_th; a lower-ranked one was chosen
+    "fallback_turn",  # nothing passed: turning in place towards the best heading
+    "fallback_stop",  # nothing passed for too long, or turning is not safe: stop
+    "invalid_odometry",  # odometry missing, stale or non-finite: stop
+]
+
+
+# -- configuration --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DWAConfig:
+    """Settings of the reliability-aware DWA.
+
+    Attributes:
+        v_min_mps: Lowest forward velocity of V_s [m/s] (0: Algorithm 1's ``v in [0, v_max]``).
+        v_max_mps: Highest forward velocity of V_s, v_max [m/s].
+        w_max_radps: Yaw-rate bound of V_s, w_max [rad/s].
+        a_v_mps2: Linear acceleration and braking limit, v̇_max [m/s^2] (V_d and V_a).
+        a_w_radps2: Angular acceleration and braking limit, ω̇_max [rad/s^2] (V_d and V_a).
+        window_dt_s: Δt of V_d [s]. Algorithm 1 initialises one Δt next to T and uses it in V_d; it is
+            read as the extrapolation step of the horizon (GraphParams.step_dt_s, 0.3 s), so V_d spans
+            ±0.3 m/s and ±0.3 rad/s at the default accelerations.
+        n_v: Samples of v across the window.
+        n_w: Samples of w across the window. Odd, so that the window's centre (keep the current turn
+            rate; straight on when going straight) is a candidate. K = n_v n_w = 15, within the paper's
+            "12 to 16 (v, ω) pairs".
+        period_s: Planner period [s] (one Algorithm 1 cycle; the navigator runs at this rate).
+        horizon_steps: T, steps of the trajectory horizon (GraphParams.horizon, 10).
+        step_dt_s: Time step of the T-step extrapolation [s] (GraphParams.step_dt_s, 0.3): the
+            horizon is ``T step_dt_s`` = 3 s, the same one GrASPE scores.
+        trajectory_dt_s: Sampling step of the time-parameterised trajectories (heading) [s].
+        path_step_m: Arc-length step of the curves checked for obstacles [m].
+        turn_step_rad: Angle step of the in-place turn checked for obstacles [rad].
+        grid_cell_m: Cell of the occupancy grid the obstacle check rasterises the points into [m].
+        footprint_length_m: Robot footprint length along x [m] (Spot: 1.1).
+        footprint_width_m: Robot footprint width along y [m] (Spot: 0.5).
+        safety_margin_m: Margin added on every side of the footprint [m].
+        obstacle_min_height_m: LiDAR returns at or below this height above the ground (footprint z)
+            are ground [m].
+        obstacle_max_height_m: Returns above this height pass over the robot (Spot stands 0.84 m) [m].
+        distance_cap_m: Free path length at which ``dist`` saturates at 1, and the length of the curve
+            checked for obstacles [m] (v_max x horizon).
+        min_speed_mps: Slowest forward velocity in V_r [m/s]. Slower candidates (turning in place,
+            creeping round tight circles) make no progress along a path and would always look free;
+            they are scored and reported but never chosen: turning in place is the fallback's.
+        reaction_time_s: Time a chosen velocity is held before braking can begin [s] (one planner
+            period), added to the stopping distance in V_a.
+        max_sensor_age_s: A camera frame, scan or odometry older than this (against the
+            observation's stamp) is treated as missing: reliability 0, never fresh [s].
+        r_th: Point cloud reliability threshold r_th (0.4); ``r_point <= r_th`` drops V_a and dist.
+        weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
+        recovery_w_radps: Yaw rate of the fallback turn in place [rad/s].
+        fallback_max_cycles: Consecutive cycles without a passing candidate after which the robot
+            stops instead of turning (126 x 0.1 s at 0.5 rad/s: one full turn, so every heading has
+            been seen by both sensors once).
+
+    Raises:
+        ParameterError: A field outside its range (the error names the field).
+    """
+
+    v_min_mps: float = 0.0
+    v_max_mps: float = 1.0
+    w_max_radps: float = 1.0
+    a_v_mps2: float = 1.0
+    a_w_radps2: float = 1.0
+    window_dt_s: float = GraphParams().step_dt_s
+    n_v: int = 3
+    n_w: int = 5
+    period_s: float = 0.1
+    horizon_steps: int = GraphParams().horizon
+    step_dt_s: float = GraphParams().step_dt_s
+    trajectory_dt_s: float = 0.1
+    path_step_m: float = 0.1
+    turn_step_rad: float = 0.1
+    grid_cell_m: float = 0.05
+    footprint_length_m: float = 1.1
+    footprint_width_m: float = 0.5
+    safety_margin_m: float = 0.1
+    obstacle_min_height_m: float = 0.15
+    obstacle_max_height_m: float = 1.0
+    distance_cap_m: float = 3.0
+    min_speed_mps: float = 0.1
+    reaction_time_s: float = 0.1
+    max_sensor_age_s: float = 0.5
+    r_th: float = ReliabilityParams().r_th
+    weights: PlannerParams = field(default_factory=PlannerParams)
+    recovery_w_radps: float = 0.5
+    fallback_max_cycles: int = 126
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        for f in (
+            "v_max_mps", "w_max_radps", "a_v_mps2", "a_w_radps2", "window_dt_s", "period_s",
+            "step_dt_s", "trajectory_dt_s", "path_step_m", "turn_step_rad", "grid_cell_m",
+            "footprint_length_m", "footprint_width_m", "obstacle_max_height_m", "distance_cap_m",
+            "max_sensor_age_s", "recovery_w_radps",
+        ):
+            require_positive(name, f, getattr(self, f))
+        for f in ("n_v", "n_w", "horizon_steps", "fallback_max_cycles"):
+            require_positive_int(name, f, getattr(self, f))
+        require_range(name, "v_min_mps", self.v_min_mps, 0.0, self.v_max_mps)
+        if self.v_min_mps >= self.v_max_mps:
+            raise ParameterError(
+                name, "v_min_mps", self.v_min_mps, f"expected < v_max_mps = {self.v_max_mps}"
+            )
+        require_range(name, "safety_margin_m", self.safety_margin_m, 0.0, 10.0)
+        require_range(name, "min_speed_mps", self.min_speed_mps, 0.0, self.v_max_mps)
+        require_range(name, "reaction_time_s", self.reaction_time_s, 0.0, 10.0)
+        require_range(
+            name, "obstacle_min_height_m", self.obstacle_min_height_m, 0.0, self.obstacle_max_height_m
+        )
+        if self.obstacle_min_height_m >= self.obstacle_max_height_m:
+            raise ParameterError(
+                name, "obstacle_min_height_m", self.obstacle_min_height_m,
+                f"expected < obstacle_max_height_m = {self.obstacle_max_height_m}",
+            )
+        require_range(name, "r_th", self.r_th, 0.0, 1.0)
+        if self.recovery_w_radps > self.w_max_radps:
+            raise ParameterError(
+                name, "recovery_w_radps", self.recovery_w_radps,
+                f"expected <= w_max_radps = {self.w_max_radps}",
+            )
+        if not isinstance(self.weights, PlannerParams):
+            raise ParameterError(name, "weights", self.weights, "expected a PlannerParams")
+
+    @property
+    def k(self) -> int:
+        """K, the number of candidates per cycle."""
+        return self.n_v * self.n_w
+
+    @property
+    def horizon_s(self) -> float:
+        """Length of a candidate trajectory, ``T step_dt_s`` [s]."""
+        return self.horizon_steps * self.step_dt_s
+
+    @property
+    def half_extent_m(self) -> tuple[float, float]:
+        """Half length and half width of the footprint with the margin [m]."""
+        m = self.safety_margin_m
+        return (0.5 * self.footprint_length_m + m, 0.5 * self.footprint_width_m + m)
+
+
+# -- Algorithm 1, step by step --------------------------------------------------------------------
+@dataclass(frozen=True)
+class Window:
+    """A rectangle of velocities ``[v_lo, v_hi] x [w_lo, w_hi]`` [m/s, rad/s]."""
+
+    v_lo: float
+    v_hi: float
+    w_lo: float
+    w_hi: float
+
+
+def velocity_space(config: DWAConfig) -> Window:
+    """V_s (Algorithm 1, line 4): every velocity the robot may be asked for."""
+    return Window(config.v_min_mps, config.v_max_mps, -config.w_max_radps, config.w_max_radps)
+
+
+def dynamic_window(v_mps: float, w_radps: float, config: DWAConfig) -> Window:
+    """V_s ∩ V_d (line 6): the velocities reachable from ``(v, w)`` within Δt, inside V_s.
+
+    ``V_d = [v - v̇ Δt, v + v̇ Δt] x [w - ω̇ Δt, w + ω̇ Δt]``. A current velocity outside V_s (reversing,
+    turning faster than w_max) is first brought into V_s, so the window is never empty.
+    """
+    vs = velocity_space(config)
+    v = min(max(v_mps, vs.v_lo), vs.v_hi)
+    w = min(max(w_radps, vs.w_lo), vs.w_hi)
+    dv = config.a_v_mps2 * config.window_dt_s  # [m/s]
+    dw = config.a_w_radps2 * config.window_dt_s  # [rad/s]
+    return Window(max(vs.v_lo, v - dv), min(vs.v_hi, v + dv), max(vs.w_lo, w - dw), min(vs.w_hi, w + dw))
+
+
+def _axis(lo: float, hi: float, n: int) -> np.ndarray:
+    return np.linspace(lo, hi, n) if n > 1 else np.array([(lo + hi) / 2.0])
+
+
+def sample_window(window: Window, n_v: int, n_w: int) -> np.ndarray:
+    """The ``(n_v n_w, 2)`` candidates ``(v [m/s], w [rad/s])`` on an even grid over ``window``.
+
+    Ordered v-major (all w for the lowest v first). A single sample sits at the window's centre.
+    """
+    vs = _axis(window.v_lo, window.v_hi, n_v)  # [m/s]
+    ws = _axis(window.w_lo, window.w_hi, n_w)  # [rad/s]
+    grid = np.stack(np.meshgrid(vs, ws, indexing="ij"), axis=-1).reshape(-1, 2)
+    return np.ascontiguousarray(grid, dtype=np.float64)
+
+
+def predict_trajectory(candidates: np.ndarray, times_s: np.ndarray) -> np.ndarray:
+    """Poses ``(K, S, 3)`` of ``(x [m], y [m], yaw [rad])`` for each candidate held constant.
+
+    The robot starts at the origin of the footprint frame facing +x; a constant ``(v, w)`` drives the
+    arc ``x = v/w sin(w t)``, ``y = v/w (1 - cos(w t))``, ``yaw = w t`` (a straight line when w = 0).
+
+    Args:
+        candidates: ``(K, 2)`` velocities ``(v, w)``.
+        times_s: ``(S,)`` sample times [s].
+    """
+    v = candidates[:, 0:1]
+    w = candidates[:, 1:2]
+    t = np.asarray(times_s, dtype=np.float64)[None, :]
+    yaw = w * t
+    straight = np.abs(w) < 1e-9
+    w_safe = np.where(straight, 1.0, w)
+    x = np.where(straight, v * t, v / w_safe * np.sin(yaw))
+    y = np.where(straight, 0.5 * v * w * t * t, v / w_safe * (1.0 - np.cos(yaw)))
+    return np.stack([x, y, yaw], axis=-1)
+
+
+def obstacle_points(scan: LidarScan | None, config: DWAConfig) -> np.ndarray:
+    """``(N, 2)`` xy [m] of the LiDAR returns that are obstacles to the footprint.
+
+    A return is an obstacle when its footprint-frame height lies in
+    ``(obstacle_min_height_m, obstacle_max_height_m]`` (above the ground, below the robot's top) and it
+    lies within reach of any candidate trajectory. Non-finite points are dropped.
+    """
+    if scan is None:
+        return np.zeros((0, 2))
+    with np.errstate(invalid="ignore", over="ignore"):  # infinite ranges become non-finite points
+        pts = np.asarray(scan.points_footprint(), dtype=np.float64)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    z = pts[:, 2]
+    pts = pts[(z > config.obstacle_min_height_m) & (z <= config.obstacle_max_height_m)]
+    reach = config.v_max_mps * config.horizon_s + math.hypot(*config.half_extent_m) + 0.1  # [m]
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= reach]
+    return np.ascontiguousarray(pts[:, :2])
+
+
+def footprint_samples(config: DWAConfig) -> np.ndarray:
+    """``(M, 2)`` points [m] covering the footprint (with its margin) at most one grid cell apart."""
+    hx, hy = config.half_extent_m
+    cell = config.grid_cell_m
+    xs = np.linspace(-hx, hx, max(2, math.ceil(2 * hx / cell) + 1))
+    ys = np.linspace(-hy, hy, max(2, math.ceil(2 * hy / cell) + 1))
+    return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+
+
+def collision_index(trajectories: np.ndarray, points_xy: np.ndarray, config: DWAConfig) -> np.ndarray:
+    """Index of the first pose of each trajectory whose footprint covers an obstacle.
+
+    The obstacle points are rasterised into an occupancy grid of ``grid_cell_m`` cells around the
+    robot (as a costmap) and the footprint is sampled at the same spacing, so a check costs the same
+    for any number of points; contact is found to within about 0.7 cell (covered by the margin).
+
+    Args:
+        trajectories: ``(K, S, 3)`` poses.
+        points_xy: ``(N, 2)`` obstacle points in the footprint frame [m].
+        config: Footprint, margin and grid cell.
+
+    Returns:
+        ``(K,)`` int: the first colliding sample, or ``S`` (one past the end) when none collides.
+    """
+    k, s, _ = trajectories.shape
+    first = np.full(k, s, dtype=np.int64)
+    if points_xy.shape[0] == 0:
+        return first
+    cell = config.grid_cell_m
+    lo = points_xy.min(axis=0) - cell
+    size = np.floor((points_xy.max(axis=0) + cell - lo) / cell).astype(np.int64) + 1
+    grid = np.zeros((int(size[0]), int(size[1])), dtype=bool)
+    cells = np.floor((points_xy - lo) / cell).astype(np.int64)
+    grid[cells[:, 0], cells[:, 1]] = True
+    fp = footprint_samples(config)  # (M, 2)
+    c = np.cos(trajectories[..., 2])[..., None]
+    sn = np.sin(trajectories[..., 2])[..., None]
+    wx = trajectories[..., 0:1] + c * fp[None, None, :, 0] - sn * fp[None, None, :, 1]  # (K, S, M)
+    wy = trajectories[..., 1:2] + sn * fp[None, None, :, 0] + c * fp[None, None, :, 1]
+    ix = np.floor((wx - lo[0]) / cell).astype(np.int64)
+    iy = np.floor((wy - lo[1]) / cell).astype(np.int64)
+    inside = (ix >= 0) & (ix < size[0]) & (iy >= 0) & (iy < size[1])
+    hit = np.zeros(ix.shape, dtype=bool)
+    hit[inside] = grid[ix[inside], iy[inside]]
+    hit_pose: np.ndarray = np.any(hit, axis=-1)  # (K, S)
+    any_hit = hit_pose.any(axis=1)
+    first[any_hit] = hit_pose[any_hit].argmax(axis=1)
+    return first
+
+
+def predict_path(candidates: np.ndarray, lengths_m: np.ndarray) -> np.ndarray:
+    """Poses ``(K, P, 3)`` along each candidate's curve, by arc length (Fox et al.'s curvature).
+
+    A candidate with ``v > 0`` follows a circle of curvature ``κ = w / v`` whatever its speed; the
+    obstacle distance is measured along this curve, so slowing down never hides an obstacle beyond the
+    time horizon. A candidate with ``v <= 0`` has no path: its poses all sit at the origin.
+
+    Args:
+        candidates: ``(K, 2)`` velocities ``(v, w)``.
+        lengths_m: ``(P,)`` arc lengths [m].
+    """
+    v = candidates[:, 0:1]
+    kappa = np.where(v > 0, candidates[:, 1:2] / np.where(v > 0, v, 1.0), 0.0)  # [1/m]
+    s = np.asarray(lengths_m, dtype=np.float64)[None, :] * (v > 0)
+    yaw = kappa * s
+    straight = np.abs(kappa) < 1e-9
+    k_safe = np.where(straight, 1.0, kappa)
+    x = np.where(straight, s, np.sin(yaw) / k_safe)
+    y = np.where(straight, 0.5 * kappa * s * s, (1.0 - np.cos(yaw)) / k_safe)
+    return np.stack([x, y, yaw], axis=-1)
+
+
+def obstacle_distance(candidates: np.ndarray, points_xy: np.ndarray, config: DWAConfig) -> np.ndarray:
+    """dist: the free path along each candidate's curve before the footprint meets an obstacle [m].
+
+    The curve is checked for ``distance_cap_m`` every ``path_step_m``; the free path is the arc length
+    of the last free sample (0 when the footprint covers an obstacle now, ``inf`` when the checked curve
+    is free). A candidate with ``v <= 0`` has no path: 0.
+
+    Returns:
+        ``(K,)`` free path lengths [m].
+    """
+    n = max(1, math.ceil(config.distance_cap_m / config.path_step_m - 1e-9))
+    lengths = np.linspace(0.0, config.distance_cap_m, n + 1)
+    first = collision_index(predict_path(candidates, lengths), points_xy, config)
+    free = np.where(first > n, np.inf, lengths[np.maximum(first - 1, 0)])
+    free = np.where(first == 0, 0.0, free)
+    return np.where(candidates[:, 0] > 0, free, 0.0)
+
+
+def turn_clearance(w_radps: np.ndarray, points_xy: np.ndarray, config: DWAConfig) -> np.ndarray:
+    """The free angle of an in-place turn in the direction of each ``w`` before the footprint sweeps
+    into an obstacle [rad] (``inf`` when a half turn is free, 0 when in contact now).
+
+    Points already inside the footprint are left out: they are in contact whatever the robot does,
+    and only new contacts are a reason not to turn.
+    """
+    w = np.asarray(w_radps, dtype=np.float64).reshape(-1)
+    if points_xy.shape[0]:
+        hx, hy = config.half_extent_m
+        inside = (np.abs(points_xy[:, 0]) <= hx) & (np.abs(points_xy[:, 1]) <= hy)
+        points_xy = points_xy[~inside]
+    n = max(1, math.ceil(math.pi / config.turn_step_rad - 1e-9))
+    angles = np.linspace(0.0, math.pi, n + 1)
+    poses = np.zeros((w.size, n + 1, 3))
+    poses[..., 2] = np.sign(w)[:, None] * angles[None, :]
+    first = collision_index(poses, points_xy, config)
+    free = np.where(first > n, np.inf, angles[np.maximum(first - 1, 0)])
+    return np.where(first == 0, 0.0, free)
+
+
+def admissible_velocities(
+    candidates: np.ndarray, free_distance_m: np.ndarray, free_angle_rad: np.ndarray, config: DWAConfig
+) -> np.ndarray:
+    """V_a (line 12): velocities from which the robot stops before the nearest obstacle on its curve.
+
+    Fox et al.'s ``v <= sqrt(2 dist v̇_b)``, with the path covered during one reaction time added:
+    ``v t_r + v^2 / (2 v̇) <= dist``. An in-place turn (``v = 0``) must stop within its free angle:
+    ``|w| t_r + w^2 / (2 ω̇) <= angle``.
+
+    Args:
+        candidates: ``(K, 2)`` velocities.
+        free_distance_m: ``(K,)`` from :func:`obstacle_distance`.
+        free_angle_rad: ``(K,)`` from :func:`turn_clearance` (used where ``v <= 0``).
+        config: Accelerations and reaction time.
+
+    Returns:
+        ``(K,)`` bool.
+    """
+    v, w = candidates[:, 0], np.abs(candidates[:, 1])
+    tr = config.reaction_time_s
+    stop_d = v * tr + v * v / (2.0 * config.a_v_mps2)  # [m]
+    stop_a = w * tr + w * w / (2.0 * config.a_w_radps2)  # [rad]
+    return np.where(v > 0, stop_d <= free_distance_m, stop_a <= free_angle_rad)
+
+
+def heading_term(trajectories: np.ndarray, goal_xy: np.ndarray, d_th: float) -> np.ndarray:
+    """heading(v, w) in [0, 1]: ``1 - |Δψ| / π`` (higher is better).
+
+    Δψ is the angle between the robot's heading and the direction from its position to the goal
+    (Fox et al.), taken at the end of the arc, or where the arc first enters the goal disc (radius d_th)
+    if it does, so that an arc reaching the goal is judged by how it arrives, not by where it would
+    go past the goal.
+
+    Args:
+        trajectories: ``(K, S, 3)`` poses in the footprint frame.
+        goal_xy: Goal ``(2,)`` in the footprint frame [m].
+        d_th: Goal-reaching distance [m].
+    """
+    gap = np.hypot(trajectories[..., 0] - goal_xy[0], trajectories[..., 1] - goal_xy[1])  # (K, S) [m]
+    inside = gap < d_th
+    s_last = trajectories.shape[1] - 1
+    idx = np.where(inside.any(axis=1), inside.argmax(axis=1), s_last)
+    pose = trajectories[np.arange(trajectories.shape[0]), idx]
+    bearing = np.arctan2(goal_xy[1] - pose[:, 1], goal_xy[0] - pose[:, 0])
+    err = np.abs(wrap_angle(bearing - pose[:, 2]))
+    return 1.0 - err / math.pi
+
+
+def velocity_term(candidates: np.ndarray, v_max_mps: float) -> np.ndarray:
+    """vel(v, w) in [0, 1]: the forward velocity ``v / v_max``."""
+    return np.clip(candidates[:, 0] / v_max_mps, 0.0, 1.0)
+
+
+def distance_term(free_distance_m: np.ndarray, cap_m: float) -> np.ndarray:
+    """dist(v, w) in [0, 1]: free path length on the arc ``min(dist, cap) / cap``."""
+    return np.minimum(free_distance_m, cap_m) / cap_m
+
+
+def objective(
+    heading: np.ndarray, velocity: np.ndarray, distance: np.ndarray | None, weights: PlannerParams
+) -> np.ndarray:
+    """Q(v, w) (lines 10, 14): ``γ1 heading + γ2 vel [+ γ3 dist]``; without ``distance`` (unreliable
+    point cloud, line 10) the dist term is left out."""
+    q = weights.gamma_1 * heading + weights.gamma_2 * velocity
+    if distance is not None:
+        q = q + weights.gamma_3 * distance
+    return q
+
+
+def rank_candidates(q: np.ndarray, in_search_space: np.ndarray) -> np.ndarray:
+    """Indices of V_r's candidates in descending Q (ties: lower index first, as ``argmax``)."""
+    order = np.argsort(-q, kind="stable")
+    return order[in_search_space[order]]
+
+
+def select_candidate(
+    q: np.ndarray, in_search_space: np.ndarray, e_min: np.ndarray | None, e_th: float
+) -> tuple[int | None, int]:
+    """Lines 16-24 in one batch: the best-Q candidate of V_r with ``min(E_hat) >= e_th``.
+
+    Args:
+        q: ``(K,)`` Q values.
+        in_search_space: ``(K,)`` bool, membership of V_r.
+        e_min: ``(K,)`` min over T of each candidate's E_hat, or ``None`` (no gate: LiDAR-only DWA).
+        e_th: The success probability threshold e_th.
+
+    Returns:
+        The chosen index (``None`` when no candidate passes) and the number of better-Q candidates of
+        V_r that the gate rejected before it.
+    """
+    order = rank_candidates(q, in_search_space)
+    if e_min is None:
+        return (int(order[0]), 0) if order.size else (None, 0)
+    for rejected, idx in enumerate(order):
+        if e_min[idx] >= e_th:
+            return int(idx), rejected
+    return None, int(order.size)
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Angles wrapped to [-π, π)."""
+    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# -- decision record ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class CandidateScore:
+    """One candidate velocity and why it was (not) chosen.
+
+    Attributes:
+        v_mps, w_radps: The candidate ``(v, w)``.
+        heading, velocity, distance: The normalised terms of Q, each in [0, 1] (``distance`` is
+            reported even when the term is dropped from Q).
+        q: Q(v, w) as used for the ranking.
+        free_distance_m: Free path on the arc before the footprint meets an obstacle [m] (``inf``:
+            free over the horizon).
+        admissible: Whether it is in V_a.
+        in_search_space: Whether it is in V_r (the set the choice is made from).
+        e_min: min over T of its E_hat (``None`` without a predictor).
+        passes_e_th: ``e_min >= e_th`` (``None`` without a predictor).
+    """
+
+    v_mps: float
+    w_radps: float
+    heading: float
+    velocity: float
+    distance: float
+    q: float
+    free_distance_m: float
+    admissible: bool
+    in_search_space: bool
+    e_min: float | None
+    passes_e_th: bool | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-safe dict (``inf`` free distance becomes ``None``)."""
+        d = dataclasses.asdict(self)
+        if not math.isfinite(d["free_distance_m"]):
+            d["free_distance_m"] = None
+        return d
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The result of one planning cycle: the command and everything behind it.
+
+    Attributes:
+        v_mps, w_radps: The chosen velocity (finite, within V_s; ``(0, 0)`` for a stop).
+        mode: Which branch produced it (:data:`DecisionMode`).
+        chosen: Index of the chosen candidate in ``candidates`` (``None`` for a stop or a fallback).
+        candidates: Every candidate of ``V_s ∩ V_d`` with its terms.
+        e_hat: ``(K, T)`` E_hat of every candidate, read-only (``None`` without a predictor).
+        r_img, r_point: Reliabilities used (``None`` without a predictor; 0 for a missing or stale
+            sensor).
+        lidar_trusted: Whether V_a and the dist term were used (``r_point > r_th``, or no predictor).
+        d_goal_m: Distance from the robot to the goal [m] (``nan`` with invalid odometry).
+        rejected_by_e_th: Better-Q candidates of V_r that failed the e_th gate before the chosen one.
+        fallback_cycles: Consecutive cycles without a passing candidate, this one included.
+        stale: Inputs treated as missing this cycle: any of ``camera``, ``lidar``, ``odometry``.
+        timings_ms: Planner wall time per stage [ms] (``predict`` is the predictor call, ``total``
+            the whole plan).
+        prediction_timings_ms: The predictor's own stage timings [ms].
+    """
+
+    v_mps: float
+    w_radps: float
+    mode: DecisionMode
+    chosen: int | None
+    candidates: tuple[CandidateScore, ...]
+    e_hat: np.ndarray | None
+    r_img: float | None
+    r_point: float | None
+    lidar_trusted: bool
+    d_goal_m: float
+    rejected_by_e_th: int
+    fallback_cycles: int
+    stale: tuple[str, ...]
+    timings_ms: dict[str, float]
+    prediction_timings_ms: dict[str, float]
+
+    @property
+    def twist(self) -> Twist:
+        """The chosen velocity as a body twist (no lateral motion)."""
+        return Twist(self.v_mps, 0.0, self.w_radps)
+
+    @property
+    def is_stop(self) -> bool:
+        """Whether the command is a standstill."""
+        return self.v_mps == 0.0 and self.w_radps == 0.0
+
+    def to_dict(self, *, candidates: bool = True) -> dict[str, Any]:
+        """A JSON-safe dict (E_hat as nested lists; candidates optional)."""
+        out: dict[str, Any] = {
+            "v_mps": self.v_mps,
+            "w_radps": self.w_radps,
+            "mode": self.mode,
+            "chosen": self.chosen,
+            "r_img": self.r_img,
+            "r_point": self.r_point,
+            "lidar_trusted": self.lidar_trusted,
+            "d_goal_m": self.d_goal_m if math.isfinite(self.d_goal_m) else None,
+            "rejected_by_e_th": self.rejected_by_e_th,
+            "fallback_cycles": self.fallback_cycles,
+            "stale": list(self.stale),
+            "timings_ms": dict(self.timings_ms),
+            "prediction_timings_ms": dict(self.prediction_timings_ms),
+        }
+        if candidates:
+            out["candidates"] = [c.to_dict() for c in self.candidates]
+            out["e_hat"] = None if self.e_hat is None else self.e_hat.tolist()
+        return out
+
+
+# -- the planner ----------------------------------------------------------------------------------
+def _fresh(stamp_s: float, now_s: float, max_age_s: float) -> bool:
+    return math.isfinite(stamp_s) and math.isfinite(now_s) and abs(now_s - stamp_s) <= max_age_s
+
+
+def _finite_or(value: float, default: float) -> float:
+    return float(value) if isinstance(value, int | float) and math.isfinite(value) else default
+
+
+class DWAPlanner:
+    """Algorithm 1 with batched GrASPE scoring and a documented fallback.
+
+    The planner holds one piece of state: the count of consecutive cycles without a passing candidate
+    (and the turning direction chosen when that run began). :meth:`reset` clears it.
+
+    Fallback (DESIGN item 9), when no candidate of V_r passes:
+
+    * turn in place at ``recovery_w_radps`` towards the end of the candidate arc with the highest
+      ``min(E_hat)`` (LiDAR-only DWA: the longest free path), or towards the goal when that arc ends
+      straight ahead. The direction is kept for the rest of the run so the turn sweeps every heading.
+      Turning in place does not advance into terrain the predictor distrusts, and it shows both sensors
+      a new view from which a candidate may pass; the paper saw the same search by rotation from DWA.
+      When the LiDAR is trusted the turn itself must be admissible (it may not sweep the footprint into
+      a new obstacle; the other direction is tried); otherwise stop.
+    * after ``fallback_max_cycles`` cycles (one full turn by default) stop and stay stopped until a
+      candidate passes again.
+
+    Args:
+        config: Planner settings.
+    """
+
+    def __init__(self, config: DWAConfig | None = None) -> None:
+        self.config = config if config is not None else DWAConfig()
+        self._fallback_cycles = 0
+        self._fallback_sign = 0.0
+        c = self.config
+        n = max(1, math.ceil(c.horizon_s / c.trajectory_dt_s - 1e-9))
+        self._times_s = np.linspace(0.0, c.horizon_s, n + 1)
+        self._times_s.setflags(write=False)
+
+    @property
+    def fallback_cycles(self) -> int:
+        """Consecutive cycles without a passing candidate so far."""
+        return self._fallback_cycles
+
+    @property
+    def stalled(self) -> bool:
+        """Whether the fallback has run out of turning and the robot is held stopped."""
+        return self._fallback_cycles > self.config.fallback_max_cycles
+
+    def reset(self) -> None:
+        """Forget the fallback state (call at the start of an episode)."""
+        self._fallback_cycles = 0
+        self._fallback_sign = 0.0
+
+    def candidates(self, v_mps: float, w_radps: float) -> np.ndarray:
+        """The K candidates of ``V_s ∩ V_d`` around the current ``(v, w)``."""
+        c = self.config
+        return sample_window(dynamic_window(v_mps, w_radps, c), c.n_v, c.n_w)
+
+    def plan(
+        self,
+        observation: Observation,
+        goal_xy: tuple[float, float] | np.ndarray,
+        predictor: TraversabilityPredictor | None = None,
+    ) -> Decision:
+        """One cycle of Algorithm 1.
+
+        Args:
+            observation: O_t (odometry, camera, LiDAR, velocity history).
+            goal_xy: Goal ``(x, y)`` in the odometry frame [m].
+            predictor: GrASPE (or any :class:`TraversabilityPredictor`); ``None`` runs the LiDAR-only
+                DWA baseline.
+
+        Returns:
+            The :class:`Decision`; its velocity is always finite and within V_s.
+
+        Raises:
+            ParameterError: If ``goal_xy`` is not two finite numbers.
+            InvalidSensorDataError: If the predictor's E_hat does not have one row per candidate.
+        """
+        t0 = time.perf_counter()
+        c = self.config
+        goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)
+        if goal.shape != (2,) or not np.isfinite(goal).all():
+            raise ParameterError(type(self).__name__, "goal_xy", goal_xy, "expected two finite numbers [m]")
+        timings: dict[str, float] = {}
+
+        # Stale or broken inputs are missing inputs.
+        now = _finite_or(observation.stamp_s, math.nan)
+        stale: list[str] = []
+        odom = observation.odometry
+        pose = odom.pose
+        odom_values = (odom.stamp_s, pose.x, pose.y, pose.yaw, odom.twist.v_x, odom.twist.w_z)
+        odom_ok = all(math.isfinite(x) for x in odom_values) and _fresh(odom.stamp_s, now, c.max_sensor_age_s)
+        camera = observation.camera
+        if camera is not None and not _fresh(camera.stamp_s, now, c.max_sensor_age_s):
+            camera = None
+            stale.append("camera")
+        lidar = observation.lidar
+        if lidar is not None and not _fresh(lidar.stamp_s, now, c.max_sensor_age_s):
+            lidar = None
+            stale.append("lidar")
+        if not odom_ok:
+            stale.append("odometry")
+            self._fallback_cycles = 0
+            return self._stop("invalid_odometry", math.nan, stale, timings, t0)
+
+        dx, dy = goal[0] - pose.x, goal[1] - pose.y
+        d_goal = math.hypot(dx, dy)
+        if d_goal < c.weights.d_th:  # Algorithm 1, line 5
+            self.reset()
+            return self._stop("goal_reached", d_goal, stale, timings, t0)
+        cy, sy = math.cos(pose.yaw), math.sin(pose.yaw)
+        goal_fp = np.array([cy * dx + sy * dy, -sy * dx + cy * dy])
+
+        # V_s ∩ V_d, trajectories.
+        t = time.perf_counter()
+        cand = self.candidates(odom.twist.v_x, odom.twist.w_z)
+        cand.setflags(write=False)
+        traj = predict_trajectory(cand, self._times_s)
+        timings["window"] = (time.perf_counter() - t) * 1e3
+
+        # GrASPE: every candidate in one batch (DESIGN item 8).
+        e_hat: np.ndarray | None = None
+        e_min: np.ndarray | None = None
+        r_img: float | None = None
+        r_point: float | None = None
+        pred_timings: dict[str, float] = {}
+        if predictor is not None:
+            t = time.perf_counter()
+            prediction = predictor.predict(self._sanitised(observation, camera, lidar), cand)
+            timings["predict"] = (time.perf_counter() - t) * 1e3
+            e_hat, r_img, r_point = self._read_prediction(prediction, cand.shape[0], camera, lidar)
+            e_min = e_hat.min(axis=1) if e_hat.shape[1] else np.zeros(cand.shape[0])
+            pred_timings = dict(prediction.timings_ms)
+            lidar_trusted = r_point > c.r_th  # Algorithm 1, line 8: r_point <= r_th is unreliable
+        else:
+            lidar_trusted = True
+
+        # V_a and the terms of Q.
+        t = time.perf_counter()
+        points = obstacle_points(lidar, c)
+        free_d = obstacle_distance(cand, points, c)
+        free_a = np.full(cand.shape[0], np.inf)
+        turning = cand[:, 0] <= 0
+        if turning.any():
+            free_a[turning] = turn_clearance(cand[turning, 1], points, c)
+        admissible = admissible_velocities(cand, free_d, free_a, c)
+        if lidar is None and predictor is None:
+            admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
+        timings["obstacles"] = (time.perf_counter() - t) * 1e3
+        heading = heading_term(traj, goal_fp, c.weights.d_th)
+        velocity = velocity_term(cand, c.v_max_mps)
+        distance = distance_term(free_d, c.distance_cap_m)
+        q = objective(heading, velocity, distance if lidar_trusted else None, c.weights)
+        progress = cand[:, 0] >= c.min_speed_mps - 1e-12
+        in_vr = progress & (admissible if lidar_trusted else True)
+        chosen, rejected = select_candidate(q, in_vr, e_min, c.weights.e_th)
+
+        scores = tuple(
+            CandidateScore(
+                v_mps=float(cand[i, 0]), w_radps=float(cand[i, 1]),
+                heading=float(heading[i]), velocity=float(velocity[i]), distance=float(distance[i]),
+                q=float(q[i]), free_distance_m=float(free_d[i]), admissible=bool(admissible[i]),
+                in_search_space=bool(in_vr[i]),
+                e_min=None if e_min is None else float(e_min[i]),
+                passes_e_th=None if e_min is None else bool(e_min[i] >= c.weights.e_th),
+            )
+            for i in range(cand.shape[0])
+        )
+
+        if chosen is not None:
+            self._fallback_cycles = 0
+            self._fallback_sign = 0.0
+            mode: DecisionMode = "best_q" if rejected == 0 else "e_th_gate"
+            v_cmd, w_cmd = float(cand[chosen, 0]), float(cand[chosen, 1])
+        else:
+            self._fallback_cycles += 1
+            v_cmd, w_cmd = 0.0, 0.0
+            mode = "fallback_stop"
+            if self._fallback_cycles <= c.fallback_max_cycles:
+                sign = self._fallback_direction(cand, traj, e_min, free_d, heading, goal_fp)
+                blind = predictor is None and lidar is None  # no scan: even a turn is unchecked
+                turn = 0.0 if blind else self._safe_turn(sign, points, lidar_trusted)
+                if turn != 0.0:
+                    self._fallback_sign = turn
+                    mode = "fallback_turn"
+                    w_cmd = turn * c.recovery_w_radps
+
+        v_cmd, w_cmd = self._guard(v_cmd, w_cmd)
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        return Decision(
+            v_mps=v_cmd, w_radps=w_cmd, mode=mode, chosen=chosen, candidates=scores, e_hat=e_hat,
+            r_img=r_img, r_point=r_point, lidar_trusted=bool(lidar_trusted), d_goal_m=d_goal,
+            rejected_by_e_th=rejected, fallback_cycles=self._fallback_cycles, stale=tuple(stale),
+            timings_ms=timings, prediction_timings_ms=pred_timings,
+        )
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _stop(
+        self, mode: DecisionMode, d_goal: float, stale: list[str], timings: dict[str, float], t0: float
+    ) -> Decision:
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        return Decision(
+            v_mps=0.0, w_radps=0.0, mode=mode, chosen=None, candidates=(), e_hat=None, r_img=None,
+            r_point=None, lidar_trusted=False, d_goal_m=d_goal, rejected_by_e_th=0,
+            fallback_cycles=self._fallback_cycles, stale=tuple(stale), timings_ms=timings,
+            prediction_timings_ms={},
+        )
+
+    @staticmethod
+    def _sanitised(observation: Observation, camera: object, lidar: object) -> Observation:
+        """The observation the predictor sees: stale sensors removed, non-finite history set to rest."""
+        changes: dict[str, Any] = {}
+        if camera is None and observation.camera is not None:
+            changes["camera"] = None
+        if lidar is None and observation.lidar is not None:
+            changes["lidar"] = None
+        vh = observation.velocity_history
+        if not np.isfinite(vh).all():
+            changes["velocity_history"] = np.nan_to_num(vh, nan=0.0, posinf=0.0, neginf=0.0)
+        return dataclasses.replace(observation, **changes) if changes else observation
+
+    @staticmethod
+    def _read_prediction(
+        prediction: Prediction, k: int, camera: object, lidar: object
+    ) -> tuple[np.ndarray, float, float]:
+        e_hat = np.asarray(prediction.e_hat, dtype=np.float64)
+        if e_hat.ndim != 2 or e_hat.shape[0] != k:
+            raise InvalidSensorDataError(
+                "Prediction.e_hat", f"expected shape (K, T) with K = {k} candidates (got {e_hat.shape})"
+            )
+        e_hat = np.clip(np.nan_to_num(e_hat, nan=0.0, posinf=0.0, neginf=0.0), 0.0, 1.0)
+        e_hat.setflags(write=False)
+        r_img = 0.0 if camera is None else min(max(_finite_or(prediction.r_img, 0.0), 0.0), 1.0)
+        r_point = 0.0 if lidar is None else min(max(_finite_or(prediction.r_point, 0.0), 0.0), 1.0)
+        return e_hat, r_img, r_point
+
+    def _fallback_direction(
+        self, cand: np.ndarray, traj: np.ndarray, e_min: np.ndarray | None, free_d: np.ndarray,
+        heading: np.ndarray, goal_fp: np.ndarray,
+    ) -> float:
+        """+1 (left) or -1 (right): kept from the run so far, else towards the best arc's end.
+
+        The best arc has the highest min(E_hat) (LiDAR-only DWA: the longest free path), ties broken
+        by the heading term; an arc that ends straight ahead defers to the side of the goal.
+        """
+        if self._fallback_sign != 0.0:
+            return self._fallback_sign
+        c = self.config
+        progress = np.flatnonzero(cand[:, 0] >= c.min_speed_mps - 1e-12)
+        bearing = math.atan2(goal_fp[1], goal_fp[0])
+        if progress.size:
+            primary = np.minimum(free_d, c.distance_cap_m) if e_min is None else e_min
+            order = np.lexsort((-heading[progress], -primary[progress]))
+            end = traj[progress[order[0]], -1]
+            arc_bearing = math.atan2(end[1], end[0])
+            if abs(arc_bearing) >= 0.05:
+                bearing = arc_bearing
+        return 1.0 if bearing >= 0.0 else -1.0
+
+    def _safe_turn(self, sign: float, points: np.ndarray, lidar_trusted: bool) -> float:
+        """The turning direction to use (``sign``, its opposite, or 0 when neither is safe)."""
+        if not lidar_trusted:
+            return sign
+        c = self.config
+        for s in (sign, -sign):
+            turn = np.array([[0.0, s * c.recovery_w_radps]])
+            free_a = turn_clearance(turn[:, 1], points, c)
+            if admissible_velocities(turn, np.zeros(1), free_a, c)[0]:
+                return s
+        return 0.0
+
+    def _guard(self, v: float, w: float) -> tuple[float, float]:
+        """Last line of defence: a finite velocity within V_s (a non-finite one becomes a stop)."""
+        c = self.config
+        if not (math.isfinite(v) and math.isfinite(w)):
+            return 0.0, 0.0
+        v = 0.0 if v == 0.0 else min(max(v, c.v_min_mps), c.v_max_mps)
+        return float(v), float(min(max(w, -c.w_max_radps), c.w_max_radps))
+
+
+__all__ = [
+    "CandidateScore",
+    "DWAConfig",
+    "DWAPlanner",
+    "Decision",
+    "DecisionMode",
+    "Window",
+    "admissible_velocities",
+    "collision_index",
+    "distance_term",
+    "dynamic_window",
+    "footprint_samples",
+    "heading_term",
+    "objective",
+    "obstacle_distance",
+    "obstacle_points",
+    "predict_path",
+    "predict_trajectory",
+    "rank_candidates",
+    "sample_window",
+    "select_candidate",
+    "turn_clearance",
+    "velocity_space",
+    "velocity_term",
+    "wrap_angle",
+]

@@ -1,0 +1,443 @@
+"""Properties of the reliability-aware DWA (Algorithm 1): windows, terms, gates, fallback, robustness."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from planner_fakes import (
+    Box,
+    Cylinder,
+    FakePredictor,
+    constant_e,
+    empty_scan,
+    observation,
+    ray_cast_scan,
+)
+
+from graspe.errors import InvalidSensorDataError, ParameterError
+from graspe.interfaces import CameraFrame, CameraIntrinsics, MountPose, Observation, Odometry, Pose, Twist
+from graspe.params import PlannerParams
+from graspe.planner.dwa import (
+    DWAConfig,
+    DWAPlanner,
+    admissible_velocities,
+    dynamic_window,
+    heading_term,
+    obstacle_distance,
+    obstacle_points,
+    predict_trajectory,
+    sample_window,
+    select_candidate,
+    turn_clearance,
+    velocity_space,
+)
+
+CFG = DWAConfig()
+GOAL_AHEAD = (10.0, 0.0)
+
+
+def _assert_command_ok(decision: object, config: DWAConfig = CFG) -> None:
+    v, w = decision.v_mps, decision.w_radps  # type: ignore[attr-defined]
+    assert math.isfinite(v) and math.isfinite(w)
+    assert config.v_min_mps <= v <= config.v_max_mps or v == 0.0
+    assert abs(w) <= config.w_max_radps
+
+
+# -- windows and trajectories -----------------------------------------------------------------------
+@pytest.mark.parametrize("v, w", [(0.0, 0.0), (0.5, 0.2), (1.0, -1.0), (0.95, 0.9), (-0.4, 3.0)])
+def test_dynamic_window_bounds(v: float, w: float) -> None:
+    """V_s ∩ V_d lies inside V_s and within a·Δt of the current velocity (brought into V_s first)."""
+    win = dynamic_window(v, w, CFG)
+    vs = velocity_space(CFG)
+    assert vs.v_lo <= win.v_lo <= win.v_hi <= vs.v_hi
+    assert vs.w_lo <= win.w_lo <= win.w_hi <= vs.w_hi
+    vc, wc = min(max(v, vs.v_lo), vs.v_hi), min(max(w, vs.w_lo), vs.w_hi)
+    dv, dw = CFG.a_v_mps2 * CFG.window_dt_s, CFG.a_w_radps2 * CFG.window_dt_s
+    assert win.v_lo >= vc - dv - 1e-12 and win.v_hi <= vc + dv + 1e-12
+    assert win.w_lo >= wc - dw - 1e-12 and win.w_hi <= wc + dw + 1e-12
+    cand = sample_window(win, CFG.n_v, CFG.n_w)
+    assert cand.shape == (CFG.k, 2) == (15, 2)
+    assert np.all((cand[:, 0] >= win.v_lo - 1e-12) & (cand[:, 0] <= win.v_hi + 1e-12))
+    assert np.all((cand[:, 1] >= win.w_lo - 1e-12) & (cand[:, 1] <= win.w_hi + 1e-12))
+
+
+def test_window_contains_current_turn_rate() -> None:
+    """With an odd number of w samples the current yaw rate (straight on when straight) is a candidate."""
+    cand = DWAPlanner().candidates(0.5, 0.0)
+    assert np.any(np.isclose(cand[:, 1], 0.0) & np.isclose(cand[:, 0], 0.5))
+
+
+def test_predicted_arc_matches_integration() -> None:
+    """The closed-form constant-twist arc equals a fine numerical integration of the unicycle."""
+    cand = np.array([[0.8, 0.0], [0.6, 0.7], [0.3, -1.0], [0.0, 0.5]])
+    times = np.linspace(0.0, 3.0, 31)
+    traj = predict_trajectory(cand, times)
+    dt = 1e-4
+    for k, (v, w) in enumerate(cand):
+        x = y = yaw = 0.0
+        for _ in range(round(3.0 / dt)):
+            x += v * math.cos(yaw + 0.5 * w * dt) * dt
+            y += v * math.sin(yaw + 0.5 * w * dt) * dt
+            yaw += w * dt
+        np.testing.assert_allclose(traj[k, -1], [x, y, yaw], atol=1e-6)
+
+
+# -- terms of Q -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("goal_y, sign", [(4.0, 1.0), (-4.0, -1.0)])
+def test_heading_prefers_goal_direction(goal_y: float, sign: float) -> None:
+    """The heading term is highest for arcs turning towards the goal, and the planner turns that way."""
+    cand = DWAPlanner().candidates(0.5, 0.0)
+    traj = predict_trajectory(cand, np.linspace(0, 3.0, 31))
+    h = heading_term(traj, np.array([4.0, goal_y]), 0.5)
+    fastest = cand[:, 0] == cand[:, 0].max()
+    assert np.sign(cand[fastest][np.argmax(h[fastest]), 1]) == sign
+    d = DWAPlanner().plan(observation(v=0.5, lidar=empty_scan()), (4.0, goal_y))
+    assert np.sign(d.w_radps) == sign
+    assert d.mode == "best_q"
+
+
+def test_ground_returns_are_not_obstacles() -> None:
+    """A scan of flat ground only gives no obstacle points, and every moving candidate is admissible."""
+    scan = ray_cast_scan([])
+    assert scan.points_footprint().shape[0] > 1000
+    assert obstacle_points(scan, CFG).shape == (0, 2)
+    d = DWAPlanner().plan(observation(v=0.5, lidar=scan), GOAL_AHEAD)
+    assert all(c.admissible for c in d.candidates)
+    assert (d.v_mps, d.w_radps) == (0.8, 0.0)
+
+
+def test_obstacle_ahead_removes_straight_candidate_and_planner_turns() -> None:
+    """A post ahead (a little right) drops the straight candidate from V_a; the LiDAR-only DWA turns left."""
+    scan = ray_cast_scan([Cylinder(1.3, -0.3, 0.1, 1.0)])
+    d = DWAPlanner().plan(observation(v=1.0, lidar=scan), GOAL_AHEAD)
+    straight = next(c for c in d.candidates if c.v_mps == 1.0 and c.w_radps == 0.0)
+    assert not straight.admissible and not straight.in_search_space
+    chosen = d.candidates[d.chosen]
+    assert chosen.admissible and d.w_radps > 0.0
+    assert chosen.distance > straight.distance
+    assert d.lidar_trusted and d.e_hat is None and d.r_point is None
+
+
+def test_admissibility_is_stopping_distance() -> None:
+    """V_a admits v exactly when v·t_r + v²/(2a) fits in the free path (and turns in their free angle)."""
+    cand = np.array([[1.0, 0.0], [0.5, 0.0], [0.0, 0.5], [0.0, 0.5]])
+    free_d = np.array([0.55, 0.55, 0.0, 0.0])
+    free_a = np.array([np.inf, np.inf, 0.2, 0.1])
+    adm = admissible_velocities(cand, free_d, free_a, CFG)
+    # 1.0: 0.1 + 0.5 = 0.6 > 0.55; 0.5: 0.05 + 0.125 <= 0.55; turn 0.5: 0.05 + 0.125 <= 0.2, > 0.1.
+    assert adm.tolist() == [False, True, True, False]
+
+
+def test_obstacle_distance_ignores_speed_along_same_curve() -> None:
+    """Two speeds on the same curvature see the same free path (slowing down does not hide an obstacle)."""
+    pts = obstacle_points(ray_cast_scan([Cylinder(2.5, 0.0, 0.15, 1.0)]), CFG)
+    free = obstacle_distance(np.array([[0.2, 0.0], [1.0, 0.0], [0.0, 0.3]]), pts, CFG)
+    assert free[0] == free[1] == pytest.approx(2.5 - 0.15 - CFG.half_extent_m[0], abs=0.11)
+    assert free[2] == 0.0  # turning in place has no path
+
+
+def test_turn_clearance_sees_swept_corners() -> None:
+    """An obstacle beside a front corner blocks the in-place turn towards it but not the other way."""
+    hx, hy = CFG.half_extent_m
+    pts = np.array([[hx - 0.05, hy + 0.1]])  # just left of the front-left corner
+    left, right = turn_clearance(np.array([0.5, -0.5]), pts, CFG)
+    assert left <= CFG.turn_step_rad and right > 1.5
+
+
+# -- reliability gate (Algorithm 1, line 8) --------------------------------------------------------
+def _grass_wall() -> object:
+    return ray_cast_scan([Box((0.9, -3.0, 0.0), (3.0, 3.0, 0.9))])
+
+
+def test_low_r_point_drops_va_and_distance_and_goes_straight() -> None:
+    """With r_point <= r_th a grass wall the predictor calls traversable is driven through straight on."""
+    predictor = FakePredictor(constant_e(0.9), r_point=0.2)
+    d = DWAPlanner().plan(observation(v=0.5, lidar=_grass_wall()), GOAL_AHEAD, predictor)
+    assert not d.lidar_trusted and d.r_point == pytest.approx(0.2)
+    assert all(c.in_search_space for c in d.candidates if c.v_mps >= CFG.min_speed_mps)
+    assert any(not c.admissible for c in d.candidates)  # V_a would have removed some
+    for c in d.candidates:  # Q without the dist term
+        assert c.q == pytest.approx(CFG.weights.gamma_1 * c.heading + CFG.weights.gamma_2 * c.velocity)
+    assert (d.v_mps, d.w_radps) == (0.8, 0.0)
+
+
+def test_reliable_point_cloud_keeps_va_before_grass_wall() -> None:
+    """With r_point > r_th the same wall keeps V_a and the dist term: the full-speed straight is out."""
+    predictor = FakePredictor(constant_e(0.9), r_point=0.8)
+    d = DWAPlanner().plan(observation(v=0.5, lidar=_grass_wall()), GOAL_AHEAD, predictor)
+    assert d.lidar_trusted
+    fast = next(c for c in d.candidates if c.v_mps == 0.8 and c.w_radps == 0.0)
+    assert not fast.in_search_space
+    assert d.v_mps < 0.8
+    for c in d.candidates:
+        assert c.q == pytest.approx(
+            CFG.weights.gamma_1 * c.heading + CFG.weights.gamma_2 * c.velocity
+            + CFG.weights.gamma_3 * c.distance
+        )
+
+
+def test_r_point_equal_to_r_th_is_unreliable() -> None:
+    """Algorithm 1 tests r_point <= r_th: a point cloud exactly at the threshold is not trusted."""
+    predictor = FakePredictor(constant_e(0.9), r_point=CFG.r_th)
+    d = DWAPlanner().plan(observation(v=0.5, lidar=_grass_wall()), GOAL_AHEAD, predictor)
+    assert not d.lidar_trusted
+
+
+# -- e_th gate (lines 16-24) -----------------------------------------------------------------------
+def test_e_th_gate_rejects_low_e_hat_and_picks_best_passing() -> None:
+    """Candidates with min(E_hat) < e_th are skipped; the choice is the best Q among those that pass."""
+
+    def e_fn(c: np.ndarray) -> np.ndarray:
+        e = np.full((c.shape[0], 10), 0.9, np.float32)
+        e[c[:, 1] >= 0.0, 7] = 0.3  # one late step below e_th fails the whole trajectory
+        return e
+
+    predictor = FakePredictor(e_fn, r_point=0.8)
+    d = DWAPlanner().plan(observation(v=0.5, lidar=empty_scan()), GOAL_AHEAD, predictor)
+    assert d.mode == "e_th_gate" and d.w_radps < 0
+    passing = [c for c in d.candidates if c.in_search_space and c.passes_e_th]
+    assert d.candidates[d.chosen].q == max(c.q for c in passing)
+    better = [c for c in d.candidates if c.in_search_space and c.q > d.candidates[d.chosen].q]
+    assert better and all(not c.passes_e_th for c in better)
+    assert d.rejected_by_e_th == len(better)
+    assert float(d.e_hat[d.chosen].min()) >= CFG.weights.e_th
+    assert len(predictor.calls) == 1 and predictor.calls[0][1].shape == (CFG.k, 2)
+
+
+def _algorithm1_one_at_a_time(
+    decision: object, predictor: FakePredictor, obs: Observation, e_th: float
+) -> int | None:
+    """Algorithm 1 lines 16-24 as printed: argmax Q, score that one candidate, remove it, go to step 8."""
+    cands = decision.candidates  # type: ignore[attr-defined]
+    remaining = [i for i, c in enumerate(cands) if c.in_search_space]
+    while remaining:
+        best = max(remaining, key=lambda i: (cands[i].q, -i))  # argmax, first index on ties
+        one = np.array([[cands[best].v_mps, cands[best].w_radps]])
+        if predictor.predict(obs, one).e_hat.min() >= e_th:
+            return best
+        remaining.remove(best)
+    return None
+
+
+def test_batched_choice_equals_one_at_a_time_loop() -> None:
+    """On random scenes, the one-batch choice equals Algorithm 1's one-candidate-at-a-time loop."""
+    rng = np.random.default_rng(11)
+    agreements = gated = 0
+    for _ in range(120):
+        a, b, phase = rng.uniform(-6, 6, 3)
+        # E_hat depends on the candidate alone, as GrASPE's does.
+        def e_fn(c: np.ndarray, a: float = a, b: float = b, phase: float = phase) -> np.ndarray:
+            t = np.arange(10)[None, :]
+            return (0.6 + 0.4 * np.sin(a * c[:, :1] + b * c[:, 1:] + phase + 0.1 * t)).astype(np.float32)
+
+        posts = [
+            Cylinder(*map(float, rng.uniform((0.8, -2.0, 0.05), (4.0, 2.0, 0.3))), 1.0)
+            for _ in range(int(rng.integers(0, 6)))
+        ]
+        obs = observation(
+            v=float(rng.uniform(0, 1)), w=float(rng.uniform(-1, 1)), lidar=ray_cast_scan(posts, columns=360)
+        )
+        goal = tuple(rng.uniform(-8, 8, 2))
+        predictor = FakePredictor(e_fn, r_point=float(rng.choice([0.2, 0.8])))
+        d = DWAPlanner().plan(obs, goal, predictor)
+        if d.mode == "goal_reached":
+            continue
+        expected = _algorithm1_one_at_a_time(d, predictor, obs, CFG.weights.e_th)
+        assert d.chosen == expected
+        agreements += 1
+        gated += d.mode == "e_th_gate"
+    assert agreements > 100 and gated > 10
+
+
+def test_select_candidate_without_gate_is_argmax() -> None:
+    """Without a predictor the choice is the argmax of Q over V_r (first index on ties)."""
+    q = np.array([1.0, 3.0, 3.0, 2.0])
+    assert select_candidate(q, np.array([True, True, True, True]), None, 0.56) == (1, 0)
+    assert select_candidate(q, np.array([True, False, True, True]), None, 0.56) == (2, 0)
+    assert select_candidate(q, np.zeros(4, bool), None, 0.56) == (None, 0)
+
+
+# -- fallback (DESIGN item 9) ----------------------------------------------------------------------
+def test_no_candidate_passing_turns_towards_best_probability_then_stops() -> None:
+    """Nothing passing: turn in place towards the best-E_hat side, keep that side, stop after N cycles."""
+
+    def e_fn(c: np.ndarray) -> np.ndarray:
+        return np.broadcast_to((0.3 + 0.2 * c[:, 1:]).astype(np.float32), (c.shape[0], 10)).copy()
+
+    config = DWAConfig(fallback_max_cycles=4)
+    planner = DWAPlanner(config)
+    predictor = FakePredictor(e_fn, r_point=0.8)
+    modes, ws = [], []
+    for k in range(6):
+        w_now = 0.0 if k == 0 else -0.2  # the robot turning the other way does not flip the direction
+        d = planner.plan(observation(v=0.3, w=w_now, lidar=empty_scan()), GOAL_AHEAD, predictor)
+        _assert_command_ok(d, config)
+        modes.append(d.mode)
+        ws.append(d.w_radps)
+        assert d.chosen is None and d.v_mps == 0.0
+    assert modes == ["fallback_turn"] * 4 + ["fallback_stop"] * 2
+    assert ws[:4] == [config.recovery_w_radps] * 4 and ws[4:] == [0.0, 0.0]
+    assert planner.stalled
+    d = planner.plan(observation(v=0.0, lidar=empty_scan()), GOAL_AHEAD, FakePredictor(constant_e(0.9)))
+    assert d.mode == "best_q" and not planner.stalled and planner.fallback_cycles == 0
+
+
+def test_fallback_does_not_turn_into_an_obstacle() -> None:
+    """Boxed in by posts that any in-place turn would hit, the LiDAR-only DWA stops instead of turning."""
+    hx, hy = CFG.half_extent_m
+    posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.12), 0.04, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
+    posts.append(Cylinder(hx + 0.1, 0.0, 0.04, 1.0))  # and one right in front
+    d = DWAPlanner().plan(observation(v=0.0, lidar=ray_cast_scan(posts, columns=1440)), GOAL_AHEAD)
+    assert d.mode == "fallback_stop" and (d.v_mps, d.w_radps) == (0.0, 0.0)
+
+
+def test_untrusted_lidar_fallback_turn_is_not_vetoed_by_points() -> None:
+    """When the point cloud is unreliable its points cannot veto the fallback turn either."""
+    hx, hy = CFG.half_extent_m
+    posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.12), 0.04, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
+    obs = observation(v=0.0, lidar=ray_cast_scan(posts, columns=1440))
+    d = DWAPlanner().plan(obs, GOAL_AHEAD, FakePredictor(constant_e(0.1), r_point=0.1))
+    assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
+
+
+# -- goal -------------------------------------------------------------------------------------------
+def test_goal_within_d_th_stops_without_prediction() -> None:
+    """A goal closer than d_th gives a stop (Algorithm 1's loop ends) and no predictor call."""
+    predictor = FakePredictor(constant_e(0.9))
+    pose = Pose(x=2.0, y=1.0, yaw=0.3)
+    d = DWAPlanner().plan(observation(v=0.7, pose=pose, lidar=empty_scan()), (2.3, 1.3), predictor)
+    assert d.mode == "goal_reached" and d.is_stop and d.d_goal_m < 0.5
+    assert not predictor.calls
+
+
+def test_goal_is_taken_in_the_odometry_frame() -> None:
+    """A goal straight ahead of a robot facing +y (odometry frame) is approached without turning."""
+    pose = Pose(x=1.0, y=2.0, yaw=math.pi / 2)
+    d = DWAPlanner().plan(observation(v=0.5, pose=pose, lidar=empty_scan()), (1.0, 9.0))
+    assert d.w_radps == 0.0 and d.d_goal_m == pytest.approx(7.0)
+
+
+# -- robustness -------------------------------------------------------------------------------------
+def _nan_cases() -> dict[str, tuple[Observation, FakePredictor | None]]:
+    nan = math.nan
+    scan = ray_cast_scan([Cylinder(2.0, 0.2, 0.2, 1.0)])
+    el, az = scan.elevation_rad, scan.azimuth_rad
+    bad_ranges = np.array(scan.ranges_m)
+    bad_ranges[::2, ::3] = np.inf
+    bad_ranges[1::2, ::5] = -np.inf
+    bad_scan = dataclasses.replace(scan, ranges_m=bad_ranges, elevation_rad=el, azimuth_rad=az)
+    good = FakePredictor(constant_e(0.9))
+    return {
+        "nan pose": (observation(pose=Pose(x=nan), lidar=scan), good),
+        "nan twist": (observation(v=nan, w=nan, lidar=scan), good),
+        "inf twist": (observation(v=math.inf, w=-math.inf, lidar=scan), None),
+        "nan stamp": (observation(stamp_s=nan, lidar=scan), good),
+        "nan history": (observation(lidar=scan, history=np.full((50, 2), nan, np.float32)), good),
+        "inf ranges": (observation(v=0.5, lidar=bad_scan), None),
+        "nan e_hat": (observation(v=0.5, lidar=scan), FakePredictor(constant_e(nan))),
+        "nan reliabilities": (observation(v=0.5, lidar=scan), FakePredictor(constant_e(0.9), nan, nan)),
+        "huge twist": (observation(v=50.0, w=-40.0, lidar=scan), None),
+    }
+
+
+@pytest.mark.parametrize("case", list(_nan_cases()))
+def test_non_finite_inputs_never_give_a_non_finite_command(case: str) -> None:
+    """NaN or infinite odometry, stamps, history, ranges, E_hat or reliabilities give a finite command."""
+    obs, predictor = _nan_cases()[case]
+    planner = DWAPlanner()
+    for _ in range(3):
+        d = planner.plan(obs, GOAL_AHEAD, predictor)
+        _assert_command_ok(d)
+        json.dumps(d.to_dict())
+    if case in ("nan pose", "nan twist", "inf twist", "nan stamp"):
+        assert d.mode == "invalid_odometry" and d.is_stop
+    if case == "nan e_hat":
+        assert d.mode.startswith("fallback")
+    if case == "nan history":
+        assert np.isfinite(predictor.calls[-1][0].velocity_history).all()  # type: ignore[union-attr]
+
+
+def test_non_finite_goal_is_refused() -> None:
+    """A goal with NaN is a caller error: ParameterError naming goal_xy."""
+    with pytest.raises(ParameterError, match="goal_xy"):
+        DWAPlanner().plan(observation(lidar=empty_scan()), (math.nan, 1.0))
+
+
+def test_stale_lidar_counts_as_missing() -> None:
+    """A scan older than the max age is dropped: the predictor sees no LiDAR, r_point is 0, V_a is off."""
+    predictor = FakePredictor(constant_e(0.9), r_point=0.95)
+    obs = observation(stamp_s=10.0, v=0.5, lidar=ray_cast_scan([Cylinder(1.2, 0.0, 0.2, 1.0)], stamp_s=9.0))
+    d = DWAPlanner().plan(obs, (20.0, 0.0), predictor)
+    assert "lidar" in d.stale and d.r_point == 0.0 and not d.lidar_trusted
+    assert predictor.calls[0][0].lidar is None
+    fresh = dataclasses.replace(obs, lidar=dataclasses.replace(obs.lidar, stamp_s=9.8))
+    d_fresh = DWAPlanner().plan(fresh, (20.0, 0.0), predictor)
+    assert not d_fresh.stale and d_fresh.lidar_trusted
+
+
+def test_stale_scan_stops_lidar_only_dwa() -> None:
+    """The LiDAR-only DWA with a stale (or no) scan does not drive blind: it stops."""
+    obs = observation(stamp_s=10.0, v=0.5, lidar=empty_scan(stamp_s=9.0))
+    for o in (obs, dataclasses.replace(obs, lidar=None)):
+        d = DWAPlanner().plan(o, GOAL_AHEAD)
+        assert d.mode == "fallback_stop" and d.is_stop
+
+
+def test_stale_camera_is_hidden_from_predictor() -> None:
+    """A camera frame older than the max age reaches the predictor as no image (r_img 0)."""
+    intr = CameraIntrinsics.from_hfov(8, 6, 1.2)
+    frame = CameraFrame(4.0, np.zeros((6, 8, 3), np.uint8), intr, MountPose(x=0.4, z=0.6))
+    base_obs = observation(stamp_s=5.0, v=0.3, lidar=empty_scan(stamp_s=5.0))
+    obs = dataclasses.replace(base_obs, camera=frame)
+    predictor = FakePredictor(constant_e(0.9), r_img=0.9)
+    d = DWAPlanner().plan(obs, GOAL_AHEAD, predictor)
+    assert predictor.calls[0][0].camera is None and d.r_img == 0.0 and "camera" in d.stale
+
+
+def test_stale_odometry_stops() -> None:
+    """Odometry older than the max age is no pose at all: the planner stops."""
+    obs = observation(stamp_s=3.0, lidar=empty_scan(stamp_s=3.0))
+    obs = dataclasses.replace(obs, odometry=Odometry(1.0, Pose(), Twist(0.5, 0.0, 0.0)))
+    d = DWAPlanner().plan(obs, GOAL_AHEAD)
+    assert d.mode == "invalid_odometry" and d.is_stop and "odometry" in d.stale
+
+
+def test_prediction_with_wrong_row_count_is_refused() -> None:
+    """An E_hat without one row per candidate is refused rather than guessed at."""
+    predictor = FakePredictor(lambda c: np.full((c.shape[0] - 1, 10), 0.9, np.float32))
+    with pytest.raises(InvalidSensorDataError, match="e_hat"):
+        DWAPlanner().plan(observation(lidar=empty_scan()), GOAL_AHEAD, predictor)
+
+
+# -- configuration and records ---------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "field, value",
+    [("v_max_mps", 0.0), ("n_w", 0), ("r_th", 1.5), ("a_v_mps2", math.nan), ("v_min_mps", 2.0),
+     ("obstacle_min_height_m", 1.5), ("recovery_w_radps", 3.0), ("min_speed_mps", -0.1)],
+)
+def test_config_rejects_bad_fields(field: str, value: float) -> None:
+    """A DWAConfig field outside its range raises ParameterError naming that field."""
+    with pytest.raises(ParameterError, match=field):
+        DWAConfig(**{field: value})
+
+
+def test_weights_follow_parameter_table() -> None:
+    """Default weights are the table's: gamma_1 heading 2.4, gamma_2 velocity 0.5, gamma_3 obstacle 3.2."""
+    w = DWAConfig().weights
+    assert (w.gamma_1, w.gamma_2, w.gamma_3, w.e_th, w.d_th) == (2.4, 0.5, 3.2, 0.56, 0.5)
+    assert w == PlannerParams()
+    assert DWAConfig().horizon_s == pytest.approx(3.0) and DWAConfig().r_th == 0.4
+
+
+def test_decision_records_terms_and_is_json_safe() -> None:
+    """A decision carries every candidate's terms, E_hat, reliabilities and timings, and is JSON-safe."""
+    d = DWAPlanner().plan(observation(v=0.5, lidar=_grass_wall()), GOAL_AHEAD, FakePredictor(constant_e(0.9)))
+    out = json.loads(json.dumps(d.to_dict()))
+    assert len(out["candidates"]) == CFG.k and np.array(out["e_hat"]).shape == (CFG.k, 10)
+    assert {"window", "predict", "obstacles", "total"} <= set(out["timings_ms"])
+    assert out["prediction_timings_ms"] == {"gnn": 0.1}
+    assert d.e_hat is not None and not d.e_hat.flags.writeable
