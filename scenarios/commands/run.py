@@ -1,0 +1,146 @@
+"""``graspe run`` (episodes of one scenario and method) and ``graspe reproduce`` (Tables I and II)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from scenarios.io import progress, write_bytes_atomic, write_json_atomic
+
+QUICK_TRIALS = 2
+
+
+def _methods_arg(value: str) -> list[str]:
+    from scenarios.methods import get_method
+
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    for n in names:
+        get_method(n)
+    return names
+
+
+def _scenarios_arg(value: str) -> list[str]:
+    from scenarios.registry import get_scenario
+
+    ids = [v.strip() for v in value.split(",") if v.strip()]
+    for i in ids:
+        get_scenario(i)
+    return ids
+
+
+def _sweep(args: argparse.Namespace, scenarios: list[str], methods: list[str], trials: int,
+           out: Path) -> list[dict[str, Any]]:
+    from scenarios.runner import episode_worker
+    from scenarios.sweep import make_tasks, run_sweep
+
+    if args.models:
+        os.environ["GRASPE_MODELS_DIR"] = str(Path(args.models).resolve())
+    tasks = make_tasks(scenarios, methods, trials, args.seed, mode=args.mode, timeout_s=args.timeout,
+                       realtime=args.realtime)
+    with progress(len(tasks), f"episodes -> {out}", not args.quiet, unit="episode") as bar:
+        from scenarios.sweep import RESULTS_FILE, pending, read_results
+
+        done, dropped = read_results(out / RESULTS_FILE)
+        if dropped:
+            bar.write(f"{dropped} cut-off result line(s) dropped; their episodes run again")
+        bar.update(len(tasks) - len(pending(tasks, done)))
+
+        def on_record(rec: dict[str, Any]) -> None:
+            bar.update(1)
+            status = "ok" if rec["success"] else rec["failure"]
+            bar.set_postfix_str(f"{rec['scenario']} {rec['method']} {status}")
+
+        return run_sweep(episode_worker, tasks, out, workers=args.workers, backend=args.backend,
+                         ray_address=args.ray_address, on_record=on_record)
+
+
+def _write_tables(records: list[dict[str, Any]], out: Path) -> dict[str, Any]:
+    from scenarios.tables import table1, table1_csv, table1_markdown, table2, table2_csv, table2_markdown
+
+    rows = table1(records)
+    rates = table2(r for r in records if r.get("cycle_ms"))
+    write_bytes_atomic(out / "table1.csv", table1_csv(rows).encode())
+    write_bytes_atomic(out / "table2.csv", table2_csv(rates).encode())
+    md = ("## Table I (ours beside the paper's)\n\n" + table1_markdown(rows)
+          + "\n## Table II: inference rate, sensor data in to velocity out\n\n" + table2_markdown(rates))
+    write_bytes_atomic(out / "tables.md", md.encode())
+    summary = {"table1": [r.as_csv_row() for r in rows], "table2": {k: round(v, 2) for k, v in rates.items()},
+               "episodes": len(records)}
+    write_json_atomic(out / "summary.json", summary)
+    return {"markdown": md, **summary}
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    records = _sweep(args, _scenarios_arg(args.scenario), _methods_arg(args.method), args.trials, out)
+    result = _write_tables(records, out)
+    if args.json:
+        print(json.dumps({k: v for k, v in result.items() if k != "markdown"}))
+    else:
+        print(result["markdown"])
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from scenarios.methods import method_names
+    from scenarios.registry import scenario_ids
+
+    out = Path(args.out)
+    trials = QUICK_TRIALS if args.quick and args.trials is None else (args.trials or 20)
+    scenarios = _scenarios_arg(args.scenarios) if args.scenarios else list(scenario_ids())
+    methods = _methods_arg(args.methods) if args.methods else list(method_names())
+    records = _sweep(args, scenarios, methods, trials, out)
+    result = _write_tables(records, out)
+    if not args.no_figures:
+        from scenarios.figures import plot_trajectories
+
+        for scenario in scenarios:
+            plot_trajectories(scenario, [r for r in records if r["scenario"] == scenario],
+                              out / f"trajectories-{scenario}.png")
+    if args.json:
+        print(json.dumps({k: v for k, v in result.items() if k != "markdown"}))
+    else:
+        print(result["markdown"])
+        print(f"tables and figures in {out}/ (table1.csv, table2.csv, tables.md, trajectories-*.png)")
+    return 0
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, default=0, help="base seed; trial i uses seed + i (default 0)")
+    p.add_argument("--mode", choices=("ideal", "legged"), default="ideal",
+                   help="simulated base (default ideal: fast; legged: the trot)")
+    p.add_argument("--realtime", action="store_true",
+                   help="real-time mode: the simulation keeps the wall clock while the planner computes")
+    p.add_argument("--timeout", type=float, default=80.0, help="simulated time limit per episode [s]")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address (default: a local instance)")
+    p.add_argument("--models", default=None, help="folder of <method>.pt checkpoints (default: shipped)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def register(sub: Any, bench: Any) -> None:
+    """Add ``run`` and ``reproduce``."""
+    run = sub.add_parser("run", help="episodes of one method in one scenario; resumable")
+    run.add_argument("--scenario", required=True, help="scenario id (graspe scenario list)")
+    run.add_argument("--method", required=True, help="method name (dwa, graspe, graspe-no-reliability, "
+                                                      "graspe-no-agnn)")
+    run.add_argument("--trials", type=int, default=10)
+    run.add_argument("--out", required=True, help="result folder (episodes.jsonl, summary.json, tables)")
+    _common(run)
+    run.set_defaults(func=_cmd_run)
+
+    rep = sub.add_parser("reproduce", help="all scenarios x all methods, then Tables I and II and figures")
+    rep.add_argument("--trials", type=int, default=None, help="trials per cell (default 20; --quick: 2)")
+    rep.add_argument("--quick", action="store_true", help=f"{QUICK_TRIALS} trials per cell")
+    rep.add_argument("--scenarios", default=None, help="comma-separated ids (default all)")
+    rep.add_argument("--methods", default=None, help="comma-separated names (default all)")
+    rep.add_argument("--out", default="results", help="result folder (default results/)")
+    rep.add_argument("--no-figures", action="store_true", help="skip the trajectory figures")
+    _common(rep)
+    rep.set_defaults(func=_cmd_reproduce)
+

@@ -1,0 +1,87 @@
+"""The registry of navigation methods compared in Table I.
+
+A method is a planner configuration plus, for the GrASPE variants, a trained predictor checkpoint. The
+registry is open: the paper's other baselines (PAAD, NMFNet, GA-Nav) are added here as new entries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from harness.errors import HarnessError
+
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+"""Where the shipped checkpoints live (``<method>.pt``)."""
+
+
+class UnknownMethodError(HarnessError, KeyError):
+    """A method name that is not in the registry."""
+
+    def __init__(self, name: str, known: tuple[str, ...]) -> None:
+        self.name = name
+        self.known = known
+        super().__init__(f"unknown method {name!r}; known methods: {', '.join(known)}")
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@dataclass(frozen=True)
+class Method:
+    """A navigation method.
+
+    Attributes:
+        name: Registry name (the row name in the tables).
+        title: The paper's name of the method.
+        variant: Model variant of the predictor (``graspe``, ``no-reliability``, ``no-agnn``), or ``None``
+            for a planner without a learned predictor.
+        description: One line on what it is.
+    """
+
+    name: str
+    title: str
+    variant: str | None
+    description: str
+
+    @property
+    def uses_predictor(self) -> bool:
+        """Whether the planner gates candidates with a learned predictor."""
+        return self.variant is not None
+
+    def checkpoint(self, models_dir: Path | None = None) -> Path | None:
+        """The checkpoint file of the method (``None`` without a predictor)."""
+        if self.variant is None:
+            return None
+        return (models_dir or MODELS_DIR) / f"{self.name}.pt"
+
+
+_METHODS: dict[str, Method] = {
+    m.name: m
+    for m in (
+        Method("dwa", "DWA (Fox et al.)", None,
+               "LiDAR-only dynamic window: every return above the ground is an obstacle"),
+        Method("graspe-no-agnn", "GrASPE without A-GNN", "no-agnn",
+               "reliability-aware fusion with 1-D convolutions over f_vec instead of the graph"),
+        Method("graspe-no-reliability", "GrASPE without Reliability", "no-reliability",
+               "the A-GNN on a graph with every r_ij = 1"),
+        Method("graspe", "GrASPE (ours)", "graspe", "reliability-aware graph, A-GNN and Algorithm 1"),
+    )
+}
+
+
+def method_names() -> tuple[str, ...]:
+    """Registered method names, in table order."""
+    return tuple(_METHODS)
+
+
+def get_method(name: str) -> Method:
+    """The method called ``name``.
+
+    Raises:
+        UnknownMethodError: Listing the known names.
+    """
+    try:
+        return _METHODS[name]
+    except KeyError:
+        raise UnknownMethodError(name, method_names()) from None

@@ -1,0 +1,205 @@
+"""One scenario episode: a method drives the simulated Spot from the scenario's start to its goal.
+
+The episode record (one JSON line of ``graspe run`` / ``graspe reproduce``) holds:
+
+- the task (scenario, method, trial, seed, mode, realtime) and ``key``;
+- ``success`` (goal within d_th, no collision, fall or stuck), ``failure`` (``None``, ``collision:<tag>``,
+  ``fall``, ``stuck``, ``timeout``, ``planner stalled: ...`` or ``planner error: ...``), ``time_s``;
+- ``path_length_m`` (of the true trajectory), ``straight_line_m``, ``norm_length`` (their ratio);
+- ``fp``, ``fn``, ``negatives``, ``positives``, ``fpr``, ``fnr``: each cycle's predictions of every
+  candidate against the privileged labels at the true pose (``None`` without a predictor), with the
+  paper's e_th gate (a candidate is predicted traversable if min(E_hat) >= e_th, and is traversable if
+  its label vector is all ones);
+- ``cycle_ms``: each cycle's latency from sensor data in to velocity out [ms];
+- ``trajectory``: the true ``(x, y)`` at each cycle, and ``cycles``: a compact per-cycle log (time,
+  r_img, r_point, chosen (v, w), mode, and the predicted and true traversability bit strings).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graspe.interfaces import TraversabilityPredictor
+from graspe.params import GraphParams, PlannerParams
+from scenarios.methods import get_method
+from scenarios.sweep import EpisodeTask, task_fields
+
+__all__ = ["load_predictor", "run_episode"]
+
+
+@lru_cache(maxsize=8)
+def _cached_predictor(path: str, mtime: float, threads: int) -> TraversabilityPredictor:
+    import torch
+
+    from graspe.fusion.checkpoint import load_checkpoint
+
+    torch.set_num_threads(threads)
+    return load_checkpoint(path).predictor()
+
+
+def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None = None,
+                   threads: int = 1) -> TraversabilityPredictor | None:
+    """The predictor of a method from its shipped checkpoint (``None`` for a method without one).
+
+    Raises:
+        HarnessError: If the checkpoint file is missing (with the command that makes it).
+    """
+    from harness.errors import HarnessError
+
+    method = get_method(method_name)
+    path = method.checkpoint(Path(models_dir) if models_dir else None)
+    if path is None:
+        return None
+    if not path.exists():
+        raise HarnessError(f"method {method_name!r} needs the checkpoint {path}, which is missing; "
+                           f"train it with `graspe train --variant {method.variant} --out {path}`")
+    return _cached_predictor(str(path), path.stat().st_mtime, threads)
+
+
+def _round(v: float | None, nd: int = 3) -> float | None:
+    return None if v is None else round(float(v), nd)
+
+
+def _start_pose(task: EpisodeTask, start: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The scenario's start with a small seeded jitter (+-0.3 m across, +-0.1 rad) per trial."""
+    rng = np.random.default_rng([task.seed, 7])
+    x, y, yaw = start
+    return (x, y + float(rng.uniform(-0.3, 0.3)), yaw + float(rng.uniform(-0.1, 0.1)))
+
+
+def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int = 1) -> dict[str, Any]:
+    """Run one episode and return its record (see the module docstring)."""
+    from graspe.planner.dwa import DWAConfig, DWAPlanner
+    from graspe.planner.navigator import CycleRecord, Navigator
+    from harness.sensor_models.camera import CameraConfig
+    from harness.sensor_models.odometry import OdometryConfig
+    from harness.sim_base import SimConfig
+    from harness.sim_world import SimWorld
+    from harness.worlds.ground_truth import StuckDetector, WorldIndex, collides, label_candidates
+    from scenarios.registry import get_scenario
+
+    scenario = get_scenario(task.scenario)
+    world = scenario.build_world()
+    index = WorldIndex(world)
+    predictor = load_predictor(task.method, models_dir, threads)
+    graph, gate = GraphParams(), PlannerParams().e_th
+    start = _start_pose(task, scenario.start)
+    sim = SimConfig(robot="spot", mode=task.mode, start_xy_yaw=start, seed=task.seed)  # type: ignore[arg-type]
+    record: dict[str, Any] = task_fields(task)
+    counts = {"fp": 0, "fn": 0, "negatives": 0, "positives": 0}
+    trajectory: list[list[float]] = []
+    cycles: list[dict[str, Any]] = []
+    latencies: list[float] = []
+    stuck = StuckDetector()
+    wall0 = time.perf_counter()
+
+    # The camera renders at the planner's 10 Hz (frames between cycles are never seen by the planner) and
+    # only for methods that use it; odometry drift as a well-calibrated legged robot's (0.3 % scale).
+    camera = CameraConfig(period_s=0.1, latency_s=0.03)
+    odometry = OdometryConfig(linear_scale_sigma=0.003, yaw_scale_sigma=0.003)
+    with SimWorld(world, sim, camera=camera, odometry=odometry, seed=task.seed,
+                  use_camera=predictor is not None) as env:
+        env.run_for(0.2)  # first frame and scan delivered
+
+        def true_xy_yaw() -> tuple[float, float, float]:
+            p = env.true_pose()
+            return (p.x, p.y, p.yaw)
+
+        def check_failure() -> str | None:
+            x, y, yaw = true_xy_yaw()
+            tag = collides(index, x, y, yaw)
+            if tag is not None:
+                return f"collision:{tag.name.lower()}"
+            if not bool(index.inside_bounds(np.array([[x, y, yaw]]))[0]):
+                return "out of bounds"
+            if env.base.fallen:
+                return "fall"
+            cmd = env.base.active_command()
+            if stuck.update(env.now(), x, y, 0.0 if cmd is None else cmd.v_x):
+                return "stuck"
+            return None
+
+        def on_cycle(rec: CycleRecord) -> None:
+            d = rec.decision
+            pose = true_xy_yaw()
+            trajectory.append([round(pose[0], 3), round(pose[1], 3)])
+            latencies.append(1000.0 * rec.latency_s)
+            entry: dict[str, Any] = {"t": round(rec.time_s, 2), "r_img": _round(d.r_img),
+                                     "r_point": _round(d.r_point), "v": round(d.v_mps, 3),
+                                     "w": round(d.w_radps, 3), "mode": d.mode}
+            if d.e_hat is not None and len(d.candidates):
+                cand = np.array([[c.v_mps, c.w_radps] for c in d.candidates], dtype=np.float64)
+                truth = label_candidates(index, pose, cand, graph.horizon, graph.step_dt_s).min(axis=1) >= 1.0
+                pred = np.asarray(d.e_hat).min(axis=1) >= gate
+                counts["fp"] += int(np.sum(pred & ~truth))
+                counts["fn"] += int(np.sum(~pred & truth))
+                counts["negatives"] += int(np.sum(~truth))
+                counts["positives"] += int(np.sum(truth))
+                entry["pred"] = "".join("1" if b else "0" for b in pred)
+                entry["true"] = "".join("1" if b else "0" for b in truth)
+            cycles.append(entry)
+
+        planner = DWAPlanner(DWAConfig())
+        if task.realtime:
+            from harness.realtime import RealTimeRunner
+
+            with RealTimeRunner(env) as runner:
+                ctrl = runner.controller()
+
+                def check_locked() -> str | None:
+                    with runner.lock:
+                        return check_failure()
+
+                nav = Navigator(ctrl, ctrl, planner, predictor, mode="realtime",  # type: ignore[arg-type]
+                                wait_until=runner.wait_until, keep_records=False)
+                result = nav.run_episode(scenario.goal, task.timeout_s, on_cycle=on_cycle,
+                                         check_failure=check_locked)
+        else:
+            nav = Navigator(env, env, planner, predictor, advance=env.run_for, keep_records=False)
+            result = nav.run_episode(scenario.goal, task.timeout_s, on_cycle=on_cycle,
+                                     check_failure=check_failure)
+        final = true_xy_yaw()
+
+    pts = np.array([list(start[:2]), *trajectory, list(final[:2])], dtype=np.float64)
+    path = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    straight = math.dist(start[:2], scenario.goal)
+    # the navigator stops on odometry; the true position must be within d_th plus what 0.3 % drift
+    # gives over the way (0.25 m)
+    reached = math.dist(final[:2], scenario.goal) <= PlannerParams().d_th + 0.25
+    success = bool(result.reached and result.failure is None and reached)
+    has_pred = predictor is not None
+    record.update(
+        success=success,
+        failure=None if success else (result.failure or "not reached"),
+        time_s=round(result.time_s, 3), wall_s=round(time.perf_counter() - wall0, 3),
+        path_length_m=round(path, 3), straight_line_m=round(straight, 3),
+        norm_length=round(path / straight, 4),
+        **counts,
+        fpr=(counts["fp"] / counts["negatives"]) if has_pred and counts["negatives"] else None,
+        fnr=(counts["fn"] / counts["positives"]) if has_pred and counts["positives"] else None,
+        cycle_ms=[round(v, 2) for v in latencies],
+        trajectory=[*trajectory, [round(final[0], 3), round(final[1], 3)]],
+        cycles=cycles,
+        goal=list(scenario.goal), start=list(start),
+    )
+    return record
+
+
+def episode_worker(task: EpisodeTask) -> dict[str, Any]:
+    """Top-level, picklable episode function for process pools and Ray (one torch thread each)."""
+    try:
+        return run_episode(task, os.environ.get("GRASPE_MODELS_DIR"), threads=1)
+    except Exception as exc:  # a broken episode is a logged failure, never a crashed sweep
+        rec = task_fields(task)
+        rec.update(success=False, failure=f"episode error: {type(exc).__name__}: {exc}", time_s=0.0,
+                   path_length_m=0.0, straight_line_m=0.0, norm_length=0.0, fp=0, fn=0, negatives=0,
+                   positives=0, fpr=None, fnr=None, cycle_ms=[], trajectory=[], cycles=[])
+        return rec
+

@@ -1,0 +1,37 @@
+"""Tests of data collection."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from graspe.fusion.dataset import list_complete_shards, load_dataset
+from harness.collect import CollectConfig, collect, random_world_config, world_seed
+
+
+def test_random_world_configs_are_seeded() -> None:
+    """The same seed gives the same randomised world configuration, another seed another one."""
+    cfg = CollectConfig()
+    a = random_world_config(np.random.default_rng(5), 5, cfg)
+    b = random_world_config(np.random.default_rng(5), 5, cfg)
+    c = random_world_config(np.random.default_rng(6), 6, cfg)
+    assert a == b and a != c
+    assert world_seed(0, 3) != world_seed(1, 3)
+
+
+def test_collection_writes_labelled_shards_and_resumes(tmp_path: Path) -> None:
+    """One shard per world with labels in {0, 1}; a resumed run adds only the new worlds."""
+    cfg = CollectConfig(worlds=1, observations_per_world=2, candidates=4, seed=3)
+    manifest = collect(cfg, tmp_path, workers=1)
+    assert len(manifest["shards"]) == 1
+    data = load_dataset(tmp_path)
+    assert data.labels.shape[1:] == (4, 10)
+    assert set(np.unique(data.labels)) <= {0.0, 1.0}
+    assert data.image.shape[1:] == (240, 320, 3) and data.ranges.shape[1:] == (16, 1800)
+    first = (tmp_path / "shard-00000.npz").stat().st_mtime_ns
+    collect(CollectConfig(worlds=2, observations_per_world=2, candidates=4, seed=3), tmp_path, workers=1)
+    assert list_complete_shards(tmp_path) == ["shard-00000.npz", "shard-00001.npz"]
+    assert (tmp_path / "shard-00000.npz").stat().st_mtime_ns == first
+    assert json.loads((tmp_path / "manifest.json").read_text())["seed"] == 3
