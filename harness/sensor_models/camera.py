@@ -1,0 +1,347 @@
+"""The RGB camera: PyBullet's TinyRenderer with its segmentation buffer, an analytic ground and a sky.
+
+Geometry: 320 x 240 pixels, horizontal field of view 70 deg (the paper's RealSense L515 colour camera is
+about 70 x 43 deg; at 4:3 with square pixels the vertical field of view follows,
+:meth:`graspe.interfaces.CameraIntrinsics.from_hfov`: about 55 deg), at the robot's ``camera_link``
+(+x the optical axis).
+
+One frame:
+
+1. TinyRenderer (``ER_TINY_RENDERER``) draws every body with the world's sun
+   (:class:`~harness.worlds.world.Lighting`: direction from its elevation and azimuth, ambient
+   coefficient ``ambient``, diffuse ``1 - ambient``, so a surface facing the sun shows its full
+   colour), and returns colour, depth and the segmentation buffer (body ids, turned into tags through
+   :attr:`~harness.worlds.build.BuiltWorld.tag_of_body`).
+2. The ground plane z = 0 is drawn analytically where it is nearer than what TinyRenderer drew: each
+   pixel's ray meets the plane, the ground texture is looked up in a mip-map pyramid chosen by the
+   pixel's footprint, and shaded with TinyRenderer's own formula (colour (ambient + diffuse n.l)).
+   This is exact for a plane, free of the aliasing TinyRenderer shows on far ground, and about 8 ms
+   cheaper per frame than letting TinyRenderer fill a ground quad.
+3. Pixels that see neither are sky, a gradient from the horizon to the zenith (tag -1); far ground
+   fades into the horizon colour (aerial perspective).
+4. The clean image goes through :func:`harness.sensor_models.corruptions.corrupt_image` (motion blur,
+   lens occlusion, low light), which darkens the whole image, sky included.
+
+Timing: the default period is 0.066 s (15.15 Hz): 15 Hz (0.0667 s) is not a multiple of the 2 ms
+physics step, 33 steps are. Under a 10 ms step (the ideal base) use 0.07 s
+(:meth:`CameraConfig.for_physics_step`). Latency 0.03 s. Both are validated against the simulation
+clock when the camera is declared (:func:`harness.sensor_models.timing.declare_sensor`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from graspe.interfaces import CameraFrame, CameraIntrinsics, MountPose
+from harness.errors import WorldConfigError
+from harness.sensor_models.corruptions import (
+    CameraCorruption,
+    SensorConditions,
+    corrupt_image,
+    exposure_time_s,
+)
+from harness.sensor_models.mounts import SensorPose
+from harness.worlds.build import BuiltWorld
+from harness.worlds.objects import Tag
+from harness.worlds.world import Lighting
+
+__all__ = ["CameraCapture", "CameraConfig", "CameraModel", "CleanImage"]
+
+_SKY = -1
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The colour camera.
+
+    Attributes:
+        width, height: Image size [px] (the paper's w x h = 320 x 240).
+        hfov_deg: Horizontal field of view [deg].
+        period_s: Capture period [s]; an integer multiple of the physics step.
+        latency_s: From capture to delivery [s]; zero or an integer multiple of the physics step.
+        near_m, far_m: Clipping distances of the renderer [m] (the ground is drawn to the horizon).
+        shadows: Let TinyRenderer cast shadows (about 15 ms more per frame).
+        draw_robot: Draw the robot carrying the camera (``False``: it is left out of the frames; the
+            Spot model's front camera never sees its own body, and drawing it costs milliseconds).
+        visibility_m: Distance over which far ground fades into the horizon colour [m].
+        sky_horizon_rgb, sky_zenith_rgb: Sky colours at the horizon and overhead, in [0, 1].
+        corruption: The corruptions, or ``None`` for clean images.
+    """
+
+    width: int = 320
+    height: int = 240
+    hfov_deg: float = 70.0
+    period_s: float = 0.066
+    latency_s: float = 0.03
+    near_m: float = 0.05
+    far_m: float = 100.0
+    shadows: bool = False
+    draw_robot: bool = False
+    visibility_m: float = 400.0
+    sky_horizon_rgb: tuple[float, float, float] = (0.80, 0.85, 0.90)
+    sky_zenith_rgb: tuple[float, float, float] = (0.42, 0.58, 0.85)
+    corruption: CameraCorruption | None = field(default_factory=CameraCorruption)
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        for f in ("width", "height"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 8:
+                raise WorldConfigError(name, f, v, "expected an integer >= 8")
+        if not (math.isfinite(self.hfov_deg) and 1.0 <= self.hfov_deg <= 170.0):
+            raise WorldConfigError(name, "hfov_deg", self.hfov_deg, "expected in [1, 170]")
+        for f in ("period_s", "near_m", "visibility_m"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0.0):
+                raise WorldConfigError(name, f, v, "expected a finite number > 0")
+        if not (math.isfinite(self.latency_s) and self.latency_s >= 0.0):
+            raise WorldConfigError(name, "latency_s", self.latency_s, "expected a finite number >= 0")
+        if not (math.isfinite(self.far_m) and self.far_m > self.near_m):
+            raise WorldConfigError(name, "far_m", self.far_m, f"expected > near_m = {self.near_m}")
+        for f in ("sky_horizon_rgb", "sky_zenith_rgb"):
+            v = getattr(self, f)
+            if len(v) != 3 or not all(0.0 <= c <= 1.0 for c in v):
+                raise WorldConfigError(name, f, v, "expected three numbers in [0, 1]")
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        """The pinhole model (square pixels, centred principal point)."""
+        return CameraIntrinsics.from_hfov(self.width, self.height, math.radians(self.hfov_deg))
+
+    @classmethod
+    def for_physics_step(cls, physics_dt_s: float) -> CameraConfig:
+        """The default camera, its period and latency put on the grid of ``physics_dt_s``.
+
+        0.066 s and 0.03 s where they are multiples of the step (2 ms, 3 ms, 6 ms, ...), else the
+        multiples nearest to 15 Hz and 0.03 s (0.07 s and 0.03 s for the ideal base's 10 ms).
+        """
+        base = cls()
+        steps = max(1, round(base.period_s / physics_dt_s))
+        period = base.period_s if abs(steps * physics_dt_s - base.period_s) < 1e-12 else steps * physics_dt_s
+        lat_steps = round(base.latency_s / physics_dt_s)
+        latency = lat_steps * physics_dt_s
+        return replace(base, period_s=round(period, 9), latency_s=round(latency, 9))
+
+
+@dataclass(frozen=True)
+class CleanImage:
+    """A render before corruption.
+
+    Attributes:
+        image: ``(h, w, 3)`` uint8 RGB.
+        tags: ``(h, w)`` int8 tag of each pixel (-1: sky).
+        depth_m: ``(h, w)`` float32 depth along the optical axis (``inf``: sky) [m].
+    """
+
+    image: np.ndarray
+    tags: np.ndarray
+    depth_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class CameraCapture:
+    """One camera reading with its ground truth.
+
+    Attributes:
+        frame: The (corrupted) frame, as the planner sees it.
+        clean: The render before corruption, with per-pixel tags and depth.
+        conditions: The conditions the frame was corrupted under.
+        exposure_s: Exposure time of the frame [s].
+    """
+
+    frame: CameraFrame
+    clean: CleanImage
+    conditions: SensorConditions
+    exposure_s: float
+
+
+class _GroundPyramid:
+    """The ground texture as a mip-map pyramid in one flat array, for per-pixel nearest lookups."""
+
+    def __init__(self, texture: np.ndarray, tile_m: float) -> None:
+        levels: list[np.ndarray] = [texture.astype(np.float32)]
+        while levels[-1].shape[0] > 1:
+            t = levels[-1]
+            levels.append(cv2.resize(t, (t.shape[1] // 2, t.shape[0] // 2), interpolation=cv2.INTER_AREA))
+        self.sizes = np.array([lv.shape[0] for lv in levels], dtype=np.int32)
+        self.offsets = np.concatenate([[0], np.cumsum(self.sizes**2)[:-1]]).astype(np.int32)
+        flat = np.concatenate([lv.reshape(-1, 3) for lv in levels])
+        self.flat = np.clip(np.round(flat), 0, 255).astype(np.uint8)  # a quarter of the memory traffic
+        self.pow2 = all(int(s_) & (int(s_) - 1) == 0 for s_ in self.sizes)
+        self.tile_m = float(tile_m)
+        self.texel_m = self.tile_m / float(texture.shape[0])
+
+    def lookup(self, x: np.ndarray, y: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
+        """Texture colour ``(N, 3)`` float32 at ground points ``(x, y)`` [m], at the mip level whose
+        texel matches the pixel footprint [m]."""
+        ratio = np.maximum(footprint_m * np.float32(1.0 / self.texel_m), np.float32(1.0))
+        level = np.minimum(np.log2(ratio).astype(np.int32), len(self.sizes) - 1)
+        size = self.sizes[level]
+        scale = size.astype(np.float32) * np.float32(1.0 / self.tile_m)
+        ix = np.floor(x * scale).astype(np.int32)
+        iy = np.floor(y * scale).astype(np.int32)
+        if self.pow2:  # wrap by masking (two's complement wraps negatives too)
+            mask = size - 1
+            ix &= mask
+            iy &= mask
+        else:
+            ix %= size
+            iy %= size
+        return self.flat[self.offsets[level] + iy * size + ix].astype(np.float32)
+
+
+def _light(lighting: Lighting) -> tuple[list[float], float, float, float]:
+    el, az = lighting.sun_elevation_rad, lighting.sun_azimuth_rad
+    direction = [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
+    ambient = float(lighting.ambient)
+    diffuse = max(0.0, 1.0 - ambient)
+    ground_shade = ambient + diffuse * max(0.0, math.sin(el))
+    return direction, ambient, diffuse, ground_shade
+
+
+class CameraModel:
+    """Renders and corrupts frames of one camera in one built world.
+
+    Args:
+        built: The world's bodies (segmentation lookup, ground texture).
+        config: The camera.
+    """
+
+    def __init__(self, built: BuiltWorld, config: CameraConfig = CameraConfig()) -> None:
+        self.built = built
+        self.client: BulletClient = built.client
+        self.config = config
+        self.intrinsics = config.intrinsics
+        k = self.intrinsics
+        self._projection = self.client.computeProjectionMatrixFOV(
+            math.degrees(k.vfov_rad), k.width / k.height, config.near_m, config.far_m)
+        u = (np.arange(k.width) + 0.5 - k.cx) / k.fx
+        v = (np.arange(k.height) + 0.5 - k.cy) / k.fy
+        uu, vv = np.meshgrid(u, v)
+        # camera frame: x optical axis, y left, z up; a unit forward component makes t the axis depth
+        self._rays = np.stack([np.ones_like(uu), -uu, -vv], axis=-1).reshape(-1, 3).astype(np.float32)
+        self._ray_norm = np.linalg.norm(self._rays, axis=1).astype(np.float32)
+        self._ground = _GroundPyramid(built.ground_texture, built.ground_tile_m)
+        self._lut = built.segmentation_lut()
+        self._lut_size = len(built.tag_of_body)
+        self._light = _light(built.world.lighting)
+        self._hidden: list[tuple[int, int, list[float]]] = []
+
+    def hide_from_render(self, body_id: int) -> None:
+        """Leave ``body_id`` out of the frames (its links made transparent while TinyRenderer draws,
+        then given their colours back; a link whose shapes differ in colour stays drawn).
+
+        For the robot carrying the camera: Spot's front camera never sees its own body (no ROBOT pixel
+        over walks and turns), yet TinyRenderer spends several milliseconds a frame on its 20 primitive
+        shapes.
+        """
+        colours: dict[int, set[tuple[float, ...]]] = {}
+        for shape in self.client.getVisualShapeData(body_id):
+            colours.setdefault(int(shape[1]), set()).add(tuple(shape[7]))
+        for link, rgba in colours.items():
+            # PyBullet colours a link's shapes all at once: a link whose shapes differ in colour
+            # could not be restored, so it stays drawn (on the Spot model, the LiDAR's housing)
+            if len(rgba) == 1:
+                self._hidden.append((int(body_id), link, list(next(iter(rgba)))))
+
+    def render(self, pose: SensorPose) -> CleanImage:
+        """The clean image, per-pixel tags and depth seen from ``pose`` (x optical axis, z up)."""
+        cfg, k, c = self.config, self.intrinsics, self.client
+        if len(self.built.tag_of_body) != self._lut_size:  # a body (the robot) registered since
+            self._lut = self.built.segmentation_lut()
+            self._lut_size = len(self.built.tag_of_body)
+        eye, rot = pose.position, pose.rotation
+        view = c.computeViewMatrix(eye.tolist(), (eye + rot[:, 0]).tolist(), rot[:, 2].tolist())
+        direction, ambient, diffuse, ground_shade = self._light
+        for body, link, _ in self._hidden:
+            c.changeVisualShape(body, link, rgbaColor=[0.0, 0.0, 0.0, 0.0])
+        try:
+            _, _, rgba, depth_buf, seg = c.getCameraImage(
+                k.width, k.height, view, self._projection, renderer=pybullet.ER_TINY_RENDERER,
+                lightDirection=direction, lightColor=[1.0, 1.0, 1.0], lightAmbientCoeff=ambient,
+                lightDiffuseCoeff=diffuse, lightSpecularCoeff=0.0, shadow=int(cfg.shadows),
+            )
+        finally:
+            for body, link, saved in self._hidden:
+                c.changeVisualShape(body, link, rgbaColor=saved)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(-1, 4)[:, :3]
+        seg = np.asarray(seg, dtype=np.int32).reshape(-1)
+        d = np.asarray(depth_buf, dtype=np.float32).reshape(-1)
+        n, f = cfg.near_m, cfg.far_m
+        drawn = seg >= 0
+        depth = np.full(d.shape, np.inf, dtype=np.float32)
+        depth[drawn] = (f * n) / (f - (f - n) * d[drawn])
+        lut = self._lut
+        tags = lut[np.clip(seg + 1, 0, len(lut) - 1)]
+        tags[seg + 1 >= len(lut)] = _SKY
+
+        # Vertical component of each pixel's world-frame ray (unit forward component), without BLAS:
+        # a BLAS thread pool fighting other processes for two cores costs more than the product.
+        r = self._rays
+        m = rot.astype(np.float32)
+        dz = r[:, 0] * m[2, 0] + r[:, 1] * m[2, 1] + r[:, 2] * m[2, 2]
+        height = float(eye[2])
+        t_ground = np.full(dz.shape, np.inf, dtype=np.float32)
+        if height > 0.0:
+            below = dz < 0.0
+            t_ground[below] = np.float32(-height) / dz[below]
+        ground = np.flatnonzero(t_ground < depth)
+        out = np.ascontiguousarray(rgb)
+        sky_h = np.asarray(cfg.sky_horizon_rgb, dtype=np.float32) * np.float32(255.0)
+        if len(ground):
+            tg = t_ground[ground]
+            rg = r[ground]
+            dx = rg[:, 0] * m[0, 0] + rg[:, 1] * m[0, 1] + rg[:, 2] * m[0, 2]
+            dy = rg[:, 0] * m[1, 0] + rg[:, 1] * m[1, 1] + rg[:, 2] * m[1, 2]
+            x = np.float32(eye[0]) + tg * dx
+            y = np.float32(eye[1]) + tg * dy
+            norm = self._ray_norm[ground]
+            dist = tg * norm
+            sin_graze = np.maximum(np.abs(dz[ground]) / norm, np.float32(0.02))
+            footprint = dist / np.float32(k.fx) / np.sqrt(sin_graze)
+            colour = self._ground.lookup(x, y, footprint) * np.float32(ground_shade)
+            haze = (np.float32(1.0) - np.exp(-dist / np.float32(cfg.visibility_m)))[:, None]
+            out[ground] = colour + (sky_h - colour) * haze
+            tags[ground] = int(Tag.GROUND)
+            depth[ground] = tg
+        sky = np.flatnonzero(~drawn & ~np.isfinite(t_ground))
+        if len(sky):
+            el = np.arcsin(np.clip(dz[sky] / self._ray_norm[sky], 0.0, 1.0))
+            w = np.sqrt(el * np.float32(2.0 / math.pi))[:, None]
+            sky_z = np.asarray(cfg.sky_zenith_rgb, dtype=np.float32) * np.float32(255.0)
+            out[sky] = sky_h + (sky_z - sky_h) * w
+        image = out.reshape(k.height, k.width, 3)
+        tags2 = tags.reshape(k.height, k.width)
+        depth2 = depth.reshape(k.height, k.width)
+        for a in (image, tags2, depth2):
+            a.setflags(write=False)
+        return CleanImage(image, tags2, depth2)
+
+    def capture(self, pose: SensorPose, mount: MountPose, stamp_s: float, conditions: SensorConditions,
+                rng: np.random.Generator) -> CameraCapture:
+        """Render from ``pose`` and corrupt under ``conditions``.
+
+        Args:
+            pose: Camera frame in the world.
+            mount: The same pose in the footprint frame (carried by the frame).
+            stamp_s: Capture time [s].
+            conditions: Light, occlusion and angular rate at the capture.
+            rng: Random generator of the camera's noise.
+        """
+        clean = self.render(pose)
+        params = self.config.corruption
+        if params is None:
+            image = clean.image.copy()
+            exposure = 0.0
+        else:
+            k = self.intrinsics
+            image = corrupt_image(clean.image, conditions, k.fx, k.fy, params, rng)
+            exposure = exposure_time_s(conditions.light_level, params.exposure)
+        frame = CameraFrame(stamp_s=stamp_s, image=image, intrinsics=self.intrinsics, mount=mount)
+        return CameraCapture(frame, clean, conditions, exposure)

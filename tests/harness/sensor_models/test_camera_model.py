@@ -1,0 +1,138 @@
+"""Properties of the camera model: geometry, segmentation, analytic ground, sky, conditions."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from graspe.interfaces import MountPose
+from harness.errors import WorldConfigError
+from harness.physics import direct_client
+from harness.sensor_models.camera import CameraConfig, CameraModel
+from harness.sensor_models.corruptions import SensorConditions
+from harness.sensor_models.mounts import SensorPose
+from harness.worlds.build import build_world
+from harness.worlds.objects import Tag, WorldObject
+from harness.worlds.world import World
+
+EYE = np.array([0.0, 0.0, 0.5])
+TRUNK = WorldObject(Tag.TREE, "cylinder", (3.0, 0.0, 2.0), (0.2, 4.0, 0.0), rgba=(0.4, 0.26, 0.13, 1.0))
+
+
+@pytest.fixture(scope="module")
+def camera():  # type: ignore[no-untyped-def]
+    client = direct_client()
+    built = build_world(client, World((TRUNK,)))
+    yield CameraModel(built, CameraConfig())
+    client.disconnect()
+
+
+def _level() -> SensorPose:
+    return SensorPose(EYE, np.eye(3))
+
+
+def test_intrinsics_follow_the_horizontal_field_of_view() -> None:
+    """320 x 240 at 70 deg horizontal: square pixels; the vertical field of view follows (about 55 deg)."""
+    k = CameraConfig().intrinsics
+    assert (k.width, k.height) == (320, 240)
+    assert k.fx == pytest.approx(160.0 / math.tan(math.radians(35.0)))
+    assert k.fx == k.fy
+    assert math.degrees(k.vfov_rad) == pytest.approx(55.4, abs=0.2)
+
+
+def test_trunk_pixels_are_tagged_tree_where_the_trunk_is(camera: CameraModel) -> None:
+    """A frame facing a trunk has TREE pixels in the columns the trunk spans, and nowhere else."""
+    clean = camera.render(_level())
+    k = camera.intrinsics
+    half_px = k.fx * math.tan(math.asin(0.2 / 3.0))
+    cols = np.flatnonzero((clean.tags == int(Tag.TREE)).any(axis=0))
+    assert cols.size > 0
+    assert cols.min() >= k.cx - half_px - 2 and cols.max() <= k.cx + half_px + 2
+    assert cols.max() - cols.min() >= 2 * half_px - 3
+    centre = clean.tags[:, int(k.cx)]
+    assert np.all(centre[: int(k.cy)] == int(Tag.TREE))  # above the horizon: the trunk fills the column
+    assert np.mean(clean.depth_m[:, int(k.cx)][centre == int(Tag.TREE)]) == pytest.approx(2.8, abs=0.1)
+
+
+def test_ground_and_sky_fill_the_rest(camera: CameraModel) -> None:
+    """Below the horizon the ground (at its analytic depth), above it the sky (tag -1, infinite depth)."""
+    clean = camera.render(_level())
+    k = camera.intrinsics
+    col = 20  # away from the trunk
+    v = np.arange(k.height)
+    below = v + 0.5 > k.cy + 1
+    above = v + 0.5 < k.cy - 1
+    assert np.all(clean.tags[below, col] == int(Tag.GROUND))
+    assert np.all(clean.tags[above, col] == -1)
+    expected = EYE[2] * k.fy / (v[below] + 0.5 - k.cy)
+    assert np.allclose(clean.depth_m[below, col], expected, rtol=1e-3)
+    assert np.all(np.isinf(clean.depth_m[above, col]))
+    sky = clean.image[above, col].astype(float)
+    assert np.all(sky[:, 2] > sky[:, 0])  # blue sky
+
+
+def test_ground_is_in_front_of_buried_geometry() -> None:
+    """The analytic ground hides the part of an object below z = 0 (depth test against the renderer)."""
+    client = direct_client()
+    try:
+        rock = WorldObject(Tag.ROCK, "sphere", (2.0, 0.0, -0.3), (0.5, 0.0, 0.0))
+        cam = CameraModel(build_world(client, World((rock,))))
+        pitched = SensorPose(EYE, np.array([[math.cos(0.4), 0.0, math.sin(0.4)], [0.0, 1.0, 0.0],
+                                             [-math.sin(0.4), 0.0, math.cos(0.4)]]))
+        clean = cam.render(pitched)
+        rock_px = clean.tags == int(Tag.ROCK)
+        assert rock_px.any()
+        # every rock pixel lies where the ray meets the rock above the ground
+        v, u = np.nonzero(rock_px)
+        k = cam.intrinsics
+        rays = np.stack([np.ones(len(u)), -(u + 0.5 - k.cx) / k.fx, -(v + 0.5 - k.cy) / k.fy], axis=1)
+        world = rays @ pitched.rotation.T
+        z = EYE[2] + clean.depth_m[v, u] * world[:, 2]
+        assert np.all(z > -0.02)
+    finally:
+        client.disconnect()
+
+
+def test_render_is_deterministic(camera: CameraModel) -> None:
+    """The same pose renders the same image, tags and depth."""
+    a, b = camera.render(_level()), camera.render(_level())
+    assert np.array_equal(a.image, b.image) and np.array_equal(a.tags, b.tags)
+
+
+def test_low_light_darkens_the_whole_frame_sky_included(camera: CameraModel) -> None:
+    """Under a low light level the captured frame is darker everywhere, the sky as well."""
+    mount = MountPose(z=0.5)
+    bright = camera.capture(_level(), mount, 0.0, SensorConditions(1.0), np.random.default_rng(0))
+    dark = camera.capture(_level(), mount, 0.0, SensorConditions(0.1), np.random.default_rng(0))
+    sky = bright.clean.tags == -1
+    assert dark.frame.image[sky].mean() < 0.5 * bright.frame.image[sky].mean()
+    assert dark.frame.image.mean() < 0.5 * bright.frame.image.mean()
+    assert dark.exposure_s > bright.exposure_s
+    assert bright.frame.intrinsics == camera.intrinsics and bright.frame.mount == mount
+
+
+def test_clean_camera_returns_the_render(camera: CameraModel) -> None:
+    """Without corruption the frame is the clean render."""
+    clean_cam = CameraModel(camera.built, replace(CameraConfig(), corruption=None))
+    cap = clean_cam.capture(_level(), MountPose(), 1.0, SensorConditions(0.1), np.random.default_rng(0))
+    assert np.array_equal(cap.frame.image, cap.clean.image)
+
+
+def test_period_follows_the_physics_step() -> None:
+    """The default 0.066 s period suits the 2 ms step; the 10 ms step gets 0.07 s; latency stays 0.03 s."""
+    assert CameraConfig.for_physics_step(0.002).period_s == 0.066
+    ideal = CameraConfig.for_physics_step(0.01)
+    assert ideal.period_s == pytest.approx(0.07) and ideal.latency_s == pytest.approx(0.03)
+
+
+def test_config_validates_fields() -> None:
+    """Bad camera settings are refused with the field named."""
+    with pytest.raises(WorldConfigError, match="hfov_deg"):
+        CameraConfig(hfov_deg=0.0)
+    with pytest.raises(WorldConfigError, match="latency_s"):
+        CameraConfig(latency_s=-0.01)
+    with pytest.raises(WorldConfigError, match="far_m"):
+        CameraConfig(near_m=1.0, far_m=0.5)
