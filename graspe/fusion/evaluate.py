@@ -1,0 +1,175 @@
+"""False positive and false negative rates of traversability predictions (Section V-C).
+
+A candidate is *non-traversable* when any of its T labels is 0 and *traversable* when all are 1.
+It is *predicted traversable* when ``min_t E_hat_t >= e_th`` (the planner's test, Algorithm 1).
+FPR = non-traversable candidates predicted traversable / all non-traversable candidates; FNR =
+traversable candidates predicted non-traversable / all traversable candidates. A rate whose
+denominator is empty is reported as ``None``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from graspe.fusion.dataset import CONDITIONS
+from graspe.params import PlannerParams
+
+__all__ = ["Rates", "evaluate_checkpoint", "evaluate_predictions", "roc_auc", "traversability_rates"]
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Confusion counts and rates of one set of candidates.
+
+    Attributes:
+        samples: Candidates scored.
+        positives: Traversable candidates (all labels 1).
+        negatives: Non-traversable candidates.
+        false_positives: Non-traversable candidates predicted traversable.
+        false_negatives: Traversable candidates predicted non-traversable.
+    """
+
+    samples: int
+    positives: int
+    negatives: int
+    false_positives: int
+    false_negatives: int
+
+    @property
+    def fpr(self) -> float | None:
+        """False positive rate, or ``None`` without negatives."""
+        return self.false_positives / self.negatives if self.negatives else None
+
+    @property
+    def fnr(self) -> float | None:
+        """False negative rate, or ``None`` without positives."""
+        return self.false_negatives / self.positives if self.positives else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """``fpr``, ``fnr``, ``samples`` and the counts."""
+        return {
+            "fpr": self.fpr,
+            "fnr": self.fnr,
+            "samples": self.samples,
+            "positives": self.positives,
+            "negatives": self.negatives,
+            "false_positives": self.false_positives,
+            "false_negatives": self.false_negatives,
+        }
+
+
+def traversability_rates(e_hat: np.ndarray, labels: np.ndarray, e_th: float = PlannerParams().e_th) -> Rates:
+    """Rates of predictions ``e_hat`` against ``labels``, both ``(..., T)``."""
+    e = np.asarray(e_hat, np.float64)
+    y = np.asarray(labels)
+    if e.shape != y.shape or e.ndim < 1:
+        raise ValueError(
+            f"traversability_rates: expected e_hat and labels of one shape (..., T) "
+            f"(got {e.shape} and {y.shape})"
+        )
+    e, y = e.reshape(-1, e.shape[-1]), y.reshape(-1, y.shape[-1])
+    positive = (y >= 0.5).all(axis=1)
+    predicted = e.min(axis=1) >= e_th
+    return Rates(
+        int(positive.size),
+        int(positive.sum()),
+        int((~positive).sum()),
+        int((predicted & ~positive).sum()),
+        int((~predicted & positive).sum()),
+    )
+
+
+def roc_auc(e_hat: np.ndarray, labels: np.ndarray) -> float | None:
+    """Area under the ROC curve of ``min_t E_hat_t`` as a traversability score (threshold free).
+
+    The probability that a traversable candidate scores higher than a non-traversable one (ties
+    count half); ``None`` when either class is absent. Not in the paper: it tells whether a model
+    ranks candidates well even when its probabilities sit on one side of e_th.
+    """
+    e = np.asarray(e_hat, np.float64)
+    y = np.asarray(labels)
+    score = e.reshape(-1, e.shape[-1]).min(axis=1)
+    positive = (y.reshape(-1, y.shape[-1]) >= 0.5).all(axis=1)
+    n_pos, n_neg = int(positive.sum()), int((~positive).sum())
+    if n_pos == 0 or n_neg == 0:
+        return None
+    order = np.argsort(score, kind="mergesort")
+    ranks = np.empty(score.size)
+    ranks[order] = np.arange(1, score.size + 1)
+    sorted_scores = score[order]  # average ranks over ties
+    _, start, counts = np.unique(sorted_scores, return_index=True, return_counts=True)
+    for s0, c in zip(start[counts > 1], counts[counts > 1], strict=True):
+        ranks[order[s0: s0 + c]] = s0 + (c + 1) / 2.0
+    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+def evaluate_predictions(
+    e_hat: np.ndarray, labels: np.ndarray, condition: np.ndarray, e_th: float = PlannerParams().e_th
+) -> dict[str, Any]:
+    """Overall and per-condition rates.
+
+    Args:
+        e_hat: ``(M, K, T)`` predictions.
+        labels: ``(M, K, T)`` labels.
+        condition: ``(M,)`` condition codes (:data:`~graspe.fusion.dataset.CONDITIONS`).
+        e_th: Success probability threshold.
+
+    Returns:
+        ``{"fpr", "fnr", "samples", ..., "auc", "by_condition": {name: {...}}}`` (every condition
+        listed, with zero samples where absent).
+    """
+    out = {**traversability_rates(e_hat, labels, e_th).to_dict(), "auc": roc_auc(e_hat, labels)}
+    cond = np.asarray(condition)
+    out["by_condition"] = {
+        name: {
+            **traversability_rates(e_hat[cond == i], labels[cond == i], e_th).to_dict(),
+            "auc": roc_auc(e_hat[cond == i], labels[cond == i]),
+        }
+        for i, name in enumerate(CONDITIONS)
+    }
+    out["e_th"] = float(e_th)
+    return out
+
+
+def evaluate_checkpoint(
+    checkpoint: str | os.PathLike[str],
+    data_dir: str | os.PathLike[str],
+    split: str = "test",
+    e_th: float = PlannerParams().e_th,
+    cache_dir: str | os.PathLike[str] | None = None,
+    progress: bool = True,
+    best: bool = True,
+) -> dict[str, Any]:
+    """FPR and FNR of a checkpoint's model on one split of a data set (overall and by condition).
+
+    The rows go through the checkpoint's own preprocessing (profile sizes, reliability settings);
+    the model is the best validation epoch's unless ``best`` is False.
+
+    Raises:
+        DatasetError: If the split is empty.
+        CheckpointError: If the checkpoint does not fit this code.
+    """
+    from graspe.fusion.checkpoint import load_checkpoint
+    from graspe.fusion.errors import DatasetError
+    from graspe.fusion.train import predict_split, prepare_split
+
+    ckpt = load_checkpoint(checkpoint)
+    predictor = ckpt.predictor(best)
+    data = prepare_split(data_dir, split, predictor.preprocessor, cache_dir, progress)
+    if data is None:
+        raise DatasetError(data_dir, "split", f"no observations in the {split} split")
+    e_hat = predict_split(predictor.net, predictor.rasteriser, data)
+    out = evaluate_predictions(e_hat, data.labels, data.condition, e_th)
+    out.update(
+        checkpoint=str(checkpoint),
+        profile=ckpt.profile,
+        variant=ckpt.variant,
+        split=split,
+        epoch=ckpt.best_epoch if best else ckpt.epoch,
+        mse=float(np.mean((e_hat - data.labels) ** 2)),
+    )
+    return out

@@ -1,0 +1,250 @@
+"""GrASPE's prediction model psi: O_t -> E_hat (Section IV), its profiles and the online predictor.
+
+:class:`GraspeNet` joins the encoders (ImgNet, PointNet, TrajNet, VelNet), the reliability-aware
+graph (Eq. 7, 8) and the A-GNN. Image, points and velocity history are encoded once per
+observation; each candidate adds only its trajectory image, so K candidates cost one TrajNet batch
+and one A-GNN batch (:meth:`GraspeNet.forward` takes an ``obs_index`` that maps each candidate to
+its observation).
+
+Profiles (DESIGN item 10): ``paper`` is the paper's configuration (ResNet18 at full width on
+320 x 240 images, N_p = 10000), meant for a GPU; ``cpu`` keeps every stage but thinner and
+smaller so that training and inference fit a 2-core CPU; ``tiny`` is for tests and smoke runs.
+
+Variants (the paper's ablations): ``graspe``; ``no-reliability`` (r_ij = 1 in Eq. 7);
+``no-agnn`` (three 1-D convolutions over f_vec instead of the graph layers).
+
+:class:`GraspePredictor` implements :class:`~graspe.interfaces.TraversabilityPredictor`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from graspe.fusion.agnn import AGNN, ConvHead
+from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet
+from graspe.fusion.graph import FeatureLayout, adjacency
+from graspe.fusion.preprocess import PreparedObservation, Preprocessor
+from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
+from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
+from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
+from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
+from graspe.params import GraphParams, ReliabilityParams
+
+__all__ = [
+    "PROFILES",
+    "VARIANTS",
+    "GraspeNet",
+    "GraspePredictor",
+    "ModelProfile",
+    "SensorGeometry",
+    "canonical_variant",
+    "get_profile",
+]
+
+
+@dataclass(frozen=True)
+class SensorGeometry:
+    """The camera geometry the trajectory images are drawn with (recorded in checkpoints).
+
+    Attributes:
+        intrinsics: Camera pinhole model at its native size.
+        mount: Camera pose in the footprint frame.
+    """
+
+    intrinsics: CameraIntrinsics
+    mount: MountPose
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-type form."""
+        return {"intrinsics": dataclasses.asdict(self.intrinsics), "mount": dataclasses.asdict(self.mount)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SensorGeometry:
+        """Inverse of :meth:`to_dict`."""
+        return cls(CameraIntrinsics(**d["intrinsics"]), MountPose(**d["mount"]))
+
+
+class GraspeNet(nn.Module):
+    """Encoders, reliability-aware graph and head: ``E_hat = psi(O_t)`` for a batch of candidates.
+
+    Args:
+        profile: Layer and input sizes.
+        variant: ``graspe``, ``no-reliability`` or ``no-agnn``.
+        graph: lambda (Eq. 7) and the horizon T.
+        history_steps: Steps of V_t (50).
+
+    Shapes (``B`` observations, ``S`` candidates over all of them):
+        - images: ``(B, 3, h, w)`` uint8; points: ``(B, N_p, 3)``; velocity: ``(B, 50, 2)``
+        - r_img, r_point: ``(B,)``
+        - trajectories: ``(S, h, w)`` uint8 binary; obs_index: ``(S,)`` long in ``[0, B)``
+        - output: ``(S, T)`` E_hat in [0, 1]
+    """
+
+    def __init__(
+        self,
+        profile: ModelProfile,
+        variant: str = "graspe",
+        graph: GraphParams | None = None,
+        history_steps: int = 50,
+    ) -> None:
+        super().__init__()
+        self.profile = profile
+        self.variant = canonical_variant(variant)
+        self.graph_params = graph or GraphParams()
+        self.layout = FeatureLayout()
+        if self.layout.n != self.graph_params.n:
+            raise ValueError(
+                f"GraspeNet: the feature layout has {self.layout.n} nodes, GraphParams.n = "
+                f"{self.graph_params.n}"
+            )
+        p, lay, t = profile, self.layout, self.graph_params.horizon
+        self.img_net = ImgNet(p.img_width, lay.n_img, cbam=p.cbam)
+        self.point_net = PointNet(p.point_widths, lay.n_point)
+        self.traj_net = TrajNet(p.image_h, p.image_w, p.traj_channels, lay.n_traj)
+        self.vel_net = VelNet(p.vel_channels, history_steps, lay.n_vel)
+        self.head: AGNN | ConvHead
+        if self.variant == "no-agnn":
+            self.head = ConvHead(lay.n, t, p.gnn_channels, p.dense_hidden, p.dropout)
+        else:
+            self.head = AGNN(lay.n, t, p.gnn_channels, p.gat_heads, p.dense_hidden, p.dropout, p.gat_residual)
+
+    def reset_parameters(self) -> None:
+        """Reset every sub-module."""
+        for m in (self.img_net, self.point_net, self.traj_net, self.vel_net, self.head):
+            m.reset_parameters()
+
+    def encode_observations(
+        self, images: Tensor, points: Tensor, velocity: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """``(f_img (B, 40), f_point (B, 40), f_vel (B, 20))``, once per observation."""
+        return self.img_net(images), self.point_net(points), self.vel_net(velocity)
+
+    def encode_trajectories(self, trajectories: Tensor) -> Tensor:
+        """f_traj ``(S, 20)`` of the candidates' trajectory images ``(S, h, w)``."""
+        return self.traj_net(trajectories.unsqueeze(1))
+
+    def graph(self, f_vec: Tensor, r_img: Tensor, r_point: Tensor) -> Tensor | None:
+        """W ``(S, N, N)`` (Eq. 7); r_ij = 1 for ``no-reliability``; ``None`` for ``no-agnn``."""
+        lam = self.graph_params.lambda_
+        if self.variant == "no-agnn":
+            return None
+        if self.variant == "no-reliability":
+            return adjacency(f_vec, None, None, lam, self.layout)
+        return adjacency(f_vec, r_img, r_point, lam, self.layout)
+
+    def fuse(self, f_vec: Tensor, w: Tensor | None) -> Tensor:
+        """E_hat ``(S, T)`` from f_vec ``(S, N)`` and W."""
+        if isinstance(self.head, ConvHead):
+            return self.head(f_vec)
+        assert w is not None
+        return self.head(f_vec, w)
+
+    def forward(
+        self,
+        images: Tensor,
+        points: Tensor,
+        velocity: Tensor,
+        r_img: Tensor,
+        r_point: Tensor,
+        trajectories: Tensor,
+        obs_index: Tensor,
+    ) -> Tensor:
+        """E_hat of every candidate (see the class docstring for shapes)."""
+        f_img, f_point, f_vel = self.encode_observations(images, points, velocity)
+        f_traj = self.encode_trajectories(trajectories)
+        f_vec = torch.cat([f_img[obs_index], f_point[obs_index], f_traj, f_vel[obs_index]], dim=1)
+        return self.fuse(f_vec, self.graph(f_vec, r_img[obs_index], r_point[obs_index]))
+
+    def extra_repr(self) -> str:
+        return f"profile={self.profile.name}, variant={self.variant}"
+
+
+class GraspePredictor:
+    """Online traversability prediction with a :class:`GraspeNet` (a ``TraversabilityPredictor``).
+
+    ``predict`` computes r_img, r_point, f_img, f_point and f_vel once per observation, then the
+    trajectory images, f_traj, W and the head for all K candidates in one batch.
+
+    Args:
+        net: The model (put in eval mode).
+        camera: Camera geometry for the trajectory images (that of the training data).
+        reliability: alpha, beta, C thresholds.
+        image_norm, point_norm: Reliability normalisations.
+        trajectory: Trajectory band geometry.
+    """
+
+    def __init__(
+        self,
+        net: GraspeNet,
+        camera: SensorGeometry,
+        reliability: ReliabilityParams | None = None,
+        image_norm: ImageReliabilityParams | None = None,
+        point_norm: PointReliabilityParams | None = None,
+        trajectory: TrajectoryImageParams | None = None,
+    ) -> None:
+        self.net = net.eval()
+        self.camera = camera
+        p, g = net.profile, net.graph_params
+        self.preprocessor = Preprocessor(
+            p.image_w, p.image_h, p.n_p, net.vel_net.steps, reliability, image_norm, point_norm
+        )
+        self.rasteriser = TrajectoryRasteriser(
+            camera.intrinsics, camera.mount, p.image_w, p.image_h, g.horizon, g.step_dt_s, trajectory
+        )
+
+    @property
+    def profile(self) -> ModelProfile:
+        """The model's profile."""
+        return self.net.profile
+
+    def predict_prepared(self, prepared: PreparedObservation, candidates: np.ndarray) -> Prediction:
+        """E_hat for ``candidates`` ``(K, 2)`` from an already prepared observation."""
+        c = np.asarray(candidates, np.float32).reshape(-1, 2)
+        timings = dict(prepared.timings_ms)
+        with torch.inference_mode():
+            t0 = time.perf_counter()
+            f_img, f_point, f_vel = self.net.encode_observations(
+                torch.from_numpy(prepared.image).unsqueeze(0),
+                torch.from_numpy(prepared.points).unsqueeze(0),
+                torch.from_numpy(prepared.velocity).unsqueeze(0),
+            )
+            t1 = time.perf_counter()
+            traj = torch.from_numpy(self.rasteriser.render(c))
+            t2 = time.perf_counter()
+            f_traj = self.net.encode_trajectories(traj)
+            k = c.shape[0]
+            f_vec = torch.cat(
+                [f_img.expand(k, -1), f_point.expand(k, -1), f_traj, f_vel.expand(k, -1)], dim=1
+            )
+            t3 = time.perf_counter()
+            r_img = torch.full((k,), prepared.r_img)
+            r_point = torch.full((k,), prepared.r_point)
+            w = self.net.graph(f_vec, r_img, r_point)
+            t4 = time.perf_counter()
+            e_hat = self.net.fuse(f_vec, w).numpy()
+            t5 = time.perf_counter()
+        timings.update(
+            encoders=(t1 - t0) * 1e3,
+            trajectory_image=(t2 - t1) * 1e3,
+            traj_net=(t3 - t2) * 1e3,
+            graph=(t4 - t3) * 1e3,
+            gnn=(t5 - t4) * 1e3,
+        )
+        return Prediction(e_hat, prepared.r_img, prepared.r_point, timings)
+
+    def predict(self, observation: Observation, candidates: np.ndarray) -> Prediction:
+        """E_hat ``(K, T)`` for ``candidates`` ``(K, 2)`` of (v [m/s], w [rad/s])."""
+        c = np.asarray(candidates, np.float32)
+        if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
+            raise ValueError(f"predict: expected candidates of shape (K, 2) with K >= 1 (got {c.shape})")
+        t0 = time.perf_counter()
+        prediction = self.predict_prepared(self.preprocessor.prepare(observation), c)
+        prediction.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
+        return prediction

@@ -1,0 +1,377 @@
+"""Synthetic sensor data for tests and benchmarks of the prediction model (no simulator needed).
+
+An analytic ray caster gives a VLP-16-like organised scan of a scene made of the ground plane,
+axis-aligned boxes, vertical cylinders (trunks) and tall-grass volumes whose returns scatter
+(an exponential free path inside the volume); a procedural image generator gives textured RGB
+frames with a brightness factor, blur and occlusion. The default geometry is that of the paper's
+robot: a camera at the front of a Spot-like body and a VLP-16 on its back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from graspe.interfaces import (
+    CameraFrame,
+    CameraIntrinsics,
+    LidarScan,
+    MountPose,
+    Observation,
+    Odometry,
+    Pose,
+    Twist,
+)
+
+__all__ = [
+    "DEFAULT_CAMERA_INTRINSICS",
+    "DEFAULT_CAMERA_MOUNT",
+    "DEFAULT_LIDAR_MOUNT",
+    "Box",
+    "Cylinder",
+    "GrassVolume",
+    "synthetic_image",
+    "synthetic_observation",
+    "synthetic_scan",
+    "vlp16_angles",
+]
+
+DEFAULT_CAMERA_INTRINSICS = CameraIntrinsics.from_hfov(320, 240, math.radians(70.0))
+"""320 x 240 pinhole camera with a 70 deg horizontal field of view (RealSense L515 RGB)."""
+DEFAULT_CAMERA_MOUNT = MountPose(x=0.45, y=0.0, z=0.55, pitch=math.radians(20.0))
+"""Front camera of a Spot-like body, 0.55 m above the ground, tilted 20 deg down."""
+DEFAULT_LIDAR_MOUNT = MountPose(x=-0.2, y=0.0, z=0.75)
+"""VLP-16 on the back of a Spot-like body, level, 0.75 m above the ground."""
+
+
+def vlp16_angles(columns: int = 1800) -> tuple[np.ndarray, np.ndarray]:
+    """``(elevation (16,), azimuth (columns,))`` of a VLP-16 [rad]: -15..15 deg by 2, full turn."""
+    elevation = np.radians(np.arange(-15.0, 16.0, 2.0))
+    azimuth = np.linspace(-math.pi, math.pi, columns, endpoint=False)
+    return elevation, azimuth
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box in the footprint frame: centre (x, y, z) and size (sx, sy, sz) [m]."""
+
+    x: float
+    y: float
+    z: float
+    sx: float
+    sy: float
+    sz: float
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Vertical cylinder standing on the ground: axis at (x, y), radius and height [m]."""
+
+    x: float
+    y: float
+    radius: float
+    height: float
+
+
+@dataclass(frozen=True)
+class GrassVolume:
+    """Tall grass: an axis-aligned volume on the ground that scatters rays.
+
+    Attributes:
+        x0, x1, y0, y1: Extent in the footprint frame [m].
+        height: Grass height [m].
+        density_per_m: Blades hit per metre of ray inside the volume (mean free path 1 / density).
+    """
+
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+    height: float = 0.9
+    density_per_m: float = 3.0
+
+
+def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Entry and exit ray parameters of an axis-aligned box (inf where missed)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t1, t2 = (lo - o) * inv, (hi - o) * inv
+    tn = np.nanmax(np.minimum(t1, t2), axis=-1)
+    tf = np.nanmin(np.maximum(t1, t2), axis=-1)
+    hit = tf >= np.maximum(tn, 0.0)
+    return np.where(hit, np.maximum(tn, 0.0), np.inf), np.where(hit, tf, np.inf)
+
+
+def synthetic_scan(
+    rng: np.random.Generator,
+    *,
+    boxes: tuple[Box, ...] = (),
+    cylinders: tuple[Cylinder, ...] = (),
+    grass: tuple[GrassVolume, ...] = (),
+    mount: MountPose = DEFAULT_LIDAR_MOUNT,
+    columns: int = 1800,
+    max_range_m: float = 100.0,
+    noise_m: float = 0.0,
+    stamp_s: float = 0.0,
+) -> LidarScan:
+    """A VLP-16-like organised scan of a synthetic scene (ground plane z = 0 plus objects).
+
+    Args:
+        rng: Random generator (grass scattering and range noise).
+        boxes, cylinders, grass: Scene objects in the footprint frame.
+        mount: LiDAR pose in the footprint frame.
+        columns: Azimuth columns per revolution.
+        max_range_m: Returns beyond this range are NaN [m].
+        noise_m: Standard deviation of Gaussian range noise [m].
+    """
+    el, az = vlp16_angles(columns)
+    ce, se = np.cos(el)[:, None], np.sin(el)[:, None]
+    d_s = np.stack([ce * np.cos(az)[None], ce * np.sin(az)[None], se * np.ones((1, columns))], axis=-1)
+    d = d_s.reshape(-1, 3) @ mount.rotation().T
+    o = mount.translation()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d[:, 2] < 0, -o[2] / d[:, 2], np.inf)
+    for b in boxes:
+        c, half = np.array([b.x, b.y, b.z]), np.array([b.sx, b.sy, b.sz]) / 2
+        tn, _ = _slab(o, d, c - half, c + half)
+        t = np.minimum(t, tn)
+    for cy in cylinders:
+        ox, oy = o[0] - cy.x, o[1] - cy.y
+        a = d[:, 0] ** 2 + d[:, 1] ** 2
+        bq = 2 * (ox * d[:, 0] + oy * d[:, 1])
+        cq = ox * ox + oy * oy - cy.radius**2
+        disc = bq * bq - 4 * a * cq
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tc = (-bq - np.sqrt(disc)) / (2 * a)
+        z = o[2] + tc * d[:, 2]
+        ok = (disc >= 0) & (tc > 0) & (z >= 0) & (z <= cy.height)
+        t = np.where(ok, np.minimum(t, tc), t)
+    for g in grass:
+        tn, tf = _slab(o, d, np.array([g.x0, g.y0, 0.0]), np.array([g.x1, g.y1, g.height]))
+        tg = tn + rng.exponential(1.0 / g.density_per_m, size=tn.shape)
+        scatter = np.isfinite(tn) & (tg < tf) & (tg < t)
+        t = np.where(scatter, tg, t)
+    if noise_m > 0:
+        t = t + rng.normal(0.0, noise_m, size=t.shape)
+    t = np.where((t > 0) & (t <= max_range_m), t, np.nan)
+    return LidarScan(stamp_s, t.reshape(el.size, columns).astype(np.float32), el, az, mount)
+
+
+def synthetic_image(
+    rng: np.random.Generator,
+    intrinsics: CameraIntrinsics = DEFAULT_CAMERA_INTRINSICS,
+    *,
+    brightness: float = 1.0,
+    blur_px: float = 0.0,
+    occlusion: float = 0.0,
+    shapes: int = 40,
+) -> np.ndarray:
+    """A textured outdoor-like RGB image: sky, ground, random shapes and fine texture.
+
+    Args:
+        rng: Random generator.
+        intrinsics: Image size.
+        brightness: Multiplies the intensities (low light below 1).
+        blur_px: Standard deviation of a Gaussian (motion/defocus) blur [px].
+        occlusion: Fraction of the image, from the top, covered by a dark, smooth leaf.
+        shapes: Number of random rectangles and circles.
+
+    Returns:
+        ``(height, width, 3)`` uint8 RGB.
+    """
+    h, w = intrinsics.height, intrinsics.width
+    img: np.ndarray = np.empty((h, w, 3), np.float32)
+    horizon = int(h * 0.35)
+    img[:horizon] = (170, 200, 235)
+    img[horizon:] = (95, 120, 70)
+    for _ in range(shapes):
+        colour = tuple(float(c) for c in rng.uniform(20, 235, size=3))
+        x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
+        if rng.random() < 0.5:
+            x2, y2 = x + int(rng.integers(4, w // 4)), y + int(rng.integers(4, h // 4))
+            cv2.rectangle(img, (x, y), (x2, y2), colour, thickness=-1)
+        else:
+            cv2.circle(img, (x, y), int(rng.integers(3, h // 6)), colour, thickness=-1)
+    img += rng.normal(0.0, 12.0, size=(h, w, 1)).astype(np.float32)
+    if blur_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur_px)
+    if occlusion > 0:
+        rows = round(h * min(occlusion, 1.0))
+        img[:rows] = cv2.GaussianBlur(img[:rows], (0, 0), 12.0) * 0.25 + np.array((10, 40, 10), np.float32)
+    img *= brightness
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def synthetic_observation(
+    rng: np.random.Generator,
+    *,
+    camera: bool = True,
+    lidar: bool = True,
+    intrinsics: CameraIntrinsics = DEFAULT_CAMERA_INTRINSICS,
+    camera_mount: MountPose = DEFAULT_CAMERA_MOUNT,
+    lidar_mount: MountPose = DEFAULT_LIDAR_MOUNT,
+    history_steps: int = 50,
+    stamp_s: float = 0.0,
+) -> Observation:
+    """A realistic-sized observation: textured image, 16 x 1800 scan of trees, rocks and grass.
+
+    The scene is random (trunks, boxes and a grass patch in front of the robot); the velocity
+    history is a smooth random walk.
+    """
+    n_trees = int(rng.integers(3, 9))
+    cylinders = tuple(
+        Cylinder(float(rng.uniform(1.5, 15)), float(rng.uniform(-8, 8)), float(rng.uniform(0.1, 0.35)), 4.0)
+        for _ in range(n_trees)
+    )
+    boxes = tuple(
+        Box(
+            float(rng.uniform(-10, 12)),
+            float(rng.uniform(-8, 8)),
+            0.3,
+            float(rng.uniform(0.3, 1.2)),
+            float(rng.uniform(0.3, 1.2)),
+            0.6,
+        )
+        for _ in range(4)
+    )
+    gx = float(rng.uniform(2, 6))
+    grass = (GrassVolume(gx, gx + 3.0, -1.5, 1.5),)
+    frame = (
+        CameraFrame(stamp_s, synthetic_image(rng, intrinsics), intrinsics, camera_mount) if camera else None
+    )
+    scan = (
+        synthetic_scan(rng, boxes=boxes, cylinders=cylinders, grass=grass, mount=lidar_mount, stamp_s=stamp_s)
+        if lidar
+        else None
+    )
+    v = np.clip(np.cumsum(rng.normal(0, 0.05, history_steps)) + 0.6, 0.0, 1.5)
+    wz = np.clip(np.cumsum(rng.normal(0, 0.05, history_steps)), -1.0, 1.0)
+    vh = np.stack([v, wz], axis=1).astype(np.float32)
+    odom = Odometry(stamp_s, Pose(), Twist(v_x=float(v[-1]), w_z=float(wz[-1])))
+    return Observation(stamp_s, odom, frame, scan, vh)
+
+
+def label_candidates(
+    candidates: np.ndarray,
+    boxes: tuple[Box, ...],
+    cylinders: tuple[Cylinder, ...],
+    horizon: int = 10,
+    step_dt_s: float = 0.3,
+    half_width_m: float = 0.25,
+) -> np.ndarray:
+    """Labels E_t ``(K, T)`` of candidates in a synthetic scene: 1 before the first collision, 0 from it.
+
+    The footprint centre is followed along each candidate's arc (sampled four times a step); a
+    step fails when the centre comes within ``half_width_m`` of a box's footprint or a trunk.
+    Grass is pliable and never fails.
+    """
+    from graspe.fusion.trajectory_image import extrapolate_arc
+
+    sub = 4
+    x, y, _ = extrapolate_arc(candidates, horizon, step_dt_s, sub)
+    hit = np.zeros(x.shape, bool)
+    for b in boxes:
+        dx = np.maximum(np.abs(x - b.x) - b.sx / 2, 0.0)
+        dy = np.maximum(np.abs(y - b.y) - b.sy / 2, 0.0)
+        hit |= np.hypot(dx, dy) < half_width_m
+    for c in cylinders:
+        hit |= np.hypot(x - c.x, y - c.y) < c.radius + half_width_m
+    # step t (1..T) covers samples up to t * sub; a failure at sample s fails steps ceil(s / sub)..T
+    first = np.where(hit.any(axis=1), hit.argmax(axis=1), x.shape[1])
+    first_step = np.ceil(first / sub).astype(int)  # index of the first failed step, 1-based
+    steps = np.arange(1, horizon + 1)[None, :]
+    return (steps < first_step[:, None]).astype(np.float32)
+
+
+def synthetic_dataset(
+    directory: str,
+    rng: np.random.Generator,
+    *,
+    observations: int,
+    candidates: int = 10,
+    shard_size: int = 64,
+    worlds: int = 8,
+    horizon: int = 10,
+    step_dt_s: float = 0.3,
+) -> None:
+    """Write a synthetic data set in the collector's format (:mod:`graspe.fusion.dataset`).
+
+    Each observation is a random scene of trunks, rocks and grass in front of the robot, with its
+    camera image, scan and velocity history; its candidates are random ``(v, w)`` labelled by
+    :func:`label_candidates`. Observations are spread over ``worlds`` world seeds (and splits by
+    :func:`~graspe.fusion.dataset.split_for_world_seed`); conditions follow the scene (grass when
+    the grass patch is near, low light and occlusion at random, with darker or occluded images).
+    """
+    from graspe.fusion.dataset import (
+        CONDITIONS,
+        ShardMeta,
+        ShardWriter,
+        init_dataset,
+        record_from_observation,
+        split_for_world_seed,
+    )
+
+    init_dataset(directory, {"synthetic": {"observations": observations, "candidates": candidates}}, 0)
+    el, az = vlp16_angles()
+    meta = ShardMeta(
+        DEFAULT_CAMERA_INTRINSICS,
+        DEFAULT_CAMERA_MOUNT,
+        tuple(el),
+        tuple(az),
+        DEFAULT_LIDAR_MOUNT,
+        horizon,
+        step_dt_s,
+        extra={"source": "graspe.fusion.synthetic"},
+    )
+    with ShardWriter(directory, meta, shard_size) as writer:
+        for i in range(observations):
+            world = int(i * worlds // observations)
+            cond = int(rng.integers(0, len(CONDITIONS)))
+            cylinders = tuple(
+                Cylinder(
+                    float(rng.uniform(1.0, 6.0)),
+                    float(rng.uniform(-2.5, 2.5)),
+                    float(rng.uniform(0.1, 0.3)),
+                    4.0,
+                )
+                for _ in range(int(rng.integers(1, 4)))
+            )
+            boxes = tuple(
+                Box(
+                    float(rng.uniform(1.0, 6.0)),
+                    float(rng.uniform(-2.5, 2.5)),
+                    0.3,
+                    float(rng.uniform(0.3, 1.0)),
+                    float(rng.uniform(0.3, 1.0)),
+                    0.6,
+                )
+                for _ in range(int(rng.integers(0, 3)))
+            )
+            grass = (GrassVolume(1.0, 4.0, -2.0, 2.0),) if CONDITIONS[cond] == "grass" else ()
+            scan = synthetic_scan(rng, boxes=boxes, cylinders=cylinders, grass=grass)
+            image = synthetic_image(
+                rng,
+                brightness=0.15 if CONDITIONS[cond] == "low_light" else 1.0,
+                occlusion=0.6 if CONDITIONS[cond] == "occlusion" else 0.0,
+            )
+            frame = CameraFrame(0.0, image, DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT)
+            vh = np.stack(
+                [
+                    np.clip(np.cumsum(rng.normal(0, 0.05, 50)) + 0.6, 0, 1.5),
+                    np.clip(np.cumsum(rng.normal(0, 0.05, 50)), -1, 1),
+                ],
+                axis=1,
+            ).astype(np.float32)
+            obs = Observation(
+                0.0, Odometry(0.0, Pose(), Twist(float(vh[-1, 0]), 0.0, float(vh[-1, 1]))), frame, scan, vh
+            )
+            cand = np.column_stack([rng.uniform(0.0, 1.5, candidates), rng.uniform(-1.0, 1.0, candidates)])
+            labels = label_candidates(cand, boxes, cylinders, horizon, step_dt_s)
+            writer.add(
+                record_from_observation(
+                    obs, cand, labels, condition=cond, world_seed=world, split=split_for_world_seed(world)
+                )
+            )

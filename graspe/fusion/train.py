@@ -1,0 +1,433 @@
+"""Training of the prediction model (Appendix: Adam, lr 0.002, weight decay 0.00025, MSE loss).
+
+The data set's rows go through the same preprocessing as live observations
+(:func:`~graspe.fusion.dataset.observation_from_record`, then
+:class:`~graspe.fusion.preprocess.Preprocessor`); the result, one compact array per input, is
+cached next to the data (``DIR/.cache``) keyed by the shards, the profile and the preprocessing
+settings, so that training the three variants prepares the data once.
+
+Each step takes ``batch_observations`` observations with all their K candidates: images, points
+and velocity histories are encoded once per observation and reused for its K candidates; only
+the trajectory images (rendered on the fly) are per candidate. After each epoch the model is
+scored on the validation split (MSE, FPR and FNR at e_th) and a checkpoint is written atomically
+with the latest weights, the optimiser and generator states (to resume) and the weights of the
+best validation epoch (to use). A run is seeded: the same data, config and seed give the same
+weights on the same machine and thread count.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from graspe.fusion.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from graspe.fusion.dataset import (
+    SCHEMA_VERSION,
+    SPLITS,
+    ShardMeta,
+    iter_shards,
+    observation_from_record,
+    read_manifest,
+)
+from graspe.fusion.errors import CheckpointError, DatasetError
+from graspe.fusion.evaluate import traversability_rates
+from graspe.fusion.model import GraspeNet, SensorGeometry, canonical_variant, get_profile
+from graspe.fusion.preprocess import Preprocessor
+from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
+from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
+from graspe.params import GraphParams, PlannerParams, ReliabilityParams, TrainingParams
+from graspe.validation import require_positive, require_positive_int
+
+__all__ = ["PreparedSplit", "TrainConfig", "predict_split", "prepare_split", "train"]
+
+_PREPARE_VERSION = 1  # bump when the preprocessing changes what it produces
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        profile: Model profile name (``paper``, ``cpu``, ``tiny``).
+        variant: ``graspe``, ``no-reliability`` or ``no-agnn``.
+        epochs: Epochs in total (a resumed run continues up to this many).
+        seed: Seed of the weights, the dropout and the batch order.
+        lr: Adam learning rate (0.002).
+        weight_decay: Adam weight decay (0.00025).
+        batch_observations: Observations per step (each with its K candidates); the profile's by default.
+        e_th: Threshold for the validation FPR / FNR (0.56).
+        trajectory_view: View of the trajectory images, ``camera`` or ``bev``
+            (:class:`~graspe.fusion.trajectory_image.TrajectoryImageParams`).
+    """
+
+    profile: str = "cpu"
+    variant: str = "graspe"
+    epochs: int = 10
+    seed: int = 0
+    lr: float = TrainingParams().lr
+    weight_decay: float = TrainingParams().weight_decay
+    batch_observations: int | None = None
+    e_th: float = PlannerParams().e_th
+    trajectory_view: str = TrajectoryImageParams().view
+
+    def __post_init__(self) -> None:
+        get_profile(self.profile)
+        TrajectoryImageParams(view=self.trajectory_view)
+        object.__setattr__(self, "variant", canonical_variant(self.variant))
+        require_positive_int("TrainConfig", "epochs", self.epochs)
+        require_positive("TrainConfig", "lr", self.lr)
+        if self.batch_observations is not None:
+            require_positive_int("TrainConfig", "batch_observations", self.batch_observations)
+
+    @property
+    def batch(self) -> int:
+        """Observations per step."""
+        return self.batch_observations or get_profile(self.profile).batch_observations
+
+
+@dataclass
+class PreparedSplit:
+    """The preprocessed rows of one split (``M`` observations, ``K`` candidates each).
+
+    Attributes:
+        images: ``(M, 3, h, w)`` uint8. points: ``(M, N_p, 3)`` float32. velocity: ``(M, 50, 2)``.
+        r_img, r_point: ``(M,)`` float32 reliabilities.
+        candidates: ``(M, K, 2)``. labels: ``(M, K, T)``. condition: ``(M,)`` int8.
+        meta: Geometry of the data set.
+    """
+
+    images: np.ndarray
+    points: np.ndarray
+    velocity: np.ndarray
+    r_img: np.ndarray
+    r_point: np.ndarray
+    candidates: np.ndarray
+    labels: np.ndarray
+    condition: np.ndarray
+    meta: ShardMeta
+
+    _ARRAYS = ("images", "points", "velocity", "r_img", "r_point", "candidates", "labels", "condition")
+
+    def __len__(self) -> int:
+        return int(self.images.shape[0])
+
+
+def _fingerprint(data_dir: Path, split: str, pre: Preprocessor) -> str:
+    manifest = read_manifest(data_dir)
+    shards = []
+    for s in manifest.shards:
+        st = (data_dir / s.name).stat()
+        shards.append([s.name, st.st_size, st.st_mtime_ns])
+    key = {
+        "prepare": _PREPARE_VERSION,
+        "schema": SCHEMA_VERSION,
+        "split": split,
+        "shards": shards,
+        "size": [pre.image_w, pre.image_h, pre.n_p, pre.history_steps],
+        "reliability": dataclasses.asdict(pre.reliability),
+        "image_norm": dataclasses.asdict(pre.image_norm),
+        "point_norm": dataclasses.asdict(pre.point_norm),
+    }
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def prepare_split(
+    data_dir: str | os.PathLike[str],
+    split: str,
+    pre: Preprocessor,
+    cache_dir: str | os.PathLike[str] | None = None,
+    progress: bool = True,
+) -> PreparedSplit | None:
+    """Preprocess every row of ``split`` (``None`` when the split is empty).
+
+    Args:
+        data_dir: The data set.
+        split: ``train``, ``val`` or ``test``.
+        pre: The model's preprocessing.
+        cache_dir: Where to cache the result (``data_dir/.cache`` by default; ``""`` disables it).
+        progress: Show a progress bar on stderr.
+    """
+    from tqdm import tqdm
+
+    data_dir = Path(data_dir)
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
+    cache = None
+    if cache_dir != "":
+        cache = Path(cache_dir) if cache_dir is not None else data_dir / ".cache"
+        cache = cache / f"prepared-{split}-{_fingerprint(data_dir, split, pre)}.npz"
+        if cache.is_file():
+            with np.load(cache, allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in PreparedSplit._ARRAYS}
+                cached_meta = ShardMeta.from_dict(json.loads(str(npz["meta"])))
+            return PreparedSplit(**arrays, meta=cached_meta)
+    manifest = read_manifest(data_dir)
+    total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in manifest.shards)
+    parts: dict[str, list[Any]] = {k: [] for k in PreparedSplit._ARRAYS}
+    meta: ShardMeta | None = None
+    with tqdm(total=total, desc=f"prepare {split}", unit="obs", disable=not progress, file=sys.stderr) as bar:
+        for shard in iter_shards(data_dir, split):
+            meta = shard.meta
+            for i in range(len(shard)):
+                p = pre.prepare(observation_from_record(shard, i))
+                parts["images"].append(p.image)
+                parts["points"].append(p.points)
+                parts["velocity"].append(p.velocity)
+                parts["r_img"].append(np.float32(p.r_img))
+                parts["r_point"].append(np.float32(p.r_point))
+                bar.update(1)
+            parts["candidates"].append(shard.candidates)
+            parts["labels"].append(shard.labels)
+            parts["condition"].append(shard.condition)
+    if meta is None:
+        return None
+    stacked = {
+        k: np.stack(v) if k in ("images", "points", "velocity", "r_img", "r_point") else np.concatenate(v)
+        for k, v in parts.items()
+    }
+    out = PreparedSplit(**stacked, meta=meta)
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=cache.parent, prefix=f".{cache.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                payload: dict[str, Any] = {**stacked, "meta": np.array(json.dumps(meta.to_dict()))}
+                np.savez(f, **payload)
+            os.replace(tmp, cache)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    return out
+
+
+def _batches(n: int, batch: int, order: np.ndarray | None = None) -> Iterator[np.ndarray]:
+    idx = np.arange(n) if order is None else order
+    for start in range(0, n, batch):
+        yield idx[start : start + batch]
+
+
+def _step_inputs(
+    data: PreparedSplit, idx: np.ndarray, rasteriser: TrajectoryRasteriser
+) -> tuple[tuple[torch.Tensor, ...], torch.Tensor]:
+    """Model inputs of observations ``idx`` with all their candidates, and the labels ``(S, T)``."""
+    k = data.candidates.shape[1]
+    cands = data.candidates[idx].reshape(-1, 2)
+    traj = torch.from_numpy(rasteriser.render(cands))
+    obs_index = torch.arange(len(idx)).repeat_interleave(k)
+    inputs = (
+        torch.from_numpy(data.images[idx]),
+        torch.from_numpy(data.points[idx]),
+        torch.from_numpy(data.velocity[idx]),
+        torch.from_numpy(data.r_img[idx]),
+        torch.from_numpy(data.r_point[idx]),
+        traj,
+        obs_index,
+    )
+    labels = torch.from_numpy(data.labels[idx].reshape(-1, data.labels.shape[-1]))
+    return inputs, labels
+
+
+def predict_split(
+    net: GraspeNet, rasteriser: TrajectoryRasteriser, data: PreparedSplit, batch_observations: int = 32
+) -> np.ndarray:
+    """E_hat ``(M, K, T)`` of every candidate of a prepared split (eval mode, batched)."""
+    net.eval()
+    m, k, t = data.labels.shape
+    out = np.empty((m, k, t), np.float32)
+    with torch.inference_mode():
+        for idx in _batches(m, batch_observations):
+            inputs, _ = _step_inputs(data, idx, rasteriser)
+            out[idx] = net(*inputs).numpy().reshape(len(idx), k, t)
+    return out
+
+
+def _rng_state(np_rng: np.random.Generator) -> dict[str, Any]:
+    return {"torch": torch.get_rng_state(), "numpy": json.dumps(np_rng.bit_generator.state)}
+
+
+def _data_summary(data_dir: Path) -> dict[str, Any]:
+    manifest = read_manifest(data_dir)
+    return {
+        "path": str(data_dir.resolve()),
+        "shards": [s.name for s in manifest.shards],
+        "observations": manifest.observations,
+        "samples": manifest.samples,
+        "positive": manifest.positive,
+        "negative": manifest.negative,
+        "splits": manifest.split_counts(),
+    }
+
+
+def train(
+    data_dir: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    config: TrainConfig,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    cache_dir: str | os.PathLike[str] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Checkpoint:
+    """Train a model on ``data_dir`` and write its checkpoint to ``out`` after every epoch.
+
+    Args:
+        data_dir: The data set (train and val splits are used).
+        out: Checkpoint path.
+        config: Profile, variant, epochs, seed, optimiser settings.
+        resume: Continue from ``out`` if it exists (same profile, variant, seed, data); otherwise
+            an existing ``out`` is overwritten.
+        progress: Progress bars on stderr.
+        cache_dir: Cache of the prepared data (see :func:`prepare_split`).
+        log: Called with one line per epoch.
+
+    Returns:
+        The final checkpoint.
+
+    Raises:
+        DatasetError: If the training split is empty.
+        CheckpointError: If ``resume`` finds a checkpoint of another run.
+    """
+    from tqdm import tqdm
+
+    data_dir, out = Path(data_dir), Path(out)
+    profile = get_profile(config.profile)
+    pre = Preprocessor(profile.image_w, profile.image_h, profile.n_p)
+    train_set = prepare_split(data_dir, "train", pre, cache_dir, progress)
+    if train_set is None:
+        raise DatasetError(data_dir, "split", "no observations in the train split")
+    val_set = prepare_split(data_dir, "val", pre, cache_dir, progress)
+    meta = train_set.meta
+    graph = GraphParams(horizon=int(meta.horizon), step_dt_s=float(meta.step_dt_s))
+    camera = SensorGeometry(meta.camera_intrinsics, meta.camera_mount)
+    traj_params = TrajectoryImageParams(view=config.trajectory_view)
+    rasteriser = TrajectoryRasteriser(
+        camera.intrinsics,
+        camera.mount,
+        profile.image_w,
+        profile.image_h,
+        graph.horizon,
+        graph.step_dt_s,
+        traj_params,
+    )
+    run_config = {
+        **dataclasses.asdict(config),
+        "batch_observations": config.batch,
+        "threads": torch.get_num_threads(),
+        "data": _data_summary(data_dir),
+    }
+
+    torch.manual_seed(config.seed)
+    np_rng = np.random.default_rng(config.seed)
+    net = GraspeNet(profile, config.variant, graph)
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    ckpt = Checkpoint(
+        profile.name,
+        config.variant,
+        net.state_dict(),
+        camera,
+        run_config,
+        graph,
+        ReliabilityParams(),
+        ImageReliabilityParams(),
+        PointReliabilityParams(),
+        traj_params,
+    )
+    best_loss = float("inf")
+    if resume and out.is_file():
+        old = load_checkpoint(out)
+        same = {
+            k: old.config.get(k) == run_config.get(k)
+            for k in ("profile", "variant", "seed", "lr", "weight_decay", "batch_observations")
+        }
+        same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]
+        if not all(same.values()):
+            raise CheckpointError(
+                out,
+                f"cannot resume: it was trained with other settings "
+                f"({', '.join(k for k, v in same.items() if not v)} differ)",
+            )
+        net.load_state_dict(old.state_dict)
+        if old.optimizer is not None:
+            opt.load_state_dict(old.optimizer)
+        if old.rng is not None:
+            torch.set_rng_state(old.rng["torch"])
+            np_rng.bit_generator.state = json.loads(old.rng["numpy"])
+        ckpt = dataclasses.replace(old, config={**run_config, "resumed_at_epoch": old.epoch})
+        best_loss = min(
+            (h["val_loss"] for h in old.history if h.get("val_loss") is not None), default=float("inf")
+        )
+    loss_fn = nn.MSELoss()
+    n_train = len(train_set)
+    for epoch in range(ckpt.epoch, config.epochs):
+        t0 = time.perf_counter()
+        net.train()
+        order = np_rng.permutation(n_train)
+        epoch_set = train_set
+        steps = -(-n_train // config.batch)
+        total, count = 0.0, 0
+        with tqdm(
+            total=steps,
+            desc=f"epoch {epoch + 1}/{config.epochs}",
+            unit="step",
+            disable=not progress,
+            file=sys.stderr,
+            leave=False,
+        ) as bar:
+            for idx in _batches(n_train, config.batch, order):
+                if len(idx) < 2:  # batch norm needs two observations
+                    continue
+                inputs, labels = _step_inputs(epoch_set, idx, rasteriser)
+                opt.zero_grad(set_to_none=True)
+                loss = loss_fn(net(*inputs), labels)
+                loss.backward()
+                opt.step()
+                total += loss.item() * labels.shape[0]
+                count += labels.shape[0]
+                bar.update(1)
+                bar.set_postfix(loss=f"{total / max(count, 1):.4f}")
+        record: dict[str, Any] = {"epoch": epoch + 1, "train_loss": total / max(count, 1)}
+        if val_set is not None:
+            e_hat = predict_split(net, rasteriser, val_set)
+            rates = traversability_rates(e_hat, val_set.labels, config.e_th)
+            record.update(
+                val_loss=float(np.mean((e_hat - val_set.labels) ** 2)),
+                val_fpr=rates.fpr,
+                val_fnr=rates.fnr,
+                val_samples=rates.samples,
+            )
+        record["seconds"] = time.perf_counter() - t0
+        history = [*ckpt.history, record]
+        val_loss = record.get("val_loss")
+        # without a validation split the latest epoch counts as the best
+        improved = val_loss is None or val_loss < best_loss or ckpt.best_state_dict is None
+        if val_loss is not None and val_loss < best_loss:
+            best_loss = float(val_loss)
+        ckpt = dataclasses.replace(
+            ckpt,
+            state_dict=net.state_dict(),
+            epoch=epoch + 1,
+            history=history,
+            best_state_dict=copy.deepcopy(net.state_dict()) if improved else ckpt.best_state_dict,
+            best_epoch=epoch + 1 if improved else ckpt.best_epoch,
+            optimizer=opt.state_dict(),
+            rng=_rng_state(np_rng),
+        )
+        save_checkpoint(out, ckpt)
+        if log is not None:
+            fmt = {k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in record.items()}
+            log(" ".join(f"{k}={v}" for k, v in fmt.items()))
+    return ckpt

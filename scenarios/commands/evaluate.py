@@ -1,0 +1,70 @@
+"""``graspe evaluate``: FPR and FNR of trained models on a data set split, overall and by condition."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+
+def _checkpoint_arg(text: str) -> tuple[str, str]:
+    name, sep, path = text.partition("=")
+    if not sep or not name or not path:
+        raise argparse.ArgumentTypeError(f"expected NAME=PATH (got {text!r})")
+    return name, path
+
+
+def _fmt(x: float | None) -> str:
+    return "  n/a" if x is None else f"{x:5.3f}"
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import torch
+
+    from graspe.fusion.evaluate import evaluate_checkpoint
+    from scenarios.io import write_json_atomic
+
+    torch.set_num_threads(args.threads)
+    results: dict[str, Any] = {}
+    for name, path in args.checkpoint:
+        results[name] = evaluate_checkpoint(
+            path,
+            args.data,
+            args.split,
+            args.e_th,
+            cache_dir="" if args.no_cache else args.cache_dir,
+            progress=not args.json,
+        )
+    if args.out:
+        write_json_atomic(args.out, results)
+    if args.json:
+        print(json.dumps(results))
+        return 0
+    print(f"{'method':<20} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'samples':>8}")
+    for name, r in results.items():
+        print(f"{name:<20} {'all':<10} {_fmt(r['fpr'])} {_fmt(r['fnr'])} {_fmt(r['auc'])} {r['samples']:>8}")
+        for cond, c in r["by_condition"].items():
+            print(f"{'':<20} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} {_fmt(c['auc'])} {c['samples']:>8}")
+    return 0
+
+
+def register(sub: Any, bench: Any) -> None:
+    """Add ``evaluate``."""
+    p = sub.add_parser("evaluate", help="FPR / FNR of trained models at e_th on a data set split")
+    p.add_argument("--data", required=True, help="data set directory")
+    p.add_argument("--split", choices=("train", "val", "test"), default="test")
+    p.add_argument(
+        "--checkpoint",
+        type=_checkpoint_arg,
+        action="append",
+        required=True,
+        metavar="NAME=PATH",
+        help="a method name and its checkpoint (repeatable)",
+    )
+    p.add_argument("--e-th", type=float, default=0.56, help="success probability threshold e_th (0.56)")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")
+    p.add_argument("--cache-dir", default=None, help="cache of the preprocessed data (default DATA/.cache)")
+    p.add_argument("--out", default=None, help="also write the JSON to this file")
+    p.add_argument("--json", action="store_true", help="print JSON keyed by method name")
+    p.set_defaults(func=_cmd_evaluate)

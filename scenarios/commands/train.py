@@ -1,0 +1,74 @@
+"""``graspe train``: train the prediction model (or an ablation) on a collected data set."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from graspe.fusion.train import TrainConfig, train
+
+    torch.set_num_threads(args.threads)
+    config = TrainConfig(
+        profile=args.profile,
+        variant=args.variant,
+        epochs=args.epochs,
+        seed=args.seed,
+        batch_observations=args.batch,
+        trajectory_view=args.trajectory_view,
+    )
+    t0 = time.perf_counter()
+    ckpt = train(
+        args.data,
+        args.out,
+        config,
+        resume=args.resume,
+        progress=not args.quiet,
+        cache_dir="" if args.no_cache else args.cache_dir,
+        log=None if args.json else (lambda line: print(line, file=sys.stderr)),
+    )
+    seconds = time.perf_counter() - t0
+    epochs = [h["seconds"] for h in ckpt.history]
+    result = {
+        "checkpoint": args.out,
+        "profile": ckpt.profile,
+        "variant": ckpt.variant,
+        "epochs": ckpt.epoch,
+        "best_epoch": ckpt.best_epoch,
+        "threads": args.threads,
+        "seconds": round(seconds, 1),
+        "seconds_per_epoch": round(sum(epochs) / len(epochs), 1) if epochs else None,
+        "last": ckpt.history[-1] if ckpt.history else None,
+        "train_samples": ckpt.config.get("data", {}).get("splits", {}).get("train", {}).get("samples"),
+    }
+    print(json.dumps(result, indent=None if args.json else 2))
+    return 0
+
+
+def register(sub: Any, bench: Any) -> None:
+    """Add ``train``."""
+    from graspe.fusion.profiles import PROFILES, VARIANTS
+
+    p = sub.add_parser("train", help="train the GrASPE prediction model (Adam, MSE) and write a checkpoint")
+    p.add_argument("--data", required=True, help="data set directory (graspe collect)")
+    p.add_argument("--profile", choices=tuple(PROFILES), default="cpu", help="model profile (default cpu)")
+    p.add_argument("--variant", choices=VARIANTS, default="graspe", help="the model or an ablation")
+    p.add_argument("--epochs", type=int, default=10, help="epochs in total (default 10)")
+    p.add_argument("--out", required=True, help="checkpoint file to write (after every epoch)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--batch", type=int, default=None, help="observations per step (the profile's by default)")
+    p.add_argument("--trajectory-view", choices=("camera", "bev"), default="camera",
+                   help="trajectory image drawn in the camera's view (default) or top-down")
+    p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
+    p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")
+    p.add_argument("--cache-dir", default=None, help="cache of the preprocessed data (default DATA/.cache)")
+    p.add_argument("--json", action="store_true", help="compact JSON only, no per-epoch lines")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_train)

@@ -1,0 +1,158 @@
+"""Properties of the encoders, the model and the online predictor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import torchvision
+
+from graspe.fusion.bench import bench_inference, untrained_predictor
+from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet
+from graspe.fusion.model import PROFILES, VARIANTS, GraspeNet, canonical_variant
+from graspe.fusion.preprocess import prepare_velocity, sample_points
+from graspe.fusion.synthetic import synthetic_observation
+from graspe.interfaces import Observation, TraversabilityPredictor
+
+torch.set_num_threads(1)
+
+
+def test_imgnet_at_width_64_is_resnet18() -> None:
+    """ImgNet without CBAM at width 64 has exactly torchvision ResNet18's convolution and norm parameters."""
+    ours = ImgNet(64, 40, cbam=False)
+    ref = torchvision.models.resnet18(weights=None)
+    n_ours = sum(p.numel() for n, p in ours.named_parameters() if not n.startswith(("fc.", "out_norm.")))
+    n_ref = sum(p.numel() for n, p in ref.named_parameters() if not n.startswith("fc."))
+    assert n_ours == n_ref
+
+
+@pytest.mark.parametrize(
+    "module, inputs, out",
+    [
+        (ImgNet(8, 40), torch.randint(0, 256, (2, 3, 48, 64), dtype=torch.uint8), 40),
+        (PointNet((8, 16), 40), torch.randn(2, 100, 3), 40),
+        (VelNet(4, 50, 20), torch.randn(2, 50, 2), 20),
+        (TrajNet(48, 64, (2, 4, 4), 20), torch.randint(0, 2, (2, 1, 48, 64), dtype=torch.uint8), 20),
+    ],
+    ids=["imgnet", "pointnet", "velnet", "trajnet"],
+)
+def test_encoders_output_features_in_unit_interval(
+    module: torch.nn.Module, inputs: torch.Tensor, out: int
+) -> None:
+    """Each encoder maps a batch to feature vectors of its length with values in [0, 1]."""
+    module.eval()
+    f = module(inputs)
+    assert f.shape == (2, out) and ((f >= 0) & (f <= 1)).all()
+    assert type(module).__name__ in repr(module)
+
+
+def test_point_sampling_is_deterministic_and_pads() -> None:
+    """N_p points are taken evenly from a large cloud, repeated from a small one, zeros from an empty one."""
+    pts = np.arange(30, dtype=np.float32).reshape(10, 3)
+    np.testing.assert_array_equal(sample_points(pts, 5), pts[[0, 2, 4, 6, 8]])
+    np.testing.assert_array_equal(sample_points(pts[:3], 5), pts[[0, 1, 2, 0, 1]])
+    assert not sample_points(pts[:0], 4).any()
+    assert prepare_velocity(np.ones((3, 2)), 5).shape == (5, 2)
+    np.testing.assert_array_equal(
+        prepare_velocity(np.arange(20).reshape(10, 2), 4), np.arange(12, 20).reshape(4, 2)
+    )
+
+
+@pytest.fixture(scope="module")
+def predictor():
+    return untrained_predictor("tiny", "graspe", seed=0)
+
+
+def test_predictor_is_a_traversability_predictor(predictor) -> None:
+    """GraspePredictor satisfies the TraversabilityPredictor protocol and returns (K, T) probabilities."""
+    assert isinstance(predictor, TraversabilityPredictor)
+    obs = synthetic_observation(np.random.default_rng(0))
+    p = predictor.predict(obs, np.array([[1.0, 0.0], [0.5, 0.5], [0.2, -0.3]]))
+    assert p.e_hat.shape == (3, 10) and ((p.e_hat >= 0) & (p.e_hat <= 1)).all()
+    assert 0 < p.r_img <= 1 and 0 <= p.r_point <= 1
+    assert {"reliability", "encoders", "trajectory_image", "traj_net", "graph", "gnn", "total"} <= set(
+        p.timings_ms
+    )
+
+
+def test_batched_equals_one_at_a_time(predictor) -> None:
+    """Predicting K candidates in one batch gives the same E_hat as predicting each candidate alone."""
+    obs = synthetic_observation(np.random.default_rng(1))
+    cands = np.random.default_rng(2).uniform([0, -1], [1.5, 1], (9, 2)).astype(np.float32)
+    batch = predictor.predict(obs, cands).e_hat
+    single = np.concatenate([predictor.predict(obs, cands[k : k + 1]).e_hat for k in range(9)])
+    np.testing.assert_allclose(batch, single, atol=1e-5, rtol=0)
+
+
+def test_training_batch_equals_per_observation_forward() -> None:
+    """The network on a batch of observations (shared encoders) equals running each observation alone."""
+    torch.manual_seed(0)
+    net = GraspeNet(PROFILES["tiny"]).eval()
+    b, k, p = 3, 4, PROFILES["tiny"]
+    images = torch.randint(0, 256, (b, 3, p.image_h, p.image_w), dtype=torch.uint8)
+    points, vel = torch.randn(b, p.n_p, 3), torch.randn(b, 50, 2)
+    r_img, r_point = torch.rand(b), torch.rand(b)
+    traj = torch.randint(0, 2, (b * k, p.image_h, p.image_w), dtype=torch.uint8)
+    idx = torch.arange(b).repeat_interleave(k)
+    with torch.no_grad():
+        together = net(images, points, vel, r_img, r_point, traj, idx)
+        alone = torch.cat(
+            [
+                net(
+                    images[i : i + 1],
+                    points[i : i + 1],
+                    vel[i : i + 1],
+                    r_img[i : i + 1],
+                    r_point[i : i + 1],
+                    traj[i * k : (i + 1) * k],
+                    torch.zeros(k, dtype=torch.long),
+                )
+                for i in range(b)
+            ]
+        )
+    torch.testing.assert_close(together, alone, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize(
+    "camera, lidar", [(False, True), (True, False), (False, False)], ids=["no-camera", "no-lidar", "neither"]
+)
+def test_missing_modality_works(predictor, camera: bool, lidar: bool) -> None:
+    """Without camera frame and/or scan the predictions stay finite and the missing reliability is 0."""
+    obs = synthetic_observation(np.random.default_rng(3), camera=camera, lidar=lidar)
+    p = predictor.predict(obs, np.array([[1.0, 0.1]]))
+    assert np.isfinite(p.e_hat).all()
+    assert (p.r_img == 0.0) == (not camera) and (p.r_point == 0.0) == (not lidar)
+
+
+def test_variants_differ_only_in_the_fusion(predictor) -> None:
+    """The three variants run on one input; only graspe depends on the reliabilities."""
+    obs = synthetic_observation(np.random.default_rng(4))
+    dark = Observation(obs.stamp_s, obs.odometry, None, obs.lidar, obs.velocity_history)
+    cands = np.array([[1.0, 0.0], [0.6, 0.4]])
+    for variant in VARIANTS:
+        pred = untrained_predictor("tiny", variant, seed=1)
+        prepared = pred.preprocessor.prepare(obs)
+        base = pred.predict_prepared(prepared, cands).e_hat
+        changed = pred.predict_prepared(
+            type(prepared)(prepared.image, prepared.points, prepared.velocity, 0.0, 0.0), cands
+        ).e_hat
+        assert pred.predict(dark, cands).e_hat.shape == (2, 10)
+        assert np.allclose(base, changed) == (variant != "graspe")
+    assert canonical_variant("no_agnn") == "no-agnn"
+    with pytest.raises(ValueError, match="unknown variant"):
+        canonical_variant("graspe2")
+
+
+def test_bench_reports_cycle_and_stages() -> None:
+    """The inference benchmark reports a median cycle time, a rate and per-stage times."""
+    r = bench_inference(untrained_predictor("tiny"), candidates=4, repeats=3, warmup=1)
+    assert r["cycle_ms"] > 0 and r["rate_hz"] == pytest.approx(1000 / r["cycle_ms"], rel=0.01)
+    assert r["threads"] == 1 and r["candidates"] == 4 and "gnn" in r["stages_ms"]
+
+
+def test_paper_profile_builds_and_predicts() -> None:
+    """The paper profile (ResNet18 at 320 x 240, N_p = 10000) predicts K candidates from a raw observation."""
+    pred = untrained_predictor("paper")
+    p = pred.predict(synthetic_observation(np.random.default_rng(5)), np.array([[1.0, 0.0], [0.5, -0.5]]))
+    assert p.e_hat.shape == (2, 10)
+    assert pred.net.img_net.width == 64 and pred.profile.n_p == 10_000

@@ -1,0 +1,193 @@
+"""Properties of training, checkpoints, evaluation and their commands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from graspe.fusion.checkpoint import load_checkpoint
+from graspe.fusion.errors import CheckpointError
+from graspe.fusion.evaluate import evaluate_checkpoint, evaluate_predictions, roc_auc, traversability_rates
+from graspe.fusion.synthetic import synthetic_dataset
+from graspe.fusion.train import TrainConfig, train
+from scenarios.cli import main
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("synthetic")
+    synthetic_dataset(
+        str(d), np.random.default_rng(0), observations=48, candidates=6, shard_size=16, worlds=48
+    )
+    return d
+
+
+@pytest.fixture(scope="module")
+def trained(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    train(data, out, TrainConfig(profile="tiny", epochs=4, seed=0), progress=False)
+    return out
+
+
+def test_training_lowers_the_loss(trained: Path) -> None:
+    """Four epochs on a small synthetic data set lower the training loss, and every epoch is validated."""
+    history = load_checkpoint(trained).history
+    assert len(history) == 4
+    assert history[-1]["train_loss"] < 0.8 * history[0]["train_loss"]
+    assert all(h["val_loss"] is not None and h["val_samples"] > 0 for h in history)
+
+
+def test_checkpoint_round_trip_reproduces_predictions(trained: Path, data: Path) -> None:
+    """A loaded checkpoint records what was trained and predicts the same as the saved model's weights."""
+    ckpt = load_checkpoint(trained)
+    assert (ckpt.profile, ckpt.variant, ckpt.epoch) == ("tiny", "graspe", 4)
+    assert 1 <= ckpt.best_epoch <= 4 and ckpt.config["data"]["samples"] == 48 * 6
+    net = ckpt.build_net()
+    again = load_checkpoint(trained).build_net()
+    x = [
+        torch.randint(0, 256, (2, 3, 24, 32), dtype=torch.uint8),
+        torch.randn(2, 64, 3),
+        torch.randn(2, 50, 2),
+        torch.rand(2),
+        torch.rand(2),
+        torch.randint(0, 2, (4, 24, 32), dtype=torch.uint8),
+        torch.tensor([0, 0, 1, 1]),
+    ]
+    with torch.no_grad():
+        torch.testing.assert_close(net(*x), again(*x))
+
+
+def test_mismatched_checkpoints_are_refused(trained: Path, tmp_path: Path) -> None:
+    """Checkpoints of another profile definition, schema or format version, or no checkpoint, are refused."""
+    raw = torch.load(trained, weights_only=True)
+    cases = {
+        "profile": {**raw, "profile_config": {**raw["profile_config"], "n_p": 65}},
+        "schema": {**raw, "schema_version": raw["schema_version"] + 1},
+        "version": {**raw, "checkpoint_version": 99},
+        "unknown": {**raw, "profile": "huge"},
+    }
+    for name, payload in cases.items():
+        torch.save(payload, tmp_path / f"{name}.pt")
+        with pytest.raises(CheckpointError, match=name if name != "version" else "checkpoint version"):
+            load_checkpoint(tmp_path / f"{name}.pt")
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    with pytest.raises(CheckpointError, match="not a loadable checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt")
+
+
+def test_resume_continues_to_the_same_weights(data: Path, trained: Path, tmp_path: Path) -> None:
+    """Training 2 epochs and resuming to 4 gives the same weights as training 4 epochs at once."""
+    out = tmp_path / "resumed.pt"
+    train(data, out, TrainConfig(profile="tiny", epochs=2, seed=0), progress=False)
+    train(data, out, TrainConfig(profile="tiny", epochs=4, seed=0), resume=True, progress=False)
+    a, b = load_checkpoint(out), load_checkpoint(trained)
+    assert a.epoch == 4 and [h["epoch"] for h in a.history] == [1, 2, 3, 4]
+    for k in b.state_dict:
+        torch.testing.assert_close(a.state_dict[k], b.state_dict[k])
+    with pytest.raises(CheckpointError, match="cannot resume"):
+        train(data, out, TrainConfig(profile="tiny", epochs=5, seed=1), resume=True, progress=False)
+
+
+def test_rates_follow_the_definitions() -> None:
+    """FPR counts non-traversable candidates predicted traversable (min E_hat >= e_th), FNR the converse."""
+    labels = np.array([[1, 1], [1, 0], [0, 0], [1, 1]], np.float32)
+    e_hat = np.array([[0.9, 0.6], [0.9, 0.57], [0.2, 0.1], [0.9, 0.5]], np.float32)
+    r = traversability_rates(e_hat, labels, 0.56)
+    assert (r.negatives, r.false_positives, r.positives, r.false_negatives) == (2, 1, 2, 1)
+    assert r.fpr == 0.5 and r.fnr == 0.5
+    out = evaluate_predictions(e_hat[:, None], labels[:, None], np.array([0, 0, 3, 3]), 0.56)
+    assert out["by_condition"]["clear"]["fpr"] == 1.0 and out["by_condition"]["grass"]["fnr"] == 1.0
+    assert (
+        out["by_condition"]["low_light"]["samples"] == 0 and out["by_condition"]["low_light"]["fpr"] is None
+    )
+
+
+def test_evaluate_checkpoint_by_condition(trained: Path, data: Path) -> None:
+    """Evaluating a checkpoint on the test split reports FPR, FNR and samples overall and by condition."""
+    r = evaluate_checkpoint(trained, data, "test", progress=False)
+    assert r["samples"] == sum(c["samples"] for c in r["by_condition"].values()) > 0
+    assert set(r["by_condition"]) == {"clear", "low_light", "occlusion", "grass"}
+    assert r["variant"] == "graspe" and 0.0 <= r["mse"] <= 1.0
+
+
+def test_commands_train_evaluate_bench(
+    data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """graspe train, evaluate and bench inference run and print JSON (evaluate keyed by method name)."""
+    out = tmp_path / "cli.pt"
+    assert (
+        main(
+            [
+                "train",
+                "--data",
+                str(data),
+                "--profile",
+                "tiny",
+                "--variant",
+                "no-agnn",
+                "--epochs",
+                "1",
+                "--out",
+                str(out),
+                "--threads",
+                "1",
+                "--json",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    trained = json.loads(capsys.readouterr().out)
+    assert trained["variant"] == "no-agnn" and trained["epochs"] == 1 and out.is_file()
+    assert (
+        main(
+            [
+                "evaluate",
+                "--data",
+                str(data),
+                "--split",
+                "test",
+                "--checkpoint",
+                f"ablation={out}",
+                "--threads",
+                "1",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {"ablation"} and {"fpr", "fnr", "samples", "by_condition"} <= set(
+        result["ablation"]
+    )
+    assert (
+        main(
+            [
+                "bench",
+                "inference",
+                "--profile",
+                "tiny",
+                "--candidates",
+                "4",
+                "--repeats",
+                "2",
+                "--warmup",
+                "1",
+                "--threads",
+                "1",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    bench = json.loads(capsys.readouterr().out)
+    assert bench["candidates"] == 4 and bench["threads"] == 1 and bench["cycle_ms"] > 0
+    assert (
+        main(["evaluate", "--data", str(data), "--checkpoint", f"x={tmp_path / 'missing.pt'}", "--json"]) == 2
+    )
