@@ -251,8 +251,8 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
         assert meta is not None
         info = write_shard(
             Path(out_dir) / shard_name(index),
-            image=np.stack([r.image for r in rows]), has_image=np.ones(len(rows), bool),
-            ranges=np.stack([r.ranges for r in rows]), has_lidar=np.ones(len(rows), bool),
+            image=np.stack([np.asarray(r.image) for r in rows]), has_image=np.ones(len(rows), bool),
+            ranges=np.stack([np.asarray(r.ranges) for r in rows]), has_lidar=np.ones(len(rows), bool),
             velocity_history=np.stack([r.velocity_history for r in rows]),
             candidates=np.stack([r.candidates for r in rows]), labels=labels_all,
             condition=np.array([int(r.condition) for r in rows], np.int8),

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
+# Torch's OpenMP threads spin while they wait; on a machine whose cores the simulator shares that
+# turned 35 ms inference cycles into 200-1000 ms ones. Set before any import loads the runtime.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 import argparse
 import importlib
 import pkgutil

@@ -157,8 +157,11 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                     with runner.lock:
                         return check_failure()
 
+                def wait_until(t: float) -> None:
+                    runner.wait_until(t)
+
                 nav = Navigator(ctrl, ctrl, planner, predictor, mode="realtime",  # type: ignore[arg-type]
-                                wait_until=runner.wait_until, keep_records=False)
+                                wait_until=wait_until, keep_records=False)
                 result = nav.run_episode(scenario.goal, task.timeout_s, on_cycle=on_cycle,
                                          check_failure=check_locked)
         else:

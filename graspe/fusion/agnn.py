@@ -50,15 +50,27 @@ class HeadMajorDenseGATConv(DenseGATConv):
         - output: ``(B, N, H C)`` (concat) or ``(B, N, C)``
     """
 
-    def __init__(self, in_channels: int, out_channels: int, heads: int = 1, concat: bool = True,
-                 negative_slope: float = 0.2, dropout: float = 0.0, bias: bool = True,
-                 residual: bool = False) -> None:
+    def __init__(
+        self,
+        in_channels: int,
+        out_channels: int,
+        heads: int = 1,
+        concat: bool = True,
+        negative_slope: float = 0.2,
+        dropout: float = 0.0,
+        bias: bool = True,
+        residual: bool = False,
+    ) -> None:
         super().__init__(in_channels, out_channels, heads, concat, negative_slope, dropout, bias)
         self.residual = residual
         self.res: Linear | None = None
         if residual:
-            self.res = Linear(in_channels, heads * out_channels if concat else out_channels, bias=False,
-                              weight_initializer="glorot")
+            self.res = Linear(
+                in_channels,
+                heads * out_channels if concat else out_channels,
+                bias=False,
+                weight_initializer="glorot",
+            )
             self.res.reset_parameters()
 
     def reset_parameters(self) -> None:

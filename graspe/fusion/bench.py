@@ -6,6 +6,11 @@ candidates in one batch. The observation is synthetic but of realistic size and 
 (:func:`~graspe.fusion.synthetic.synthetic_observation`: a textured 320 x 240 image and a
 16 x 1800 scan of trees, rocks and grass); eight of them, each with its own random candidates,
 are cycled through, and nothing is cached between cycles.
+
+On a machine whose cores are shared (the simulator, other jobs), start the process with
+``OMP_WAIT_POLICY=PASSIVE``: torch's OpenMP threads otherwise spin while they wait, and with two
+threads on two busy cores a cycle measured here took 200-1000 ms instead of 35-40 ms. The variable
+is read when the OpenMP runtime loads, before any of this code runs.
 """
 
 from __future__ import annotations

@@ -212,3 +212,10 @@ def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
             path, f"weights do not fit the {name!r} {variant} model ({exc}); retrain"
         ) from exc
     return ckpt
+
+
+def slim_checkpoint(ckpt: Checkpoint) -> Checkpoint:
+    """The checkpoint reduced to what inference needs: the best weights as the weights, no optimiser
+    or random-generator state (a quarter of the size; it can no longer be resumed)."""
+    best = ckpt.best_state_dict if ckpt.best_state_dict is not None else ckpt.state_dict
+    return dataclasses.replace(ckpt, state_dict=best, best_state_dict=None, optimizer=None, rng=None)

@@ -21,7 +21,7 @@ from torchvision.models.resnet import BasicBlock
 
 from graspe.fusion.cbam import CBAM
 
-__all__ = ["ImgNet", "PointNet", "TrajNet", "VelNet"]
+__all__ = ["ImgNet", "MaxPool2x2", "PointNet", "TrajNet", "VelNet"]
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -206,6 +206,26 @@ class VelNet(nn.Module):
         )
 
 
+class MaxPool2x2(nn.Module):
+    """2x2 max pooling with stride 2, the forward of ``nn.MaxPool2d(2)`` (odd last row/column dropped).
+
+    The maximum of the four strided sub-grids; on a CPU several times faster than
+    ``nn.MaxPool2d`` for the few-channel maps of TrajNet, and it pools uint8 images too. (At exact
+    ties the gradient is shared between the tied inputs rather than given to one of them.)
+
+    Shapes:
+        - input: ``(B, C, H, W)``
+        - output: ``(B, C, H // 2, W // 2)``
+    """
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Max over each 2x2 window."""
+        h, w = x.shape[-2] - x.shape[-2] % 2, x.shape[-1] - x.shape[-1] % 2
+        x = x[..., :h, :w]
+        top = torch.maximum(x[..., 0::2, 0::2], x[..., 0::2, 1::2])
+        return torch.maximum(top, torch.maximum(x[..., 1::2, 0::2], x[..., 1::2, 1::2]))
+
+
 class TrajNet(nn.Module):
     """Three poolings and three convolutions over the trajectory image I_t^traj (Section IV-B4).
 
@@ -236,7 +256,7 @@ class TrajNet(nn.Module):
         c = 1
         for k, out in zip((3, 2, 2), self.channels, strict=True):
             layers += [
-                nn.MaxPool2d(2),
+                MaxPool2x2(),
                 nn.Conv2d(c, out, k, padding=1 if k == 3 else 0),
                 nn.ReLU(inplace=True),
             ]
@@ -254,8 +274,9 @@ class TrajNet(nn.Module):
 
     def forward(self, trajectory: Tensor) -> Tensor:
         """f_traj of a batch of trajectory images."""
-        x = trajectory.float()
-        return torch.sigmoid(self.out_norm(self.fc(self.convs(x).flatten(1))))
+        x = self.convs[0](trajectory)  # pool the binary uint8 image before converting it
+        x = self.convs[1:](x.float() if x.dtype == torch.uint8 else x)
+        return torch.sigmoid(self.out_norm(self.fc(x.flatten(1))))
 
     def __repr__(self) -> str:
         return (

@@ -103,7 +103,7 @@ def roc_auc(e_hat: np.ndarray, labels: np.ndarray) -> float | None:
     sorted_scores = score[order]  # average ranks over ties
     _, start, counts = np.unique(sorted_scores, return_index=True, return_counts=True)
     for s0, c in zip(start[counts > 1], counts[counts > 1], strict=True):
-        ranks[order[s0: s0 + c]] = s0 + (c + 1) / 2.0
+        ranks[order[s0 : s0 + c]] = s0 + (c + 1) / 2.0
     return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 

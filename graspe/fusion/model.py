@@ -6,9 +6,17 @@ observation; each candidate adds only its trajectory image, so K candidates cost
 and one A-GNN batch (:meth:`GraspeNet.forward` takes an ``obs_index`` that maps each candidate to
 its observation).
 
-Profiles (DESIGN item 10): ``paper`` is the paper's configuration (ResNet18 at full width on
-320 x 240 images, N_p = 10000), meant for a GPU; ``cpu`` keeps every stage but thinner and
-smaller so that training and inference fit a 2-core CPU; ``tiny`` is for tests and smoke runs.
+Profiles (:mod:`graspe.fusion.profiles`, DESIGN item 10): ``paper`` is the paper's configuration
+(ResNet18 at full width on 320 x 240 images, N_p = 10000), meant for a GPU; ``cpu`` keeps every
+stage but thinner and smaller so that training and inference fit a 2-core CPU; ``tiny`` is for
+tests and smoke runs.
+
+Two additions to the paper's layers make the model learn in a few epochs instead of hundreds
+(both measured on the collected simulator data and on a synthetic task where E_hat depends on one
+node of f_vec): a batch norm on each encoder's logits before its sigmoid (else every feature sits
+near 0.5 at the start, :mod:`graspe.fusion.encoders`) and a linear skip around the GAT layer (on a
+complete graph the attention gives nearly every node the same average, and without the skip the
+head could not learn even the one-node task, :mod:`graspe.fusion.agnn`).
 
 Variants (the paper's ablations): ``graspe``; ``no-reliability`` (r_ij = 1 in Eq. 7);
 ``no-agnn`` (three 1-D convolutions over f_vec instead of the graph layers).
@@ -190,6 +198,7 @@ class GraspePredictor:
         trajectory: TrajectoryImageParams | None = None,
     ) -> None:
         self.net = net.eval()
+        self.net.img_net.to(memory_format=torch.channels_last)  # same results, faster convolutions on a CPU
         self.camera = camera
         p, g = net.profile, net.graph_params
         self.preprocessor = Preprocessor(
@@ -211,7 +220,7 @@ class GraspePredictor:
         with torch.inference_mode():
             t0 = time.perf_counter()
             f_img, f_point, f_vel = self.net.encode_observations(
-                torch.from_numpy(prepared.image).unsqueeze(0),
+                torch.from_numpy(prepared.image).unsqueeze(0).contiguous(memory_format=torch.channels_last),
                 torch.from_numpy(prepared.points).unsqueeze(0),
                 torch.from_numpy(prepared.velocity).unsqueeze(0),
             )

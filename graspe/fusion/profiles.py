@@ -1,9 +1,18 @@
 """Model profiles and variants (no torch import: the command line lists them cheaply).
 
-Profiles (DESIGN item 10): ``paper`` is the paper's configuration (ResNet18 at full width on
-320 x 240 images, N_p = 10000), meant for a GPU; ``cpu`` keeps every stage but thinner and
-smaller, so that training on a few tens of thousands of samples and inference fit a 2-core CPU;
-``tiny`` is for tests and smoke runs.
+Profiles (DESIGN item 10):
+
+- ``paper``: the paper's configuration, meant for a GPU: ResNet18 (width 64) with CBAM on
+  320 x 240 images, PointNet (64-128-256) over N_p = 10000 points, two GAT heads.
+- ``cpu``: every stage kept, thinner and smaller, so that training on a few tens of thousands of
+  samples and inference fit a 2-core CPU: the same ResNet18-shaped ImgNet at width 16 (1/4) on
+  128 x 96 images (trajectory images the same size), PointNet 32-64-128 over N_p = 1024 points,
+  VelNet with 16 channels, one GAT head, 8 observations (x K candidates) per step. The A-GNN
+  keeps the paper's 16 channels.
+- ``tiny``: for tests and smoke runs.
+
+The PointNet widths are not in the paper (PointNet's own 64-128-1024 costs about 40 ms over 10000
+points on two cores); 256 keeps the paper profile near a real-time budget.
 
 Variants (the paper's ablations): ``graspe``; ``no-reliability`` (r_ij = 1 in Eq. 7);
 ``no-agnn`` (three 1-D convolutions over f_vec instead of the graph layers).

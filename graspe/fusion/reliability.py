@@ -43,7 +43,7 @@ Decisions where the paper is ambiguous (DESIGN.md items 1-3):
    exactly. The references are calibrated on the collected simulator data (train-v1): the median
    clear scene then scores about 0.5 and the median grass scene about 0.3, either side of r_th.
 
-Everything is vectorised numpy; a full 16 x 1800 scan takes about a millisecond or two.
+Everything is vectorised numpy; r_point of a full 16 x 1800 scan takes 2-3 ms on one core.
 """
 
 from __future__ import annotations

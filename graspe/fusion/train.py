@@ -72,6 +72,9 @@ class TrainConfig:
         e_th: Threshold for the validation FPR / FNR (0.56).
         trajectory_view: View of the trajectory images, ``camera`` or ``bev``
             (:class:`~graspe.fusion.trajectory_image.TrajectoryImageParams`).
+        balanced: Weight each sample's squared error so that traversable and non-traversable
+            candidates weigh equally in the loss (not in the paper; off by default). With few
+            negatives plain MSE keeps most predictions above e_th early in training.
     """
 
     profile: str = "cpu"
@@ -83,6 +86,7 @@ class TrainConfig:
     batch_observations: int | None = None
     e_th: float = PlannerParams().e_th
     trajectory_view: str = TrajectoryImageParams().view
+    balanced: bool = False
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -241,6 +245,15 @@ def _step_inputs(
     return inputs, labels
 
 
+def _loss(e_hat: torch.Tensor, labels: torch.Tensor, positive_fraction: float | None) -> torch.Tensor:
+    """MSE over samples and steps (Appendix); class-balanced when ``positive_fraction`` is given."""
+    if positive_fraction is None or not 0.0 < positive_fraction < 1.0:
+        return nn.functional.mse_loss(e_hat, labels)
+    positive = (labels >= 0.5).all(dim=1)
+    weight = torch.where(positive, 0.5 / positive_fraction, 0.5 / (1.0 - positive_fraction))
+    return (((e_hat - labels) ** 2).mean(dim=1) * weight).mean()
+
+
 def predict_split(
     net: GraspeNet, rasteriser: TrajectoryRasteriser, data: PreparedSplit, batch_observations: int = 32
 ) -> np.ndarray:
@@ -349,10 +362,19 @@ def train(
     best_loss = float("inf")
     if resume and out.is_file():
         old = load_checkpoint(out)
-        same = {
-            k: old.config.get(k) == run_config.get(k)
-            for k in ("profile", "variant", "seed", "lr", "weight_decay", "batch_observations")
-        }
+        # settings added after a checkpoint was written count as their defaults
+        defaults = {"trajectory_view": TrajectoryImageParams().view, "balanced": False}
+        keys = (
+            "profile",
+            "variant",
+            "seed",
+            "lr",
+            "weight_decay",
+            "batch_observations",
+            "trajectory_view",
+            "balanced",
+        )
+        same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]
         if not all(same.values()):
             raise CheckpointError(
@@ -370,7 +392,7 @@ def train(
         best_loss = min(
             (h["val_loss"] for h in old.history if h.get("val_loss") is not None), default=float("inf")
         )
-    loss_fn = nn.MSELoss()
+    positive_fraction = float((train_set.labels >= 0.5).all(axis=-1).mean())
     n_train = len(train_set)
     for epoch in range(ckpt.epoch, config.epochs):
         t0 = time.perf_counter()
@@ -392,7 +414,7 @@ def train(
                     continue
                 inputs, labels = _step_inputs(epoch_set, idx, rasteriser)
                 opt.zero_grad(set_to_none=True)
-                loss = loss_fn(net(*inputs), labels)
+                loss = _loss(net(*inputs), labels, positive_fraction if config.balanced else None)
                 loss.backward()
                 opt.step()
                 total += loss.item() * labels.shape[0]

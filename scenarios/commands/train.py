@@ -22,6 +22,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         seed=args.seed,
         batch_observations=args.batch,
         trajectory_view=args.trajectory_view,
+        balanced=args.balanced,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -41,6 +42,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "variant": ckpt.variant,
         "epochs": ckpt.epoch,
         "best_epoch": ckpt.best_epoch,
+        "trajectory_view": ckpt.trajectory.view,
+        "balanced": bool(ckpt.config.get("balanced", False)),
         "threads": args.threads,
         "seconds": round(seconds, 1),
         "seconds_per_epoch": round(sum(epochs) / len(epochs), 1) if epochs else None,
@@ -52,6 +55,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any, bench: Any) -> None:
+    """Add ``train`` and ``export-model``."""
+    register_export(sub)
+    _register_train(sub)
+
+
+def _register_train(sub: Any) -> None:
     """Add ``train``."""
     from graspe.fusion.profiles import PROFILES, VARIANTS
 
@@ -64,11 +73,48 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--batch", type=int, default=None, help="observations per step (the profile's by default)")
-    p.add_argument("--trajectory-view", choices=("camera", "bev"), default="camera",
-                   help="trajectory image drawn in the camera's view (default) or top-down")
+    p.add_argument(
+        "--trajectory-view",
+        choices=("camera", "bev"),
+        default="camera",
+        help="trajectory image drawn in the camera's view (default) or top-down",
+    )
+    p.add_argument(
+        "--balanced",
+        action="store_true",
+        help="weigh traversable and non-traversable candidates equally in the MSE (not in the paper)",
+    )
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")
     p.add_argument("--cache-dir", default=None, help="cache of the preprocessed data (default DATA/.cache)")
     p.add_argument("--json", action="store_true", help="compact JSON only, no per-epoch lines")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_train)
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from graspe.fusion.checkpoint import load_checkpoint, save_checkpoint, slim_checkpoint
+
+    ckpt = load_checkpoint(args.checkpoint)
+    out = save_checkpoint(args.out, slim_checkpoint(ckpt))
+    print(
+        json.dumps(
+            {
+                "out": str(out),
+                "bytes": out.stat().st_size,
+                "profile": ckpt.profile,
+                "variant": ckpt.variant,
+                "best_epoch": ckpt.best_epoch,
+                "epochs": ckpt.epoch,
+            }
+        )
+    )
+    return 0
+
+
+def register_export(sub: Any) -> None:
+    """Add ``export-model``."""
+    p = sub.add_parser("export-model", help="write a checkpoint's best weights alone, for shipping")
+    p.add_argument("--checkpoint", required=True, help="training checkpoint")
+    p.add_argument("--out", required=True, help="slim checkpoint to write")
+    p.set_defaults(func=_cmd_export)

@@ -143,7 +143,7 @@ def test_head_major_gat_equals_dense_gat(heads: int, concat: bool) -> None:
 
 
 def test_gat_residual_adds_a_skip_of_the_input() -> None:
-    """With residual=True the GAT output is the plain attention output plus a linear map of each node's input."""
+    """With residual=True the GAT output is the attention output plus a linear map of each node's input."""
     torch.manual_seed(4)
     plain = HeadMajorDenseGATConv(5, 4, heads=2, concat=False)
     skip = HeadMajorDenseGATConv(5, 4, heads=2, concat=False, residual=True)

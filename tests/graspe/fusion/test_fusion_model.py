@@ -8,7 +8,7 @@ import torch
 import torchvision
 
 from graspe.fusion.bench import bench_inference, untrained_predictor
-from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet
+from graspe.fusion.encoders import ImgNet, MaxPool2x2, PointNet, TrajNet, VelNet
 from graspe.fusion.model import PROFILES, VARIANTS, GraspeNet, canonical_variant
 from graspe.fusion.preprocess import prepare_velocity, sample_points
 from graspe.fusion.synthetic import synthetic_observation
@@ -156,3 +156,12 @@ def test_paper_profile_builds_and_predicts() -> None:
     p = pred.predict(synthetic_observation(np.random.default_rng(5)), np.array([[1.0, 0.0], [0.5, -0.5]]))
     assert p.e_hat.shape == (2, 10)
     assert pred.net.img_net.width == 64 and pred.profile.n_p == 10_000
+
+
+@pytest.mark.parametrize("shape", [(2, 3, 8, 10), (1, 1, 7, 9)], ids=["even", "odd"])
+def test_max_pool_2x2_equals_torch_max_pool(shape: tuple[int, int, int, int]) -> None:
+    """MaxPool2x2 gives nn.MaxPool2d(2)'s output, for float maps and binary uint8 images alike."""
+    x = torch.randn(shape)
+    torch.testing.assert_close(MaxPool2x2()(x), torch.nn.MaxPool2d(2)(x))
+    u = torch.randint(0, 2, shape, dtype=torch.uint8)
+    torch.testing.assert_close(MaxPool2x2()(u).float(), torch.nn.MaxPool2d(2)(u.float()))

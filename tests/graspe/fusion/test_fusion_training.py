@@ -108,6 +108,14 @@ def test_rates_follow_the_definitions() -> None:
     )
 
 
+def test_auc_ranks_traversable_above_non_traversable() -> None:
+    """The AUC is the share of (traversable, non-traversable) pairs ranked right by min E_hat, ties half."""
+    e_hat = np.array([[0.9], [0.8], [0.8], [0.1]])
+    labels = np.array([[1.0], [0.0], [1.0], [0.0]])
+    assert roc_auc(e_hat, labels) == 0.875
+    assert roc_auc(e_hat[:1], labels[:1]) is None
+
+
 def test_evaluate_checkpoint_by_condition(trained: Path, data: Path) -> None:
     """Evaluating a checkpoint on the test split reports FPR, FNR and samples overall and by condition."""
     r = evaluate_checkpoint(trained, data, "test", progress=False)
@@ -191,3 +199,15 @@ def test_commands_train_evaluate_bench(
     assert (
         main(["evaluate", "--data", str(data), "--checkpoint", f"x={tmp_path / 'missing.pt'}", "--json"]) == 2
     )
+
+
+def test_balanced_loss_weighs_the_classes_equally() -> None:
+    """The balanced MSE gives the traversable and the non-traversable candidates half of the loss each."""
+    from graspe.fusion.train import _loss
+
+    labels = torch.tensor([[1.0, 1.0]] * 3 + [[1.0, 0.0]])
+    e_hat = torch.full((4, 2), 0.5)
+    torch.testing.assert_close(_loss(e_hat, labels, None), torch.nn.functional.mse_loss(e_hat, labels))
+    per_sample = ((e_hat - labels) ** 2).mean(dim=1)
+    expected = 0.5 * per_sample[:3].mean() + 0.5 * per_sample[3]
+    torch.testing.assert_close(_loss(e_hat, labels, 0.75), expected)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from graspe.fusion.synthetic import DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT
 from graspe.errors import ParameterError
+from graspe.fusion.synthetic import DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser, extrapolate_arc
 
 RAST = TrajectoryRasteriser(
@@ -68,8 +68,15 @@ def test_band_width_on_the_ground_is_the_footprint() -> None:
 
 def test_bev_view_shows_every_moving_candidate() -> None:
     """In the top-down view every moving candidate draws a band, slow ones shorter, left turns to the left."""
-    bev = TrajectoryRasteriser(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT, 128, 96, horizon=10, step_dt_s=0.3,
-                               params=TrajectoryImageParams(view="bev"))
+    bev = TrajectoryRasteriser(
+        DEFAULT_CAMERA_INTRINSICS,
+        DEFAULT_CAMERA_MOUNT,
+        128,
+        96,
+        horizon=10,
+        step_dt_s=0.3,
+        params=TrajectoryImageParams(view="bev"),
+    )
     imgs = bev.render(np.array([[0.1, 0.0], [0.3, 1.0], [1.0, 0.0], [1.0, 0.5], [1.0, -0.5], [0.0, 0.5]]))
     area = imgs.reshape(6, -1).sum(axis=1)
     assert (area[:5] > 0).all() and area[5] == 0
