@@ -1,19 +1,36 @@
 """Trotting gait controller that tracks a commanded body twist.
 
 The controller is written against the kinematics read from a robot's URDF (:class:`LegKinematics`):
-hip positions, the nominal standing feet and the standing height come from the model, so every
+hip positions, the nominal standing feet (centred under the whole robot's centre of mass, which
+pinocchio gives from the URDF's inertias) and the standing height come from the model, so every
 registry robot walks with it. Each control tick it
 
 1. advances the gait phase (diagonal pairs FL+HR and FR+HL, half a period apart);
 2. moves stance feet backwards in the horizontal frame at the reference twist
-   (``p_dot = -v - w x p``), which pushes the body forward at that twist when the feet grip;
+   (``p_dot = -v - w x p``), which pushes the body forward at that twist when the feet grip, plus a
+   proportional and a bounded integral correction by the measured twist error; the error fed back is
+   clipped (``max_feedback_error_*``), so a push or a stumble is left to the foot placement instead
+   of being fought by the stance legs;
 3. swings the other feet towards a touchdown point chosen by Raibert's heuristic,
    ``p_td = p_nominal + v T_st / 2 + k_v (v_meas - v_ref)`` plus the yaw rotation of the nominal
-   point over half a stance, along a cubic Hermite that lifts off and lands at the ground speed of
-   a stance foot, with a lift that starts and ends with zero vertical speed;
+   point over half a stance, along a cubic Hermite whose end tangents are a stance foot's velocity
+   relative to the body (the foot leaves and lands at zero ground speed), under a sine arch;
 4. expresses the targets in the base frame (stance targets as if the body were level, so the stance
    legs level it; swing targets through the measured roll and pitch, so feet land on the ground);
 5. solves leg IK through pinocchio and returns joint targets for PyBullet's joint PD.
+
+Joint PD: PyBullet's position motor is a velocity-level constraint, solved with the contacts up to
+the joint's torque limit, that asks for the joint speed ``qd* + k_p (q* - q) / dt_physics`` at the
+end of each physics step (``k_p`` = :attr:`GaitParams.position_gain`, velocity gain 1). A large
+``k_p`` turns millimetre conflicts between the targets and the ground (a foot touching down a little
+early, a body that sags a little under load) into torques at the limit: at 0.6, Spot trotting at
+0.8 m/s had a joint at its torque limit in 24 % of the samples (6 % at 0.05), and every robot fell in
+random soaks or on the fixed profile. At 0.05 a position error closes at 25 /s (2 ms physics) while
+the speed target is still tracked at once; see ``harness/robots/README.md`` for the measurements.
+
+The trot starts when the reference or the body's drift (its velocity averaged over a gait period,
+so the sway of stepping in place does not count) leaves the rest band, and stops at a pair switch
+after ``stand_after_s`` at rest.
 
 Frames: ``H`` is the horizontal frame at the base origin, yaw-aligned with the body, z up. ``B`` is
 the base link frame. Foot positions are those of the foot frames (the centres of the foot spheres).
@@ -25,6 +42,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from harness.robots.kinematics import LegKinematics
 from harness.robots.registry import RobotSpec
@@ -50,12 +68,16 @@ class GaitParams:
         stance_feedback_gain: Proportional correction of the stance feet's speed by the twist error.
         stance_integral_gain_per_s: Integral correction of the stance feet's speed [1/s].
         max_stance_correction: Bound of the integral correction, relative to the reference.
+        max_feedback_error_mps: Clip of the linear twist error that the stance correction sees [m/s].
+        max_feedback_yaw_error_radps: Clip of the yaw-rate error that the stance correction sees
+            [rad/s].
         stance_tilt_compensation: Fraction of the measured roll and pitch that stance targets follow
             (0 levels the body through the stance legs at full stiffness; 1 does not level it).
         body_height_m: Height of the base origin above the ground while walking [m]
             (``None``: the model's standing height).
-        position_gain: PyBullet joint PD position gain (dimensionless, PyBullet's motor).
-        velocity_gain: PyBullet joint PD velocity gain.
+        position_gain: PyBullet joint PD position gain ``k_p``: the fraction of the joint position error
+            that the motor asks to close per physics step (see the module docstring).
+        velocity_gain: PyBullet joint PD velocity gain (1: the joint speed target is tracked at once).
     """
 
     period_s: float = 0.4
@@ -71,15 +93,25 @@ class GaitParams:
     stance_feedback_gain: float = 0.3
     stance_integral_gain_per_s: float = 1.0
     max_stance_correction: float = 0.3
+    max_feedback_error_mps: float = 0.1
+    max_feedback_yaw_error_radps: float = 0.2
     body_height_m: float | None = None
-    position_gain: float = 0.6
+    position_gain: float = 0.05
     velocity_gain: float = 1.0
 
     def __post_init__(self) -> None:
         from graspe.validation import require_positive, require_range
 
         name = type(self).__name__
-        for f in ("period_s", "swing_height_m", "velocity_filter_s", "stand_after_s", "max_step_m"):
+        for f in (
+            "period_s",
+            "swing_height_m",
+            "velocity_filter_s",
+            "stand_after_s",
+            "max_step_m",
+            "max_feedback_error_mps",
+            "max_feedback_yaw_error_radps",
+        ):
             require_positive(name, f, getattr(self, f))
         require_range(name, "duty", self.duty, 0.3, 0.8)
         require_range(name, "raibert_gain_s", self.raibert_gain_s, 0.0, 1.0)
@@ -132,6 +164,21 @@ def rotation_rp(roll: float, pitch: float) -> np.ndarray:
     return ry @ rx
 
 
+def centre_of_mass(kin: LegKinematics) -> np.ndarray:
+    """Centre of mass of the whole robot at its standing angles, in the base frame [m].
+
+    Pinocchio's ``centerOfMass`` leaves out the base link's inertia in a fixed-base model (it sits on
+    joint 0), so the sum runs over every inertia here.
+    """
+    model, data = kin.model, kin.data
+    q = pin.neutral(model)
+    q[kin.q_index] = kin.stand_q
+    pin.forwardKinematics(model, data, q)
+    masses = np.array([inertia.mass for inertia in model.inertias])
+    levers = np.array([data.oMi[i].act(inertia.lever) for i, inertia in enumerate(model.inertias)])
+    return (masses[:, None] * levers).sum(axis=0) / masses.sum()
+
+
 @dataclass
 class _LegState:
     stance: np.ndarray  # (4,) bool
@@ -162,11 +209,18 @@ class TrotController:
         # Nominal stance points in H: under the nominal feet, at the walking height.
         self.nominal_h = nominal.copy()
         self.nominal_h[:, 2] = -(self.height_m - kin.foot_radius_m)
+        # The nominal feet centred under the centre of mass: a trot's diagonals then both pass below
+        # it, and the body does not rock from one diagonal to the other.
+        self.com_b = centre_of_mass(kin)
+        self.nominal_h[:, :2] += self.com_b[:2] - nominal[:, :2].mean(axis=0)
         self.phase = 0.0
         self.stepping = False
         self._rest_time_s = 0.0
         self._v_filt = np.zeros(3)
+        self._v_cycle = np.zeros(3)  # measured twist low-passed over a gait period
         self._integral = np.zeros(3)
+        lin, yaw = self.params.max_feedback_error_mps, self.params.max_feedback_yaw_error_radps
+        self._err_max = np.array([lin, lin, yaw])
         self.q = np.array(spec.stand_q, dtype=float)
         self.reset()
 
@@ -181,6 +235,7 @@ class TrotController:
         self.stepping = False
         self._rest_time_s = 0.0
         self._v_filt[:] = 0.0
+        self._v_cycle[:] = 0.0
         self._integral[:] = 0.0
         self.legs = _LegState(
             stance=np.ones(4, dtype=bool),
@@ -197,7 +252,8 @@ class TrotController:
     def _update_stepping(self, ref: np.ndarray) -> None:
         moving = abs(ref[0]) > self.params.start_speed_mps or abs(ref[1]) > self.params.start_speed_mps
         moving = moving or abs(ref[2]) > self.params.start_yaw_rate_radps
-        moving = moving or float(np.linalg.norm(self._v_filt[:2])) > 2 * self.params.start_speed_mps
+        # Drift of the body (cycle average: the sway of stepping in place does not count) keeps it stepping.
+        moving = moving or float(np.linalg.norm(self._v_cycle[:2])) > 2 * self.params.start_speed_mps
         if moving:
             self._rest_time_s = 0.0
             self.stepping = True
@@ -218,7 +274,9 @@ class TrotController:
         dt = self.dt_s
         ref = np.asarray(ref, dtype=float)
         alpha = dt / (p.velocity_filter_s + dt)
-        self._v_filt += alpha * (body.horizontal_velocity() - self._v_filt)
+        measured = body.horizontal_velocity()
+        self._v_filt += alpha * (measured - self._v_filt)
+        self._v_cycle += dt / (p.period_s + dt) * (measured - self._v_cycle)
         self._update_stepping(ref)
 
         legs = self.legs
@@ -247,14 +305,18 @@ class TrotController:
         legs.stance = stance
 
         # Stance: the feet move backwards in H at the reference twist (no slip assumed), corrected
-        # by the measured twist error (proportional and integral) for what slip and PD lag lose.
+        # by the measured twist error (proportional and integral) for what slip and PD lag lose. The
+        # error is clipped: a large one (a push) is the foot placement's to correct, and stance feet
+        # that chase it drive the legs into their torque limits.
         err = ref - self._v_filt
+        err_fb = np.minimum(np.maximum(err, -self._err_max), self._err_max)
         if self.stepping:
             bound = p.max_stance_correction * np.maximum(np.abs(ref), 0.2)
-            self._integral = np.clip(self._integral + p.stance_integral_gain_per_s * err * dt, -bound, bound)
+            step = p.stance_integral_gain_per_s * err_fb * dt
+            self._integral = np.clip(self._integral + step, -bound, bound)
         else:
             self._integral[:] = 0.0
-        vx, vy, wz = ref + p.stance_feedback_gain * err + self._integral
+        vx, vy, wz = ref + p.stance_feedback_gain * err_fb + self._integral
         feet = legs.feet_h
         dx = -(vx - wz * feet[:, 1]) * dt
         dy = -(vy + wz * feet[:, 0]) * dt
@@ -283,12 +345,24 @@ class TrotController:
             td[:, :2] = nom[:, :2] + offset * scale
             td[:, 2] = nom[:, 2]
             legs.touchdown_h = td
-            sw = np.clip((phases - p.duty) / (1.0 - p.duty), 0.0, 1.0)
-            lo = legs.liftoff_h
-            # Horizontal: a cycloid-like blend, at rest relative to the body at both ends.
-            blend = (sw - np.sin(2.0 * math.pi * sw) / (2.0 * math.pi))[:, None]
-            xy = lo[:, :2] + (td[:, :2] - lo[:, :2]) * blend
-            # Vertical: a sine arch, which clears the ground at once after lift-off.
+            # Swing progress at the end of this tick: the first swing tick already moves the foot and
+            # the last one puts it on the touchdown point.
+            t_sw = (1.0 - p.duty) * p.period_s
+            sw = np.clip((phases - p.duty) / (1.0 - p.duty) + dt / t_sw, 0.0, 1.0)
+            # Horizontal: cubic Hermite from the lift-off point to the touchdown point, both end
+            # tangents the body-relative velocity of a stance foot at the nominal point, so the foot
+            # leaves and lands at zero ground speed.
+            tangent = np.empty((4, 2))
+            tangent[:, 0] = (rwz * nom[:, 1] - rvx) * t_sw
+            tangent[:, 1] = -(rvy + rwz * nom[:, 0]) * t_sw
+            # Hermite basis: h01 = s^2 (3 - 2 s), h00 = 1 - h01, and h10 + h11 = s (1 - s) (1 - 2 s)
+            # for the two equal tangents.
+            h_td = (sw * sw * (3.0 - 2.0 * sw))[:, None]
+            h_tangent = (sw * (1.0 - sw) * (1.0 - 2.0 * sw))[:, None]
+            lo = legs.liftoff_h[:, :2]
+            xy = lo + h_td * (td[:, :2] - lo) + h_tangent * tangent
+            # Vertical: a sine arch, which clears the ground at once after lift-off. (A (1 - cos) arch,
+            # landing at zero vertical speed, made go2 fall on the fixed profile: measured, left out.)
             lift = p.swing_height_m * np.sin(math.pi * sw)
             feet[swing, :2] = xy[swing]
             feet[swing, 2] = nom[swing, 2] + lift[swing]
@@ -296,13 +370,15 @@ class TrotController:
         # To the base frame. Swing feet go through the measured tilt, so they land on the ground;
         # stance feet through a fraction of it, so the stance legs pull the body towards level
         # (fraction 0: fully levelling; 1: holding the tilt).
-        tilt_weight = np.where(stance, p.stance_tilt_compensation, 1.0)
-        if not self.stepping:
-            tilt_weight[:] = 0.0
         roll, pitch = float(body.rpy[0]), float(body.rpy[1])
-        targets_b = np.empty((4, 3))
-        for i in range(4):
-            targets_b[i] = feet[i] @ rotation_rp(tilt_weight[i] * roll, tilt_weight[i] * pitch)  # R^T p
+        if self.stepping:
+            w = p.stance_tilt_compensation
+            # R^T p for each foot, as rows: p @ R.
+            targets_b = np.where(
+                stance[:, None], feet @ rotation_rp(w * roll, w * pitch), feet @ rotation_rp(roll, pitch)
+            )
+        else:
+            targets_b = feet.copy()
         self.targets_b = targets_b
         q_prev = self.q
         self.q = self.kin.inverse_kinematics(targets_b, q_prev)

@@ -126,9 +126,10 @@ def _spot() -> RobotSpec:
         foot_frames=("fl_foot", "fr_foot", "hl_foot", "hr_foot"),
         leg_joints=spot_joint_names(),
         stand_q=params.stand_q,
-        # Checked with harness.robots.gait.TrotController: 0.5 m/s walks straight without falls.
-        # CHAMP uses a 0.06 m swing; 0.08 m clears grass tussocks better. Published top speed 1.6 m/s;
-        # CHAMP's users saw flips above ~0.7 m/s without retuning, hence the lower suggestion.
+        # CHAMP uses a 0.06 m swing; 0.08 m clears grass tussocks better. Published top speed 1.6 m/s.
+        # Checked with harness.robots.gait.TrotController: the fixed profile of `graspe bench
+        # locomotion` (up to 1.5 m/s, +-0.8 rad/s) and random commands within Spot's limits (600 s)
+        # without a fall (figures in harness/robots/README.md).
         gait={"period_s": 0.4, "duty": 0.55, "swing_height_m": 0.08, "max_forward_speed_mps": 1.6},
         camera_link="camera_link",
         lidar_link="lidar_link",
