@@ -1,0 +1,43 @@
+"""Scenario assertions: the sensor effects and planner behaviour each scenario exists for."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from graspe.fusion.reliability import image_reliability, point_reliability
+from harness.sim_base import SimConfig
+from harness.sim_world import SimWorld
+from harness.worlds.world import Lighting
+from scenarios.registry import get_scenario
+from scenarios.runner import run_episode
+from scenarios.sweep import EpisodeTask
+
+
+def _reliabilities(world, start):  # type: ignore[no-untyped-def]
+    with SimWorld(world, SimConfig(mode="ideal", start_xy_yaw=start), seed=0) as env:
+        env.run_for(0.3)
+        obs = env.observe()
+    assert obs.camera is not None and obs.lidar is not None
+    return image_reliability(obs.camera.image).r_img, point_reliability(obs.lidar).r_point
+
+
+def test_scenario4_low_light_lowers_r_img_but_not_r_point() -> None:
+    """In Scenario 4, r_img falls well below its value in the same world by day; r_point does not fall."""
+    scenario = get_scenario("s4-lowlight-v1")
+    night = scenario.build_world()
+    day = dataclasses.replace(night, lighting=Lighting())
+    r_img_night, r_point_night = _reliabilities(night, scenario.start)
+    r_img_day, r_point_day = _reliabilities(day, scenario.start)
+    assert r_img_night < 0.7 * r_img_day
+    assert r_point_night >= 0.9 * r_point_day
+
+
+@pytest.mark.slow
+def test_scenario3_lidar_only_dwa_treats_the_grass_as_a_wall() -> None:
+    """The LiDAR-only DWA never walks into Scenario 3's grass band, which lies across the straight line."""
+    rec = run_episode(EpisodeTask("s3-grass-v1", "dwa", 0, 0, timeout_s=25.0))
+    assert not rec["success"]
+    xs = [p[0] for p in rec["trajectory"]]
+    assert max(xs) < 8.2  # the band spans x = 8..12
