@@ -85,7 +85,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from scenarios.methods import method_names
+    from scenarios.methods import get_method, method_names
     from scenarios.registry import scenario_ids
 
     out = Path(args.out)
@@ -95,16 +95,20 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     records = _sweep(args, scenarios, methods, trials, out)
     result = _write_tables(records, out)
     if not args.no_figures:
-        from scenarios.figures import plot_trajectories
+        from scenarios.figures import plot_prediction_overlays, plot_trajectories
 
         for scenario in scenarios:
             plot_trajectories(scenario, [r for r in records if r["scenario"] == scenario],
                               out / f"trajectories-{scenario}.png")
+        for method in methods:
+            if get_method(method).uses_predictor:
+                plot_prediction_overlays(scenarios, method, out / f"predictions-{method}.png", args.models)
     if args.json:
         print(json.dumps({k: v for k, v in result.items() if k != "markdown"}))
     else:
         print(result["markdown"])
-        print(f"tables and figures in {out}/ (table1.csv, table2.csv, tables.md, trajectories-*.png)")
+        print(f"tables and figures in {out}/ (table1.csv, table2.csv, tables.md, trajectories-*.png, "
+              "predictions-*.png)")
     return 0
 
 
