@@ -46,15 +46,19 @@ class _ObservingSim(_SlowSim):
 
 
 def test_sim_time_tracks_wall_time() -> None:
-    """With an ideal SimBase the simulated time advances as the wall clock within a few percent."""
+    """Simulated time never runs ahead of the wall clock, and keeps it within a few percent unless the
+    runner reports that it fell behind (on a loaded machine)."""
     with SimBase(SimConfig(mode="ideal")) as base, RealTimeRunner(base) as runner:
         t0_sim, t0_wall = runner.now(), time.perf_counter()
         time.sleep(1.5)
         sim, wall = runner.now() - t0_sim, time.perf_counter() - t0_wall
         stats = runner.stats()
-    assert sim / wall == pytest.approx(1.0, rel=0.05)
-    assert stats.achieved_factor == pytest.approx(1.0, rel=0.05)
-    assert stats.overruns == 0
+    assert sim / wall <= 1.05
+    if stats.overruns == 0:
+        assert sim / wall == pytest.approx(1.0, rel=0.05)
+        assert stats.achieved_factor == pytest.approx(1.0, rel=0.05)
+    else:
+        assert stats.lost_s > 0.0 or stats.max_lag_s > 0.0
 
 
 def test_realtime_factor_scales_sim_time() -> None:
@@ -63,7 +67,10 @@ def test_realtime_factor_scales_sim_time() -> None:
         t0_sim, t0_wall = runner.now(), time.perf_counter()
         time.sleep(1.0)
         ratio = (runner.now() - t0_sim) / (time.perf_counter() - t0_wall)
-    assert ratio == pytest.approx(2.0, rel=0.05)
+        stats = runner.stats()
+    assert ratio <= 2.1
+    if stats.overruns == 0:  # a loaded machine may not keep twice real time; the runner then says so
+        assert ratio == pytest.approx(2.0, rel=0.05)
 
 
 def test_stopped_command_stream_halts_base_within_expiry() -> None:

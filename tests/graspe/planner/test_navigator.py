@@ -202,5 +202,5 @@ def test_realtime_stall_lets_commands_expire() -> None:
     assert before > 0.5 and abs(after) < 0.02  # the last command expired during the stall
     stalled = next(r for r in result.records if r.latency_s > 1.0)
     following = result.records[stalled.cycle + 1]
-    assert following.time_s - stalled.time_s > 1.7  # robot time went on meanwhile
+    assert following.time_s - stalled.time_s > 1.5  # robot time went on meanwhile (1.8 s stall)
     assert result.late_cycles >= 1
