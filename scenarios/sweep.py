@@ -52,9 +52,10 @@ class EpisodeTask:
 def make_tasks(scenarios: Sequence[str], methods: Sequence[str], trials: int, seed: int,
                **kwargs: Any) -> list[EpisodeTask]:
     """The cross product of scenarios, methods and trials; trial i uses seed ``seed + i`` for every method
-    so that methods meet the same start jitter and sensor noise."""
+    so that methods meet the same start jitter and sensor noise. Ordered trial by trial, so that an
+    interrupted sweep has every cell equally far along."""
     return [EpisodeTask(s, m, i, seed + i, **kwargs)
-            for s in scenarios for m in methods for i in range(trials)]
+            for i in range(trials) for s in scenarios for m in methods]
 
 
 def read_results(path: Path) -> tuple[list[dict[str, Any]], int]:

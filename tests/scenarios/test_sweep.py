@@ -16,7 +16,7 @@ def _episode(task: EpisodeTask) -> dict[str, Any]:
 def test_sweep_runs_every_task_once_and_resumes(tmp_path: Path) -> None:
     """A second run of the same sweep runs nothing new and returns the same records."""
     tasks = make_tasks(["s1", "s2"], ["a", "b"], 3, seed=10)
-    assert len(tasks) == 12 and tasks[4].seed == 11
+    assert len(tasks) == 12 and tasks[4].seed == 11 and tasks[3].seed == 10
     first = run_sweep(_episode, tasks, tmp_path, workers=1)
     assert sorted(r["key"] for r in first) == sorted(t.key for t in tasks)
     calls: list[str] = []
