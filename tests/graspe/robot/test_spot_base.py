@@ -175,19 +175,21 @@ def test_velocity_beyond_limits_raises_and_stops_the_robot(
 
 def test_dropped_connection_stops_the_robot_and_raises(spot_sim: tuple[SpotSimServer, SpotConfig]) -> None:
     """When the link drops mid-stream the next send raises SpotConnectionError, the body is at rest
-    within the command expiry + 0.3 s, the e-stop timeout cuts motor power, and close() does not hang."""
+    within the command expiry + 0.5 s, the e-stop timeout cuts motor power, and close() does not hang."""
     sim, config = spot_sim
     with TcpLink("127.0.0.1", sim.port) as link:
         spot = SpotBase(replace(config, port=link.port, estop_timeout_s=1.0, rpc_timeout_s=1.0)).connect()
         try:
             _stream(spot, 0.8, 0.6)
             link.cut()
+            time.sleep(0.2)  # a command already in flight may still land: the last one received counts
             expiry = sim.spot.last_velocity_end_s
             assert expiry is not None
             with pytest.raises(SpotConnectionError):
                 spot.send(VelocityCommand(0.8, 0.0, 0.0, spot.now() + 0.6))
-            assert _wait(lambda: sim.spot.clock.now() > expiry + 0.5, 2.0)
-            assert _at_rest_from(sim, expiry + 0.3)
+            assert _wait(lambda: sim.spot.clock.now() > expiry + 0.7, 2.0)
+            # braking from 0.8 m/s after a cut link; 0.5 s leaves room for a command landing during the cut
+            assert _at_rest_from(sim, expiry + 0.5)
             assert _wait(lambda: not sim.spot.motors_on, 2.0)  # the e-stop endpoint timed out
         finally:
             t0 = time.monotonic()
