@@ -193,7 +193,7 @@ class _GroundPyramid:
         else:
             ix %= size
             iy %= size
-        return self.flat[self.offsets[level] + iy * size + ix].astype(np.float32)
+        return np.take(self.flat, self.offsets[level] + iy * size + ix, axis=0).astype(np.float32)
 
 
 def _light(lighting: Lighting) -> tuple[list[float], float, float, float]:
@@ -228,7 +228,7 @@ class CameraModel:
         self._rays = np.stack([np.ones_like(uu), -uu, -vv], axis=-1).reshape(-1, 3).astype(np.float32)
         self._ray_norm = np.linalg.norm(self._rays, axis=1).astype(np.float32)
         self._ground = _GroundPyramid(built.ground_texture, built.ground_tile_m)
-        self._lut = built.segmentation_lut()
+        self._lut = np.append(built.segmentation_lut(), np.int8(_SKY))
         self._lut_size = len(built.tag_of_body)
         self._light = _light(built.world.lighting)
         self._hidden: list[tuple[int, int, list[float]]] = []
@@ -254,7 +254,7 @@ class CameraModel:
         """The clean image, per-pixel tags and depth seen from ``pose`` (x optical axis, z up)."""
         cfg, k, c = self.config, self.intrinsics, self.client
         if len(self.built.tag_of_body) != self._lut_size:  # a body (the robot) registered since
-            self._lut = self.built.segmentation_lut()
+            self._lut = np.append(self.built.segmentation_lut(), np.int8(_SKY))
             self._lut_size = len(self.built.tag_of_body)
         eye, rot = pose.position, pose.rotation
         view = c.computeViewMatrix(eye.tolist(), (eye + rot[:, 0]).tolist(), rot[:, 2].tolist())
@@ -277,9 +277,8 @@ class CameraModel:
         drawn = seg >= 0
         depth = np.full(d.shape, np.inf, dtype=np.float32)
         depth[drawn] = (f * n) / (f - (f - n) * d[drawn])
-        lut = self._lut
-        tags = lut[np.clip(seg + 1, 0, len(lut) - 1)]
-        tags[seg + 1 >= len(lut)] = _SKY
+        # the lookup ends in a sky entry, so ids beyond it (none is below -1) clip onto the sky
+        tags = np.take(self._lut, seg + 1, mode="clip")
 
         # Vertical component of each pixel's world-frame ray (unit forward component), without BLAS:
         # a BLAS thread pool fighting other processes for two cores costs more than the product.
@@ -296,7 +295,7 @@ class CameraModel:
         sky_h = np.asarray(cfg.sky_horizon_rgb, dtype=np.float32) * np.float32(255.0)
         if len(ground):
             tg = t_ground[ground]
-            rg = r[ground]
+            rg = np.take(r, ground, axis=0)
             dx = rg[:, 0] * m[0, 0] + rg[:, 1] * m[0, 1] + rg[:, 2] * m[0, 2]
             dy = rg[:, 0] * m[1, 0] + rg[:, 1] * m[1, 1] + rg[:, 2] * m[1, 2]
             x = np.float32(eye[0]) + tg * dx

@@ -27,6 +27,7 @@ from harness.sensor_models.corruptions import (
     occlude_lens,
     quantise_ranges,
     range_dropout,
+    standard_normal_fast,
 )
 from harness.worlds.objects import Tag
 
@@ -231,3 +232,14 @@ def test_conditions_and_params_validate_their_fields() -> None:
         LidarNoiseParams(range_sigma_m=-0.1)
     with pytest.raises(WorldConfigError, match="extinction_per_m"):
         GrassScatterParams(extinction_per_m=0.0)
+
+
+def test_fast_normals_are_unit_gaussian_and_seeded() -> None:
+    """The table-driven normals have the moments and quantiles of N(0, 1) and follow the generator."""
+    z = standard_normal_fast(np.random.default_rng(3), (1000, 1000))
+    assert z.dtype == np.float32 and z.shape == (1000, 1000)
+    assert abs(float(z.mean())) < 0.005 and abs(float(z.std()) - 1.0) < 0.005
+    quantiles = np.quantile(z, [0.0228, 0.1587, 0.5, 0.8413, 0.9772])
+    np.testing.assert_allclose(quantiles, [-2, -1, 0, 1, 2], atol=0.01)
+    assert float(np.abs(z).max()) < 4.33
+    np.testing.assert_array_equal(z, standard_normal_fast(np.random.default_rng(3), (1000, 1000)))
