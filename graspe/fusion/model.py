@@ -91,7 +91,8 @@ class GraspeNet(nn.Module):
     Shapes (``B`` observations, ``S`` candidates over all of them):
         - images: ``(B, 3, h, w)`` uint8; points: ``(B, N_p, 3)``; velocity: ``(B, 50, 2)``
         - r_img, r_point: ``(B,)``
-        - trajectories: ``(S, h, w)`` uint8 binary; obs_index: ``(S,)`` long in ``[0, B)``
+        - trajectories: ``(S, h_traj, w_traj)`` uint8 binary (the profile's ``trajectory_size``);
+          obs_index: ``(S,)`` long in ``[0, B)``
         - output: ``(S, T)`` E_hat in [0, 1]
     """
 
@@ -115,7 +116,8 @@ class GraspeNet(nn.Module):
         p, lay, t = profile, self.layout, self.graph_params.horizon
         self.img_net = ImgNet(p.img_width, lay.n_img, cbam=p.cbam)
         self.point_net = PointNet(p.point_widths, lay.n_point)
-        self.traj_net = TrajNet(p.image_h, p.image_w, p.traj_channels, lay.n_traj)
+        tw, th = p.trajectory_size
+        self.traj_net = TrajNet(th, tw, p.traj_channels, lay.n_traj)
         self.vel_net = VelNet(p.vel_channels, history_steps, lay.n_vel)
         self.head: AGNN | ConvHead
         if self.variant == "no-agnn":
@@ -202,10 +204,11 @@ class GraspePredictor:
         self.camera = camera
         p, g = net.profile, net.graph_params
         self.preprocessor = Preprocessor(
-            p.image_w, p.image_h, p.n_p, net.vel_net.steps, reliability, image_norm, point_norm
+            p.image_w, p.image_h, p.n_p, net.vel_net.steps, reliability, image_norm, point_norm,
+            p.point_range_m,
         )
         self.rasteriser = TrajectoryRasteriser(
-            camera.intrinsics, camera.mount, p.image_w, p.image_h, g.horizon, g.step_dt_s, trajectory
+            camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory
         )
 
     @property

@@ -7,9 +7,13 @@ the velocity history. Training runs it over the rows of the data set
 (:func:`~graspe.fusion.dataset.observation_from_record`), the predictor over each live
 observation, so both see exactly the same inputs.
 
-Point selection (P_t^lidar, Section IV-B2): the valid returns with x > 0 in the footprint frame,
-in ring-major order; with more than N_p of them, N_p evenly spaced ones (index ``floor(i n / N_p)``);
-with fewer, repeated cyclically (max pooling is indifferent to duplicates); with none, zeros.
+Point selection (P_t^lidar, Section IV-B2): the valid returns with x > 0 in the footprint frame
+and, when the profile sets ``point_range_m``, within that horizontal distance of the robot, in
+ring-major order (the paper says "front half-plane" only; a VLP-16 sees 100 m, but the
+candidates reach 5 m, and without the crop the far returns take most of the N_p points and
+stretch PointNet's input range twenty-fold); with more than N_p of them, N_p evenly spaced ones
+(index ``floor(i n / N_p)``); with fewer, repeated cyclically (max pooling is indifferent to
+duplicates); with none, zeros.
 Deterministic, so an observation always gives the same input.
 """
 
@@ -54,8 +58,9 @@ class PreparedObservation:
     timings_ms: dict[str, float] = field(default_factory=dict)
 
 
-def front_points(scan: LidarScan) -> np.ndarray:
-    """``(n, 3)`` float32 valid returns with x > 0 in the footprint frame, ring-major order."""
+def front_points(scan: LidarScan, max_range_m: float | None = None) -> np.ndarray:
+    """``(n, 3)`` float32 valid returns with x > 0 in the footprint frame, ring-major order; with
+    ``max_range_m``, only those within that horizontal distance of the footprint origin."""
     r = np.asarray(scan.ranges_m, np.float32)
     el = np.asarray(scan.elevation_rad, np.float32)
     az = np.asarray(scan.azimuth_rad, np.float32)
@@ -67,7 +72,10 @@ def front_points(scan: LidarScan) -> np.ndarray:
     pts = np.stack([rr * cos_e * np.cos(az[cols]), rr * cos_e * np.sin(az[cols]), rr * sin_e], axis=1)
     rot = scan.mount.rotation().astype(np.float32)
     pts = pts @ rot.T + scan.mount.translation().astype(np.float32)
-    return np.ascontiguousarray(pts[pts[:, 0] > 0], dtype=np.float32)
+    keep = pts[:, 0] > 0
+    if max_range_m is not None:
+        keep &= pts[:, 0] ** 2 + pts[:, 1] ** 2 <= np.float32(max_range_m) ** 2
+    return np.ascontiguousarray(pts[keep], dtype=np.float32)
 
 
 def sample_points(points: np.ndarray, n_p: int) -> np.ndarray:
@@ -105,6 +113,7 @@ class Preprocessor:
         image_w, image_h: Image size of the model [px].
         n_p: N_p, points per cloud.
         history_steps: Steps of V_t (50).
+        point_range_m: Horizontal range of the points kept [m] (``None``: the whole half-plane).
         reliability: alpha, beta, C thresholds (the paper's table by default).
         image_norm, point_norm: Reliability normalisations (see :mod:`graspe.fusion.reliability`).
     """
@@ -118,8 +127,12 @@ class Preprocessor:
         reliability: ReliabilityParams | None = None,
         image_norm: ImageReliabilityParams | None = None,
         point_norm: PointReliabilityParams | None = None,
+        point_range_m: float | None = None,
     ) -> None:
+        if point_range_m is not None and not point_range_m > 0:
+            raise ValueError(f"Preprocessor: point_range_m must be positive (got {point_range_m})")
         self.image_w, self.image_h, self.n_p, self.history_steps = image_w, image_h, n_p, history_steps
+        self.point_range_m = point_range_m
         self.reliability = reliability or ReliabilityParams()
         self.image_norm = image_norm or ImageReliabilityParams()
         self.point_norm = point_norm or PointReliabilityParams()
@@ -133,7 +146,7 @@ class Preprocessor:
         t1 = time.perf_counter()
         image = _prepare_image(cam, self.image_w, self.image_h)
         points = (
-            sample_points(front_points(scan), self.n_p)
+            sample_points(front_points(scan, self.point_range_m), self.n_p)
             if scan is not None
             else np.zeros((self.n_p, 3), np.float32)
         )

@@ -6,7 +6,8 @@ Profiles (DESIGN item 10):
   320 x 240 images, PointNet (64-128-256) over N_p = 10000 points, two GAT heads.
 - ``cpu``: every stage kept, thinner and smaller, so that training on a few tens of thousands of
   samples and inference fit a 2-core CPU: the same ResNet18-shaped ImgNet at width 16 (1/4) on
-  128 x 96 images (trajectory images the same size), PointNet 32-64-128 over N_p = 1024 points,
+  128 x 96 images (trajectory images at 64 x 48: TrajNet over the full size took 40 % of a
+  training step, and a 0.5 m band is still 5 px wide), PointNet 32-64-128 over N_p = 1024 points,
   VelNet with 16 channels, one GAT head, 8 observations (x K candidates) per step. The A-GNN
   keeps the paper's 16 channels.
 - ``tiny``: for tests and smoke runs.
@@ -46,10 +47,14 @@ class ModelProfile:
 
     Attributes:
         name: Profile name.
-        image_w, image_h: Size of the image fed to ImgNet and of the trajectory image [px].
+        image_w, image_h: Size of the image fed to ImgNet [px].
+        traj_w, traj_h: Size of the trajectory image fed to TrajNet [px] (``None``: the image size,
+            as in the paper).
         img_width: Channels of ImgNet's first stage (64 = ResNet18).
         cbam: CBAM after each ImgNet stage.
         n_p: N_p, points fed to PointNet.
+        point_range_m: Horizontal range of the points fed to PointNet [m] (``None``: the whole front
+            half-plane; see :mod:`graspe.fusion.preprocess`).
         point_widths: PointNet's shared MLP widths.
         vel_channels: Channels of VelNet's convolutions.
         traj_channels: Channels of TrajNet's three convolutions.
@@ -64,9 +69,12 @@ class ModelProfile:
     name: str
     image_w: int = 320
     image_h: int = 240
+    traj_w: int | None = None
+    traj_h: int | None = None
     img_width: int = 64
     cbam: bool = True
     n_p: int = 10_000
+    point_range_m: float | None = 8.0
     point_widths: tuple[int, ...] = (64, 128, 256)
     vel_channels: int = 32
     traj_channels: tuple[int, int, int] = (8, 16, 16)
@@ -92,8 +100,22 @@ class ModelProfile:
         ):
             require_positive_int(name, f, getattr(self, f))
         require_range(name, "dropout", self.dropout, 0.0, 0.95)
+        if (self.traj_w is None) != (self.traj_h is None):
+            raise ValueError(f"{name}: give both traj_w and traj_h or neither")
+        for f in ("traj_w", "traj_h"):
+            if getattr(self, f) is not None:
+                require_positive_int(name, f, getattr(self, f))
+        if self.point_range_m is not None and not self.point_range_m > 0:
+            raise ValueError(f"{name}: point_range_m must be positive (got {self.point_range_m})")
         object.__setattr__(self, "point_widths", tuple(int(w) for w in self.point_widths))
         object.__setattr__(self, "traj_channels", tuple(int(w) for w in self.traj_channels))
+
+    @property
+    def trajectory_size(self) -> tuple[int, int]:
+        """``(width, height)`` of the trajectory image [px]."""
+        if self.traj_w is None or self.traj_h is None:
+            return self.image_w, self.image_h
+        return self.traj_w, self.traj_h
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-type form (as stored in checkpoints)."""
@@ -109,6 +131,8 @@ PROFILES: dict[str, ModelProfile] = {
         "cpu",
         image_w=128,
         image_h=96,
+        traj_w=64,
+        traj_h=48,
         img_width=16,
         n_p=1024,
         point_widths=(32, 64, 128),

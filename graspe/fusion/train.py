@@ -142,6 +142,7 @@ def _fingerprint(data_dir: Path, split: str, pre: Preprocessor) -> str:
         "split": split,
         "shards": shards,
         "size": [pre.image_w, pre.image_h, pre.n_p, pre.history_steps],
+        "point_range_m": pre.point_range_m,
         "reliability": dataclasses.asdict(pre.reliability),
         "image_norm": dataclasses.asdict(pre.image_norm),
         "point_norm": dataclasses.asdict(pre.point_norm),
@@ -318,7 +319,7 @@ def train(
 
     data_dir, out = Path(data_dir), Path(out)
     profile = get_profile(config.profile)
-    pre = Preprocessor(profile.image_w, profile.image_h, profile.n_p)
+    pre = Preprocessor(profile.image_w, profile.image_h, profile.n_p, point_range_m=profile.point_range_m)
     train_set = prepare_split(data_dir, "train", pre, cache_dir, progress)
     if train_set is None:
         raise DatasetError(data_dir, "split", "no observations in the train split")
@@ -330,8 +331,7 @@ def train(
     rasteriser = TrajectoryRasteriser(
         camera.intrinsics,
         camera.mount,
-        profile.image_w,
-        profile.image_h,
+        *profile.trajectory_size,
         graph.horizon,
         graph.step_dt_s,
         traj_params,

@@ -41,3 +41,21 @@ def test_scenario3_lidar_only_dwa_treats_the_grass_as_a_wall() -> None:
     assert not rec["success"]
     xs = [p[0] for p in rec["trajectory"]]
     assert max(xs) < 8.2  # the band spans x = 8..12
+
+
+@pytest.mark.slow
+def test_scenario2_graspe_keeps_going_while_the_camera_is_occluded() -> None:
+    """Walking into Scenario 2's first leaf curtain (x = 6 m) covers much of the lens and r_img falls
+    from about 0.9 to below 0.6; GrASPE keeps commanding forward motion while it is low and comes
+    out on the far side of the curtain instead of stopping in front of it."""
+    rec = run_episode(EpisodeTask("s2-leaves-v1", "graspe", 0, 0, timeout_s=20.0))
+    cycles = rec["cycles"]
+    clear = [c["r_img"] for c in cycles if c["t"] < 2.0]
+    occluded = [c for c in cycles if c["r_img"] is not None and c["r_img"] < 0.6]
+    assert min(clear) > 0.85
+    assert occluded, "the curtain never occluded the camera"
+    moving = [c for c in occluded if c["v"] > 0.05]
+    assert len(moving) >= 0.8 * len(occluded)
+    last = cycles.index(occluded[-1])
+    xs = [p[0] for p in rec["trajectory"]]
+    assert max(xs[last:]) > 6.3  # through the curtain (x = 5.85-6.15)

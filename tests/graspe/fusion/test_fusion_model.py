@@ -10,9 +10,9 @@ import torchvision
 from graspe.fusion.bench import bench_inference, untrained_predictor
 from graspe.fusion.encoders import ImgNet, MaxPool2x2, PointNet, TrajNet, VelNet
 from graspe.fusion.model import PROFILES, VARIANTS, GraspeNet, canonical_variant
-from graspe.fusion.preprocess import prepare_velocity, sample_points
+from graspe.fusion.preprocess import front_points, prepare_velocity, sample_points
 from graspe.fusion.synthetic import synthetic_observation
-from graspe.interfaces import Observation, TraversabilityPredictor
+from graspe.interfaces import LidarScan, MountPose, Observation, TraversabilityPredictor
 
 torch.set_num_threads(1)
 
@@ -58,6 +58,18 @@ def test_point_sampling_is_deterministic_and_pads() -> None:
     )
 
 
+def test_front_points_keep_the_front_half_plane_within_range() -> None:
+    """Returns behind the robot are dropped, and with a range only those within it are kept."""
+    az = np.radians(np.array([0.0, 45.0, 80.0, 180.0, -45.0]), dtype=np.float32)
+    el = np.zeros(1, np.float32)
+    ranges = np.array([[2.0, 20.0, 3.0, 2.0, 7.9]], np.float32)
+    scan = LidarScan(0.0, ranges, el, az, MountPose())
+    pts = front_points(scan)
+    assert len(pts) == 4 and (pts[:, 0] >= 0).all()  # the return straight behind is gone
+    near = front_points(scan, max_range_m=8.0)
+    np.testing.assert_allclose(np.hypot(near[:, 0], near[:, 1]), [2.0, 3.0, 7.9], rtol=1e-5)
+
+
 @pytest.fixture(scope="module")
 def predictor():
     return untrained_predictor("tiny", "graspe", seed=0)
@@ -92,7 +104,8 @@ def test_training_batch_equals_per_observation_forward() -> None:
     images = torch.randint(0, 256, (b, 3, p.image_h, p.image_w), dtype=torch.uint8)
     points, vel = torch.randn(b, p.n_p, 3), torch.randn(b, 50, 2)
     r_img, r_point = torch.rand(b), torch.rand(b)
-    traj = torch.randint(0, 2, (b * k, p.image_h, p.image_w), dtype=torch.uint8)
+    tw, th = p.trajectory_size
+    traj = torch.randint(0, 2, (b * k, th, tw), dtype=torch.uint8)
     idx = torch.arange(b).repeat_interleave(k)
     with torch.no_grad():
         together = net(images, points, vel, r_img, r_point, traj, idx)
