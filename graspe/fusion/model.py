@@ -203,9 +203,8 @@ class GraspePredictor:
         self.net.img_net.to(memory_format=torch.channels_last)  # same results, faster convolutions on a CPU
         self.camera = camera
         p, g = net.profile, net.graph_params
-        self.preprocessor = Preprocessor(
-            p.image_w, p.image_h, p.n_p, net.vel_net.steps, reliability, image_norm, point_norm,
-            p.point_range_m,
+        self.preprocessor = Preprocessor.for_profile(
+            p, net.vel_net.steps, reliability, image_norm, point_norm
         )
         self.rasteriser = TrajectoryRasteriser(
             camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from graspe.fusion.profiles import ModelProfile
 from graspe.fusion.reliability import (
     ImageReliabilityParams,
     PointReliabilityParams,
@@ -136,6 +137,20 @@ class Preprocessor:
         self.reliability = reliability or ReliabilityParams()
         self.image_norm = image_norm or ImageReliabilityParams()
         self.point_norm = point_norm or PointReliabilityParams()
+
+    @classmethod
+    def for_profile(
+        cls,
+        profile: ModelProfile,
+        history_steps: int = 50,
+        reliability: ReliabilityParams | None = None,
+        image_norm: ImageReliabilityParams | None = None,
+        point_norm: PointReliabilityParams | None = None,
+    ) -> Preprocessor:
+        """The preprocessing of a model profile (image size, N_p, point range): the one place that
+        training and the online predictor build it from, so both see the same inputs."""
+        return cls(profile.image_w, profile.image_h, profile.n_p, history_steps, reliability, image_norm,
+                   point_norm, profile.point_range_m)
 
     def prepare(self, observation: Observation) -> PreparedObservation:
         """Reliabilities and model inputs of one observation."""

@@ -319,7 +319,7 @@ def train(
 
     data_dir, out = Path(data_dir), Path(out)
     profile = get_profile(config.profile)
-    pre = Preprocessor(profile.image_w, profile.image_h, profile.n_p, point_range_m=profile.point_range_m)
+    pre = Preprocessor.for_profile(profile)
     train_set = prepare_split(data_dir, "train", pre, cache_dir, progress)
     if train_set is None:
         raise DatasetError(data_dir, "split", "no observations in the train split")

@@ -228,10 +228,15 @@ class CameraModel:
         self._rays = np.stack([np.ones_like(uu), -uu, -vv], axis=-1).reshape(-1, 3).astype(np.float32)
         self._ray_norm = np.linalg.norm(self._rays, axis=1).astype(np.float32)
         self._ground = _GroundPyramid(built.ground_texture, built.ground_tile_m)
-        self._lut = np.append(built.segmentation_lut(), np.int8(_SKY))
+        self._lut = self._tag_lut()
         self._lut_size = len(built.tag_of_body)
         self._light = _light(built.world.lighting)
         self._hidden: list[tuple[int, int, list[float]]] = []
+
+    def _tag_lut(self) -> np.ndarray:
+        """The world's ``body_id + 1 -> tag`` lookup with a sky entry appended, so that ids beyond it
+        clip onto the sky (:meth:`render`)."""
+        return np.append(self.built.segmentation_lut(), np.int8(_SKY))
 
     def hide_from_render(self, body_id: int) -> None:
         """Leave ``body_id`` out of the frames (its links made transparent while TinyRenderer draws,
@@ -254,7 +259,7 @@ class CameraModel:
         """The clean image, per-pixel tags and depth seen from ``pose`` (x optical axis, z up)."""
         cfg, k, c = self.config, self.intrinsics, self.client
         if len(self.built.tag_of_body) != self._lut_size:  # a body (the robot) registered since
-            self._lut = np.append(self.built.segmentation_lut(), np.int8(_SKY))
+            self._lut = self._tag_lut()
             self._lut_size = len(self.built.tag_of_body)
         eye, rot = pose.position, pose.rotation
         view = c.computeViewMatrix(eye.tolist(), (eye + rot[:, 0]).tolist(), rot[:, 2].tolist())
@@ -277,7 +282,7 @@ class CameraModel:
         drawn = seg >= 0
         depth = np.full(d.shape, np.inf, dtype=np.float32)
         depth[drawn] = (f * n) / (f - (f - n) * d[drawn])
-        # the lookup ends in a sky entry, so ids beyond it (none is below -1) clip onto the sky
+        # ids beyond the lookup clip onto its final sky entry (none is below -1)
         tags = np.take(self._lut, seg + 1, mode="clip")
 
         # Vertical component of each pixel's world-frame ray (unit forward component), without BLAS:

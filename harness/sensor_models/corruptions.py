@@ -39,6 +39,7 @@ LiDAR (:func:`corrupt_ranges`):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from statistics import NormalDist
@@ -206,20 +207,21 @@ def _gain(light_level: float, params: ExposureParams) -> float:
     return float(min(max(light_level ** (-params.gain_compensation), 1.0), params.max_gain))
 
 
+@functools.cache
 def _inverse_normal_table(bits: int = 16) -> np.ndarray:
+    """Built on first use (about 25 ms), not at import."""
     n = 1 << bits
     inv = NormalDist().inv_cdf
-    return np.array([inv((i + 0.5) / n) for i in range(n)], dtype=np.float32)
-
-
-_NORMAL_TABLE = _inverse_normal_table()
+    table = np.array([inv((i + 0.5) / n) for i in range(n)], dtype=np.float32)
+    table.setflags(write=False)
+    return table
 
 
 def standard_normal_fast(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
     """float32 unit normals of ``shape``: a uniform 16-bit integer per value, mapped through the
     inverse normal CDF at the midpoints of 65,536 equal-probability bins (mean 0, variance 1 - 1e-5,
     tails cut at 4.32 sigma). Seeded and pure like ``rng.standard_normal``, about four times faster."""
-    return np.take(_NORMAL_TABLE, rng.integers(0, 1 << 16, size=shape, dtype=np.uint16))
+    return np.take(_inverse_normal_table(), rng.integers(0, 1 << 16, size=shape, dtype=np.uint16))
 
 
 def low_light(image: np.ndarray, light_level: float, params: ExposureParams, rng: np.random.Generator,
