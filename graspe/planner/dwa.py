@@ -26,7 +26,13 @@ One planning cycle, in the paper's steps:
    with the one-at-a-time loop).
 8. V_r holds only velocities that make progress (``v >= min_speed_mps``): turning in place always looks
    free and would win Q whenever the way ahead is blocked, a local minimum of DWA.
-9. No candidate passes (DESIGN item 9, :class:`DWAPlanner`): turn in place towards the heading with
+9. The LiDAR finds no admissible velocity at all while GrASPE passes some (``blocked_creep_mps``):
+   a trusted scan among pliable vegetation puts returns all round the footprint, V_a empties and the
+   reliability switch of line 8 never fires, since a few near returns do not lower r_point. Once the
+   robot is down to a creep, V_a and ``dist`` are dropped for that cycle, as line 8 does for an
+   unreliable scan, and GrASPE's gate chooses among the velocities no faster than the creep speed
+   (mode ``lidar_blocked``). At speed an empty V_a still means braking: the robot first stops.
+10. No candidate passes (DESIGN item 9, :class:`DWAPlanner`): turn in place towards the heading with
    the best success probability (LiDAR-only DWA: the most open heading) for at most
    ``fallback_max_cycles`` cycles, then stop.
 
@@ -58,6 +64,7 @@ DecisionMode = Literal[
     "goal_reached",  # d_goal < d_th: stop (Algorithm 1, line 5)
     "best_q",  # the best-Q velocity of V_r (and it passed e_th, when a predictor is used)
     "e_th_gate",  # better-Q velocities failed min(E_hat) >= e_th; a lower-ranked one was chosen
+    "lidar_blocked",  # V_a empty at a creep: GrASPE's gate chose a creep velocity without V_a
     "fallback_turn",  # nothing passed: turning in place towards the best heading
     "fallback_stop",  # nothing passed for too long, or turning is not safe: stop
     "invalid_odometry",  # odometry missing, stale or non-finite: stop
@@ -107,6 +114,10 @@ class DWAConfig:
             observation's stamp) is treated as missing: reliability 0, never fresh [s].
         r_th: Point cloud reliability threshold r_th (0.4); ``r_point <= r_th`` drops V_a and dist.
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
+        blocked_creep_mps: Creep speed for a cycle in which the LiDAR admits no velocity but GrASPE
+            passes some [m/s]: at or below it, V_a and ``dist`` are dropped for the cycle and only
+            velocities up to it are eligible (item 9 of the module docstring; 0 disables it, the
+            LiDAR-only DWA never uses it).
         recovery_w_radps: Yaw rate of the fallback turn in place [rad/s].
         fallback_max_cycles: Consecutive cycles without a passing candidate after which the robot
             stops instead of turning (126 x 0.1 s at 0.5 rad/s: one full turn, so every heading has
@@ -142,6 +153,7 @@ class DWAConfig:
     max_sensor_age_s: float = 0.5
     r_th: float = ReliabilityParams().r_th
     weights: PlannerParams = field(default_factory=PlannerParams)
+    blocked_creep_mps: float = 0.3
     recovery_w_radps: float = 0.5
     fallback_max_cycles: int = 126
 
@@ -163,6 +175,7 @@ class DWAConfig:
             )
         require_range(name, "safety_margin_m", self.safety_margin_m, 0.0, 10.0)
         require_range(name, "min_speed_mps", self.min_speed_mps, 0.0, self.v_max_mps)
+        require_range(name, "blocked_creep_mps", self.blocked_creep_mps, 0.0, self.v_max_mps)
         require_range(name, "reaction_time_s", self.reaction_time_s, 0.0, 10.0)
         require_range(
             name, "obstacle_min_height_m", self.obstacle_min_height_m, 0.0, self.obstacle_max_height_m
@@ -766,6 +779,17 @@ class DWAPlanner:
         progress = cand[:, 0] >= c.min_speed_mps - 1e-12
         in_vr = progress & (admissible if lidar_trusted else True)
         chosen, rejected = select_candidate(q, in_vr, e_min, c.weights.e_th)
+        blocked = False
+        if (
+            chosen is None and e_min is not None and lidar_trusted and c.blocked_creep_mps > 0.0
+            and not np.any(progress & admissible)
+            and abs(_finite_or(odom.twist.v_x, math.inf)) <= c.blocked_creep_mps + 1e-9
+        ):
+            creep = progress & (cand[:, 0] <= c.blocked_creep_mps + 1e-12)
+            q_creep = objective(heading, velocity, None, c.weights)
+            chosen, rejected = select_candidate(q_creep, creep, e_min, c.weights.e_th)
+            if chosen is not None:
+                blocked, q, in_vr = True, q_creep, creep
 
         scores = tuple(
             CandidateScore(
@@ -782,7 +806,7 @@ class DWAPlanner:
         if chosen is not None:
             self._fallback_cycles = 0
             self._fallback_sign = 0.0
-            mode: DecisionMode = "best_q" if rejected == 0 else "e_th_gate"
+            mode: DecisionMode = "lidar_blocked" if blocked else "best_q" if rejected == 0 else "e_th_gate"
             v_cmd, w_cmd = float(cand[chosen, 0]), float(cand[chosen, 1])
         else:
             self._fallback_cycles += 1

@@ -304,6 +304,28 @@ def test_untrusted_lidar_fallback_turn_is_not_vetoed_by_points() -> None:
     assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
 
 
+def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
+    """A trusted scan that admits nothing (a wall of returns just ahead, as pliable plants give):
+    at rest, GrASPE's gate picks a creep velocity without V_a; at speed, the robot brakes first;
+    a gate that passes nothing still ends in the fallback; the LiDAR-only DWA never creeps."""
+    hx, _ = CFG.half_extent_m
+    wall = [Box((hx + 0.05, -3.0, 0.0), (hx + 0.1, 3.0, 1.0))]
+    scan = ray_cast_scan(wall, columns=1440)
+    passing = FakePredictor(constant_e(0.9), r_point=0.8)
+    d = DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
+    assert d.mode == "lidar_blocked" and d.lidar_trusted
+    assert 0.0 < d.v_mps <= CFG.blocked_creep_mps and d.chosen is not None
+    assert not any(s.admissible for s in d.candidates if s.v_mps >= CFG.min_speed_mps)
+    _assert_command_ok(d)
+    fast = DWAPlanner().plan(observation(v=0.8, lidar=scan), GOAL_AHEAD, passing)
+    assert fast.mode.startswith("fallback") and fast.v_mps == 0.0
+    failing = DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, FakePredictor(constant_e(0.2)))
+    assert failing.mode.startswith("fallback") and failing.v_mps == 0.0
+    off = DWAPlanner(DWAConfig(blocked_creep_mps=0.0)).plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
+    assert off.mode.startswith("fallback")
+    assert DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD).mode.startswith("fallback")
+
+
 # -- goal -------------------------------------------------------------------------------------------
 def test_goal_within_d_th_stops_without_prediction() -> None:
     """A goal closer than d_th gives a stop (Algorithm 1's loop ends) and no predictor call."""
