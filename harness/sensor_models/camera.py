@@ -232,6 +232,34 @@ class CameraModel:
         self._lut_size = len(built.tag_of_body)
         self._light = _light(built.world.lighting)
         self._hidden: list[tuple[int, int, list[float]]] = []
+        # view-frustum culling of the world's visual bodies (one per ground tile, see BuildConfig)
+        box = built.visual_boxes
+        pick = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])  # min or max of each axis
+        self._corners = box[:, pick, [0, 1, 2]] if len(box) else np.zeros((0, 8, 3))  # (B, 8, 3)
+        self._tan_h = 1.02 * max(k.cx, k.width - k.cx) / k.fx
+        self._tan_v = 1.02 * max(k.cy, k.height - k.cy) / k.fy
+
+    def _cull(self, eye: np.ndarray, rot: np.ndarray) -> None:
+        """Make the visual bodies wholly outside the view frustum transparent (TinyRenderer then skips
+        them) and give the others back their colours; only bodies whose state changes are touched."""
+        if not len(self._corners):
+            return
+        q = (self._corners - eye) @ rot  # camera frame: x depth, y left, z up
+        depth, lateral, up = q[..., 0], q[..., 1], q[..., 2]
+        outside = (
+            np.all(depth < self.config.near_m, axis=1)
+            | np.all(depth > self.config.far_m, axis=1)
+            | np.all(lateral > self._tan_h * depth, axis=1)
+            | np.all(lateral < -self._tan_h * depth, axis=1)
+            | np.all(up > self._tan_v * depth, axis=1)
+            | np.all(up < -self._tan_v * depth, axis=1)
+        )
+        bodies, colours = self.built.visual_bodies, self.built.visual_rgba
+        culled = self.built.visual_culled  # shared by every camera of the world
+        for i in np.flatnonzero(outside != culled):
+            rgba = [0.0, 0.0, 0.0, 0.0] if outside[i] else list(colours[i])
+            self.client.changeVisualShape(bodies[i], -1, rgbaColor=rgba)
+        culled[:] = outside
 
     def _tag_lut(self) -> np.ndarray:
         """The world's ``body_id + 1 -> tag`` lookup with a sky entry appended, so that ids beyond it
@@ -264,6 +292,7 @@ class CameraModel:
         eye, rot = pose.position, pose.rotation
         view = c.computeViewMatrix(eye.tolist(), (eye + rot[:, 0]).tolist(), rot[:, 2].tolist())
         direction, ambient, diffuse, ground_shade = self._light
+        self._cull(eye, rot)
         for body, link, _ in self._hidden:
             c.changeVisualShape(body, link, rgbaColor=[0.0, 0.0, 0.0, 0.0])
         try:

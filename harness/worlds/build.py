@@ -84,6 +84,9 @@ class BuildConfig:
         detail_texture_tile_m: Size of one tile of the objects' detail textures [m].
         max_colour_groups: Most colour groups (bodies) per tag; more object colours are clustered.
         max_mesh_vertices: Most vertices in one PyBullet mesh (PyBullet refuses about 131k).
+        mesh_tile_m: Side of the square ground tiles the visual meshes are split by [m]: each body
+            holds the triangles of one tile, so that the camera can leave the bodies outside its view
+            out of a frame (TinyRenderer transforms every vertex of every body it is given).
         ground_friction: Lateral friction of the ground plane.
     """
 
@@ -98,6 +101,7 @@ class BuildConfig:
     detail_texture_tile_m: float = 1.0
     max_colour_groups: int = 8
     max_mesh_vertices: int = 60000
+    mesh_tile_m: float = 6.0
     ground_friction: float = 1.0
 
     def __post_init__(self) -> None:
@@ -110,7 +114,8 @@ class BuildConfig:
                 raise WorldConfigError(name, f, value, f"expected an integer >= {low}")
         if self.sphere_subdivisions > 4:
             raise WorldConfigError(name, "sphere_subdivisions", self.sphere_subdivisions, "expected <= 4")
-        for f in ("blade_width_m", "ground_texture_tile_m", "detail_texture_tile_m", "ground_friction"):
+        for f in ("blade_width_m", "ground_texture_tile_m", "detail_texture_tile_m", "mesh_tile_m",
+                  "ground_friction"):
             if not (math.isfinite(getattr(self, f)) and getattr(self, f) > 0.0):
                 raise WorldConfigError(name, f, getattr(self, f), "expected a finite number > 0")
         for f in ("grass_blades_per_m2", "blade_lean"):
@@ -416,6 +421,9 @@ class BuiltWorld:
             the robot appears once registered.
         object_of_body: Collision body id -> index of its object in ``world.objects``.
         visual_bodies: Ids of the visual-only mesh bodies.
+        visual_boxes: ``(len(visual_bodies), 2, 3)`` world-frame bounding box (min, max corner) of each.
+        visual_rgba: The colour each was given.
+        visual_culled: Whether each is transparent now (left out of the frame being drawn).
     """
 
     client: BulletClient
@@ -427,6 +435,13 @@ class BuiltWorld:
     tag_of_body: dict[int, Tag] = field(default_factory=dict)
     object_of_body: dict[int, int] = field(default_factory=dict)
     visual_bodies: tuple[int, ...] = ()
+    visual_boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    visual_rgba: tuple[tuple[float, float, float, float], ...] = ()
+    visual_culled: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    def __post_init__(self) -> None:
+        if len(self.visual_culled) != len(self.visual_bodies):
+            self.visual_culled = np.zeros(len(self.visual_bodies), dtype=bool)
 
     def register_robot(self, body_id: int) -> None:
         """Label ``body_id`` as Tag.ROBOT in the segmentation."""
@@ -490,21 +505,38 @@ def _chunks(n: int, size: int) -> Iterator[slice]:
         yield slice(start, min(n, start + size))
 
 
+def _tiles(tris: np.ndarray, tile_m: float) -> Iterator[np.ndarray]:
+    """Indices of ``tris`` grouped by the ground tile of their centroid, tile by tile (row-major)."""
+    centre = tris.mean(axis=1)
+    cell = np.floor(centre[:, :2] / tile_m).astype(np.int64)
+    keys = (cell[:, 0] - cell[:, 0].min()) * (int(cell[:, 1].max() - cell[:, 1].min()) + 1) + (
+        cell[:, 1] - cell[:, 1].min())
+    order = np.argsort(keys, kind="stable")
+    bounds = np.flatnonzero(np.diff(keys[order])) + 1
+    yield from np.split(order, bounds)
+
+
 def _mesh_bodies(client: BulletClient, tris: np.ndarray, normals: np.ndarray, uv: np.ndarray,
-                 rgba: tuple[float, float, float, float], texture: int, max_vertices: int) -> list[int]:
+                 rgba: tuple[float, float, float, float], texture: int, max_vertices: int,
+                 tile_m: float) -> list[tuple[int, np.ndarray]]:
+    """One body per ground tile (or more, at most ``max_vertices`` each): ``(body id, (2, 3) box)``."""
     bodies = []
-    for part in _chunks(len(tris), max(1, max_vertices // 3)):
-        t = tris[part]
-        n = len(t)
-        vertices = t.reshape(-1, 3).astype(np.float64).tolist()
-        vnormals = np.repeat(normals[part], 3, axis=0).tolist()
-        visual = client.createVisualShape(
-            pybullet.GEOM_MESH, vertices=vertices, indices=list(range(3 * n)),
-            uvs=uv[part].reshape(-1, 2).tolist(), normals=vnormals, rgbaColor=list(rgba),
-        )
-        body = client.createMultiBody(baseMass=0.0, baseVisualShapeIndex=visual, useMaximalCoordinates=True)
-        client.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=list(rgba))
-        bodies.append(int(body))
+    for tile in _tiles(tris, tile_m):
+        for chunk in _chunks(len(tile), max(1, max_vertices // 3)):
+            part = tile[chunk]
+            t = tris[part]
+            n = len(t)
+            vertices = t.reshape(-1, 3).astype(np.float64).tolist()
+            vnormals = np.repeat(normals[part], 3, axis=0).tolist()
+            visual = client.createVisualShape(
+                pybullet.GEOM_MESH, vertices=vertices, indices=list(range(3 * n)),
+                uvs=uv[part].reshape(-1, 2).tolist(), normals=vnormals, rgbaColor=list(rgba),
+            )
+            body = client.createMultiBody(baseMass=0.0, baseVisualShapeIndex=visual,
+                                          useMaximalCoordinates=True)
+            client.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=list(rgba))
+            flat = t.reshape(-1, 3)
+            bodies.append((int(body), np.stack([flat.min(axis=0), flat.max(axis=0)]).astype(np.float64)))
     return bodies
 
 
@@ -541,6 +573,8 @@ def build_world(
     tags: dict[int, Tag] = {}
     objects: dict[int, int] = {}
     visual_bodies: list[int] = []
+    visual_boxes: list[np.ndarray] = []
+    visual_rgba: list[tuple[float, float, float, float]] = []
     with tempfile.TemporaryDirectory(prefix="graspe-tex-") as tmp:
         folder = Path(tmp)
         # Ground: an infinite collision plane. The camera draws its texture analytically (ray-plane
@@ -581,10 +615,13 @@ def build_world(
                     members = np.unique(tset.object_index[part])
                     alpha = float(np.mean([world.objects[i].rgba[3] for i in members]))
                     rgba = (float(centre[0]), float(centre[1]), float(centre[2]), alpha)
-                    for body in _mesh_bodies(client, tset.triangles[part], tnormals[part], tuv[part], rgba,
-                                             textures[tag], config.max_mesh_vertices):
+                    for body, box in _mesh_bodies(client, tset.triangles[part], tnormals[part], tuv[part],
+                                                  rgba, textures[tag], config.max_mesh_vertices,
+                                                  config.mesh_tile_m):
                         tags[body] = tag
                         visual_bodies.append(body)
+                        visual_boxes.append(box)
+                        visual_rgba.append(rgba)
 
         hidden = client.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.0005] * 3, rgbaColor=[0, 0, 0, 1])
         for i, obj in enumerate(world.objects):
@@ -593,4 +630,6 @@ def build_world(
                 tags[body] = obj.tag
                 objects[body] = i
     return BuiltWorld(client, world, mesh, ground, texture, config.ground_texture_tile_m, tags, objects,
-                      tuple(visual_bodies))
+                      tuple(visual_bodies),
+                      np.array(visual_boxes, dtype=np.float64).reshape(-1, 2, 3),
+                      tuple(visual_rgba))

@@ -321,7 +321,8 @@ def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
     assert fast.mode.startswith("fallback") and fast.v_mps == 0.0
     failing = DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, FakePredictor(constant_e(0.2)))
     assert failing.mode.startswith("fallback") and failing.v_mps == 0.0
-    off = DWAPlanner(DWAConfig(blocked_creep_mps=0.0)).plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
+    off = DWAPlanner(DWAConfig(blocked_creep_mps=0.0)).plan(
+        observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
     assert off.mode.startswith("fallback")
     assert DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD).mode.startswith("fallback")
 

@@ -102,6 +102,41 @@ def test_render_is_deterministic(camera: CameraModel) -> None:
     assert np.array_equal(a.image, b.image) and np.array_equal(a.tags, b.tags)
 
 
+def test_frustum_culling_changes_no_pixel() -> None:
+    """Trees all round the camera, in 6 m tiles: looking along +x leaves the tiles behind out of the
+    frame, and the image, tags and depth equal those of the same frame with every tile drawn; turning
+    round draws them again."""
+    trees = tuple(
+        WorldObject(Tag.TREE, "cylinder", (x, y, 1.5), (0.15, 3.0, 0.0), rgba=(0.4, 0.26, 0.13, 1.0))
+        for x in (-14.0, -8.0, -2.5, 2.5, 8.0, 14.0) for y in (-9.0, -3.0, 3.0, 9.0)
+    )
+    client = direct_client()
+    try:
+        built = build_world(client, World(trees))
+        cam = CameraModel(built, CameraConfig())
+        forward, back = _level(), SensorPose(EYE, np.diag([-1.0, -1.0, 1.0]))
+        culled_view = cam.render(forward)
+        culled = built.visual_culled.copy()
+        assert 0 < culled.sum() < len(culled)
+        box = built.visual_boxes
+        assert np.all(culled[box[:, 1, 0] < EYE[0]])  # every tile behind is left out
+        ahead = (box[:, 0, 0] > 5.0) & (box[:, 1, 0] < 11.0) & (np.abs(box[:, :, 1]).max(axis=1) < 4.0)
+        assert ahead.any() and not np.any(culled[ahead])  # the trees 8 m ahead are drawn
+        back_view = cam.render(back)
+        assert np.any(culled & ~built.visual_culled)  # turning round draws the tiles behind again
+        assert np.any(back_view.tags == int(Tag.TREE))
+        for body, rgba in zip(built.visual_bodies, built.visual_rgba, strict=True):
+            client.changeVisualShape(body, -1, rgbaColor=list(rgba))
+        built.visual_culled[:] = False
+        cam._cull = lambda eye, rot: None  # type: ignore[method-assign]
+        full_view = cam.render(forward)
+        assert np.array_equal(culled_view.image, full_view.image)
+        assert np.array_equal(culled_view.tags, full_view.tags)
+        assert np.array_equal(culled_view.depth_m, full_view.depth_m)
+    finally:
+        client.disconnect()
+
+
 def test_low_light_darkens_the_whole_frame_sky_included(camera: CameraModel) -> None:
     """Under a low light level the captured frame is darker everywhere, the sky as well."""
     mount = MountPose(z=0.5)
