@@ -783,7 +783,7 @@ class DWAPlanner:
         if (
             chosen is None and e_min is not None and lidar_trusted and c.blocked_creep_mps > 0.0
             and not np.any(progress & admissible)
-            and abs(_finite_or(odom.twist.v_x, math.inf)) <= c.blocked_creep_mps + 1e-9
+            and abs(odom.twist.v_x) <= c.blocked_creep_mps + 1e-9  # odometry checked finite above
         ):
             creep = progress & (cand[:, 0] <= c.blocked_creep_mps + 1e-12)
             q_creep = objective(heading, velocity, None, c.weights)

@@ -507,10 +507,9 @@ def _chunks(n: int, size: int) -> Iterator[slice]:
 
 def _tiles(tris: np.ndarray, tile_m: float) -> Iterator[np.ndarray]:
     """Indices of ``tris`` grouped by the ground tile of their centroid, tile by tile (row-major)."""
-    centre = tris.mean(axis=1)
-    cell = np.floor(centre[:, :2] / tile_m).astype(np.int64)
-    keys = (cell[:, 0] - cell[:, 0].min()) * (int(cell[:, 1].max() - cell[:, 1].min()) + 1) + (
-        cell[:, 1] - cell[:, 1].min())
+    cell = np.floor(tris.mean(axis=1)[:, :2] / tile_m).astype(np.int64)
+    _, keys = np.unique(cell, axis=0, return_inverse=True)
+    keys = keys.reshape(-1)
     order = np.argsort(keys, kind="stable")
     bounds = np.flatnonzero(np.diff(keys[order])) + 1
     yield from np.split(order, bounds)
