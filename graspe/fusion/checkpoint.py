@@ -23,7 +23,14 @@ import torch
 
 from graspe.fusion.dataset import SCHEMA_VERSION
 from graspe.fusion.errors import CheckpointError
-from graspe.fusion.model import PROFILES, GraspeNet, GraspePredictor, SensorGeometry, canonical_variant
+from graspe.fusion.model import (
+    PROFILES,
+    GraspeNet,
+    GraspePredictor,
+    SensorGeometry,
+    canonical_variant,
+    flush_subnormal_weights_,
+)
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.trajectory_image import TrajectoryImageParams
 from graspe.params import GraphParams, ReliabilityParams
@@ -73,10 +80,12 @@ class Checkpoint:
     rng: dict[str, Any] | None = None
 
     def build_net(self, best: bool = True) -> GraspeNet:
-        """The model with the best (or latest) weights, in eval mode."""
+        """The model with the best (or latest) weights, in eval mode, subnormal weights set to zero
+        (:func:`~graspe.fusion.model.flush_subnormal_weights_`)."""
         net = GraspeNet(PROFILES[self.profile], self.variant, self.graph)
         state = self.best_state_dict if best and self.best_state_dict is not None else self.state_dict
         net.load_state_dict(state)
+        flush_subnormal_weights_(net)
         return net.eval()
 
     def predictor(self, best: bool = True) -> GraspePredictor:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -9,9 +11,17 @@ import torchvision
 
 from graspe.fusion.bench import bench_inference, untrained_predictor
 from graspe.fusion.encoders import ImgNet, MaxPool2x2, PointNet, TrajNet, VelNet
-from graspe.fusion.model import PROFILES, VARIANTS, GraspeNet, canonical_variant
+from graspe.fusion.model import (
+    PROFILES,
+    VARIANTS,
+    GraspeNet,
+    GraspePredictor,
+    SensorGeometry,
+    canonical_variant,
+    flush_subnormal_weights_,
+)
 from graspe.fusion.preprocess import front_points, prepare_velocity, sample_points
-from graspe.fusion.synthetic import synthetic_observation
+from graspe.fusion.synthetic import DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT, synthetic_observation
 from graspe.interfaces import LidarScan, MountPose, Observation, TraversabilityPredictor
 
 torch.set_num_threads(1)
@@ -94,6 +104,36 @@ def test_batched_equals_one_at_a_time(predictor) -> None:
     batch = predictor.predict(obs, cands).e_hat
     single = np.concatenate([predictor.predict(obs, cands[k : k + 1]).e_hat for k in range(9)])
     np.testing.assert_allclose(batch, single, atol=1e-5, rtol=0)
+
+
+def test_subnormal_weights_are_zeroed_and_predictions_unchanged() -> None:
+    """The predictor sets subnormal weights (the slow float path of a CPU) to zero; every weight
+    that small contributes nothing, so the probabilities stay the same."""
+    torch.manual_seed(3)
+    net = GraspeNet(PROFILES["tiny"], "graspe").eval()
+    tiny = torch.finfo(torch.float32).tiny
+
+    def subnormals(m: torch.nn.Module) -> int:
+        return sum(int(((t != 0) & (t.abs() < tiny)).sum()) for t in (*m.parameters(), *m.buffers()))
+
+    with torch.no_grad():  # dead channels, as Adam with an L2 decay leaves them
+        conv = net.img_net.stages[-1][0].conv1.weight
+        conv[: conv.shape[0] // 2] *= 1e-39
+        net.head.fc1.weight[:, ::3] *= 1e-40
+    n_sub = subnormals(net)
+    assert n_sub > 0
+    camera = SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT)
+    obs = synthetic_observation(np.random.default_rng(4))
+    cands = np.random.default_rng(5).uniform([0, -1], [1.5, 1], (6, 2)).astype(np.float32)
+    with_subnormals = copy.deepcopy(net.state_dict())
+    reference = GraspePredictor(copy.deepcopy(net), camera)
+    reference.net.load_state_dict(with_subnormals)  # the same predictor with its subnormals put back
+    assert subnormals(reference.net) == n_sub
+    expected = reference.predict(obs, cands).e_hat
+    predictor = GraspePredictor(net, camera)
+    assert subnormals(net) == 0
+    np.testing.assert_allclose(predictor.predict(obs, cands).e_hat, expected, atol=1e-6, rtol=0)
+    assert flush_subnormal_weights_(net) == 0  # nothing left to flush
 
 
 def test_training_batch_equals_per_observation_forward() -> None:
