@@ -25,7 +25,7 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from graspe.errors import ParameterError
 from graspe.fusion.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from graspe.fusion.dataset import (
     SCHEMA_VERSION,
@@ -52,7 +53,18 @@ from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRast
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams, TrainingParams
 from graspe.validation import require_positive, require_positive_int
 
-__all__ = ["PreparedSplit", "TrainConfig", "predict_split", "prepare_split", "train"]
+__all__ = [
+    "OPTIMIZERS",
+    "PreparedSplit",
+    "TrainConfig",
+    "make_optimizer",
+    "predict_split",
+    "prepare_split",
+    "train",
+]
+
+OPTIMIZERS = ("adamw", "adam")
+"""Optimisers of :class:`TrainConfig` (``adamw``: decoupled weight decay; ``adam``: L2 in the gradient)."""
 
 _PREPARE_VERSION = 1  # bump when the preprocessing changes what it produces
 
@@ -68,6 +80,15 @@ class TrainConfig:
         seed: Seed of the weights, the dropout and the batch order.
         lr: Adam learning rate (0.002).
         weight_decay: Adam weight decay (0.00025).
+        optimizer: ``adamw`` (default): Adam with the weight decay decoupled from the gradient
+            (Loshchilov and Hutter), so that every weight shrinks by ``lr * weight_decay`` per
+            step; ``adam``: the decay added to the gradient as an L2 term, the older reading of
+            "Adam with weight decay". The Appendix does not say which. With the L2 term, Adam's
+            per-weight normalisation turns the decay of a weight that gets no gradient (a dead
+            ReLU channel) into a fast geometric decay: the cpu-profile models trained that way
+            ended with 94 % of ImgNet's residual-stage weights below 1e-30 (subnormal floats,
+            whole channels of the last stage dead), while decoupled decay at these settings
+            shrinks such a weight by 5e-7 of itself per step.
         batch_observations: Observations per step (each with its K candidates); the profile's by default.
         e_th: Threshold for the validation FPR / FNR (0.56).
         trajectory_view: View of the trajectory images, ``camera`` or ``bev``
@@ -87,9 +108,12 @@ class TrainConfig:
     e_th: float = PlannerParams().e_th
     trajectory_view: str = TrajectoryImageParams().view
     balanced: bool = False
+    optimizer: str = "adamw"
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        if self.optimizer not in OPTIMIZERS:
+            raise ParameterError("TrainConfig", "optimizer", self.optimizer, f"expected one of {OPTIMIZERS}")
         TrajectoryImageParams(view=self.trajectory_view)
         object.__setattr__(self, "variant", canonical_variant(self.variant))
         require_positive_int("TrainConfig", "epochs", self.epochs)
@@ -286,6 +310,12 @@ def _data_summary(data_dir: Path) -> dict[str, Any]:
     }
 
 
+def make_optimizer(config: TrainConfig, params: Iterable[nn.Parameter]) -> torch.optim.Optimizer:
+    """The optimiser of ``config`` (:attr:`TrainConfig.optimizer`) over ``params``."""
+    opt_cls = torch.optim.AdamW if config.optimizer == "adamw" else torch.optim.Adam
+    return opt_cls(params, lr=config.lr, weight_decay=config.weight_decay)
+
+
 def train(
     data_dir: str | os.PathLike[str],
     out: str | os.PathLike[str],
@@ -346,7 +376,7 @@ def train(
     torch.manual_seed(config.seed)
     np_rng = np.random.default_rng(config.seed)
     net = GraspeNet(profile, config.variant, graph)
-    opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    opt = make_optimizer(config, net.parameters())
     ckpt = Checkpoint(
         profile.name,
         config.variant,
@@ -363,7 +393,7 @@ def train(
     if resume and out.is_file():
         old = load_checkpoint(out)
         # settings added after a checkpoint was written count as their defaults
-        defaults = {"trajectory_view": TrajectoryImageParams().view, "balanced": False}
+        defaults = {"trajectory_view": TrajectoryImageParams().view, "balanced": False, "optimizer": "adam"}
         keys = (
             "profile",
             "variant",
@@ -373,6 +403,7 @@ def train(
             "batch_observations",
             "trajectory_view",
             "balanced",
+            "optimizer",
         )
         same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

@@ -23,6 +23,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         batch_observations=args.batch,
         trajectory_view=args.trajectory_view,
         balanced=args.balanced,
+        optimizer=args.optimizer,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -44,6 +45,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "best_epoch": ckpt.best_epoch,
         "trajectory_view": ckpt.trajectory.view,
         "balanced": bool(ckpt.config.get("balanced", False)),
+        "optimizer": ckpt.config.get("optimizer", "adam"),
         "threads": args.threads,
         "seconds": round(seconds, 1),
         "seconds_per_epoch": round(sum(epochs) / len(epochs), 1) if epochs else None,
@@ -64,7 +66,7 @@ def _register_train(sub: Any) -> None:
     """Add ``train``."""
     from graspe.fusion.profiles import PROFILES, VARIANTS
 
-    p = sub.add_parser("train", help="train the GrASPE prediction model (Adam, MSE) and write a checkpoint")
+    p = sub.add_parser("train", help="train the GrASPE prediction model (AdamW, MSE) and write a checkpoint")
     p.add_argument("--data", required=True, help="data set directory (graspe collect)")
     p.add_argument("--profile", choices=tuple(PROFILES), default="cpu", help="model profile (default cpu)")
     p.add_argument("--variant", choices=VARIANTS, default="graspe", help="the model or an ablation")
@@ -83,6 +85,12 @@ def _register_train(sub: Any) -> None:
         "--balanced",
         action="store_true",
         help="weigh traversable and non-traversable candidates equally in the MSE (not in the paper)",
+    )
+    p.add_argument(
+        "--optimizer",
+        choices=("adamw", "adam"),
+        default="adamw",
+        help="adamw: weight decay decoupled from the gradient (default); adam: decay as an L2 term",
     )
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 import torch
 
+from graspe.errors import ParameterError
 from graspe.fusion.checkpoint import load_checkpoint
 from graspe.fusion.errors import CheckpointError
 from graspe.fusion.evaluate import evaluate_checkpoint, evaluate_predictions, roc_auc, traversability_rates
 from graspe.fusion.synthetic import synthetic_dataset
-from graspe.fusion.train import TrainConfig, train
+from graspe.fusion.train import OPTIMIZERS, TrainConfig, make_optimizer, train
 from scenarios.cli import main
 
 torch.set_num_threads(1)
@@ -92,6 +93,30 @@ def test_resume_continues_to_the_same_weights(data: Path, trained: Path, tmp_pat
         torch.testing.assert_close(a.state_dict[k], b.state_dict[k])
     with pytest.raises(CheckpointError, match="cannot resume"):
         train(data, out, TrainConfig(profile="tiny", epochs=5, seed=1), resume=True, progress=False)
+
+
+def test_optimizer_is_recorded_validated_and_decouples_the_decay(
+    data: Path, trained: Path, tmp_path: Path
+) -> None:
+    """AdamW by default (recorded in the checkpoint; a resume with the other optimiser is refused);
+    a weight that gets no gradient keeps its size under AdamW, while Adam's L2 term drives it to zero."""
+    assert load_checkpoint(trained).config["optimizer"] == "adamw"
+    with pytest.raises(ParameterError, match="optimizer"):
+        TrainConfig(profile="tiny", optimizer="sgd")
+    out = tmp_path / "adam.pt"
+    train(data, out, TrainConfig(profile="tiny", epochs=1, seed=0, optimizer="adam"), progress=False)
+    with pytest.raises(CheckpointError, match="optimizer"):
+        train(data, out, TrainConfig(profile="tiny", epochs=2, seed=0), resume=True, progress=False)
+    kept = {}
+    for name in OPTIMIZERS:
+        w = torch.nn.Parameter(torch.full((4,), 0.1))
+        opt = make_optimizer(TrainConfig(profile="tiny", optimizer=name), [w])
+        for _ in range(2000):  # a dead channel: its data gradient is zero
+            opt.zero_grad()
+            (w * 0.0).sum().backward()
+            opt.step()
+        kept[name] = float(w.detach().abs().max()) / 0.1
+    assert kept["adamw"] > 0.99 and kept["adam"] < 1e-3
 
 
 def test_rates_follow_the_definitions() -> None:
