@@ -21,6 +21,7 @@ import copy
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import sys
 import tempfile
@@ -54,17 +55,22 @@ from graspe.params import GraphParams, PlannerParams, ReliabilityParams, Trainin
 from graspe.validation import require_positive, require_positive_int
 
 __all__ = [
+    "LR_SCHEDULES",
     "OPTIMIZERS",
     "PreparedSplit",
     "TrainConfig",
     "make_optimizer",
     "predict_split",
     "prepare_split",
+    "scheduled_lr",
     "train",
 ]
 
 OPTIMIZERS = ("adamw", "adam")
 """Optimisers of :class:`TrainConfig` (``adamw``: decoupled weight decay; ``adam``: L2 in the gradient)."""
+
+LR_SCHEDULES = ("constant", "cosine")
+"""Learning-rate schedules of :class:`TrainConfig`."""
 
 _PREPARE_VERSION = 1  # bump when the preprocessing changes what it produces
 
@@ -89,6 +95,11 @@ class TrainConfig:
             ended with 94 % of ImgNet's residual-stage weights below 1e-30 (subnormal floats,
             whole channels of the last stage dead), while decoupled decay at these settings
             shrinks such a weight by 5e-7 of itself per step.
+        lr_schedule: ``constant`` (default; the Appendix gives one learning rate) or ``cosine``:
+            ``lr * (1 + cos(pi * t)) / 2`` over the fraction ``t`` of all the run's steps, so the
+            last epochs take small steps and the operating point settles instead of swinging
+            from epoch to epoch. Computed from the step index, so a resumed run continues it
+            (resuming with more ``epochs`` stretches the schedule over the new total).
         batch_observations: Observations per step (each with its K candidates); the profile's by default.
         e_th: Threshold for the validation FPR / FNR (0.56).
         trajectory_view: View of the trajectory images, ``camera`` or ``bev``
@@ -109,11 +120,16 @@ class TrainConfig:
     trajectory_view: str = TrajectoryImageParams().view
     balanced: bool = False
     optimizer: str = "adamw"
+    lr_schedule: str = "constant"
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
         if self.optimizer not in OPTIMIZERS:
             raise ParameterError("TrainConfig", "optimizer", self.optimizer, f"expected one of {OPTIMIZERS}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ParameterError(
+                "TrainConfig", "lr_schedule", self.lr_schedule, f"expected one of {LR_SCHEDULES}"
+            )
         TrajectoryImageParams(view=self.trajectory_view)
         object.__setattr__(self, "variant", canonical_variant(self.variant))
         require_positive_int("TrainConfig", "epochs", self.epochs)
@@ -310,6 +326,14 @@ def _data_summary(data_dir: Path) -> dict[str, Any]:
     }
 
 
+def scheduled_lr(config: TrainConfig, step: int, total_steps: int) -> float:
+    """Learning rate of step ``step`` (0-based) of a run of ``total_steps`` (``config.lr_schedule``)."""
+    if config.lr_schedule == "constant" or total_steps <= 0:
+        return config.lr
+    t = min(max(step / total_steps, 0.0), 1.0)
+    return config.lr * 0.5 * (1.0 + math.cos(math.pi * t))
+
+
 def make_optimizer(config: TrainConfig, params: Iterable[nn.Parameter]) -> torch.optim.Optimizer:
     """The optimiser of ``config`` (:attr:`TrainConfig.optimizer`) over ``params``."""
     opt_cls = torch.optim.AdamW if config.optimizer == "adamw" else torch.optim.Adam
@@ -393,7 +417,12 @@ def train(
     if resume and out.is_file():
         old = load_checkpoint(out)
         # settings added after a checkpoint was written count as their defaults
-        defaults = {"trajectory_view": TrajectoryImageParams().view, "balanced": False, "optimizer": "adam"}
+        defaults = {
+            "trajectory_view": TrajectoryImageParams().view,
+            "balanced": False,
+            "optimizer": "adam",
+            "lr_schedule": "constant",
+        }
         keys = (
             "profile",
             "variant",
@@ -404,6 +433,7 @@ def train(
             "trajectory_view",
             "balanced",
             "optimizer",
+            "lr_schedule",
         )
         same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]
@@ -432,6 +462,7 @@ def train(
         epoch_set = train_set
         steps = -(-n_train // config.batch)
         total, count = 0.0, 0
+        step = epoch * steps
         with tqdm(
             total=steps,
             desc=f"epoch {epoch + 1}/{config.epochs}",
@@ -444,6 +475,9 @@ def train(
                 if len(idx) < 2:  # batch norm needs two observations
                     continue
                 inputs, labels = _step_inputs(epoch_set, idx, rasteriser)
+                for group in opt.param_groups:
+                    group["lr"] = scheduled_lr(config, step, config.epochs * steps)
+                step += 1
                 opt.zero_grad(set_to_none=True)
                 loss = _loss(net(*inputs), labels, positive_fraction if config.balanced else None)
                 loss.backward()

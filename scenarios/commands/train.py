@@ -24,6 +24,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         trajectory_view=args.trajectory_view,
         balanced=args.balanced,
         optimizer=args.optimizer,
+        lr_schedule=args.lr_schedule,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -46,6 +47,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         "trajectory_view": ckpt.trajectory.view,
         "balanced": bool(ckpt.config.get("balanced", False)),
         "optimizer": ckpt.config.get("optimizer", "adam"),
+        "lr_schedule": ckpt.config.get("lr_schedule", "constant"),
         "threads": args.threads,
         "seconds": round(seconds, 1),
         "seconds_per_epoch": round(sum(epochs) / len(epochs), 1) if epochs else None,
@@ -91,6 +93,12 @@ def _register_train(sub: Any) -> None:
         choices=("adamw", "adam"),
         default="adamw",
         help="adamw: weight decay decoupled from the gradient (default); adam: decay as an L2 term",
+    )
+    p.add_argument(
+        "--lr-schedule",
+        choices=("constant", "cosine"),
+        default="constant",
+        help="constant learning rate (default, the paper's) or cosine decay to 0 over all --epochs",
     )
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")

@@ -14,7 +14,7 @@ from graspe.fusion.checkpoint import load_checkpoint
 from graspe.fusion.errors import CheckpointError
 from graspe.fusion.evaluate import evaluate_checkpoint, evaluate_predictions, roc_auc, traversability_rates
 from graspe.fusion.synthetic import synthetic_dataset
-from graspe.fusion.train import OPTIMIZERS, TrainConfig, make_optimizer, train
+from graspe.fusion.train import OPTIMIZERS, TrainConfig, make_optimizer, scheduled_lr, train
 from scenarios.cli import main
 
 torch.set_num_threads(1)
@@ -117,6 +117,37 @@ def test_optimizer_is_recorded_validated_and_decouples_the_decay(
             opt.step()
         kept[name] = float(w.detach().abs().max()) / 0.1
     assert kept["adamw"] > 0.99 and kept["adam"] < 1e-3
+
+
+def test_cosine_schedule_decays_and_resumes_to_the_same_weights(data: Path, tmp_path: Path) -> None:
+    """The cosine schedule starts at lr, halves at mid-run, ends near 0; a run resumed halfway
+    continues the schedule and ends with the weights of an uninterrupted run."""
+    cfg = TrainConfig(profile="tiny", epochs=4, seed=0, lr_schedule="cosine")
+    assert scheduled_lr(cfg, 0, 100) == cfg.lr and scheduled_lr(cfg, 50, 100) == pytest.approx(cfg.lr / 2)
+    assert scheduled_lr(cfg, 99, 100) < 0.001 * cfg.lr
+    assert scheduled_lr(TrainConfig(profile="tiny"), 99, 100) == cfg.lr
+    with pytest.raises(ParameterError, match="lr_schedule"):
+        TrainConfig(profile="tiny", lr_schedule="step")
+    whole, halves = tmp_path / "whole.pt", tmp_path / "halves.pt"
+    train(data, whole, cfg, progress=False)
+
+    class Interrupted(Exception):
+        pass
+
+    def stop_after_two(line: str) -> None:
+        if line.startswith("epoch=2 "):
+            raise Interrupted
+
+    with pytest.raises(Interrupted):  # the run stopped after its 2nd epoch's checkpoint
+        train(data, halves, cfg, progress=False, log=stop_after_two)
+    assert load_checkpoint(halves).epoch == 2
+    with pytest.raises(CheckpointError, match="lr_schedule"):
+        train(data, halves, TrainConfig(profile="tiny", epochs=4, seed=0), resume=True, progress=False)
+    train(data, halves, cfg, resume=True, progress=False)
+    a, b = load_checkpoint(halves), load_checkpoint(whole)
+    assert a.config["lr_schedule"] == "cosine" and a.epoch == 4
+    for k in b.state_dict:
+        torch.testing.assert_close(a.state_dict[k], b.state_dict[k])
 
 
 def test_rates_follow_the_definitions() -> None:
