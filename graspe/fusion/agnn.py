@@ -22,7 +22,31 @@ from torch import Tensor, nn
 from torch_geometric.nn import DenseGATConv, DenseGCNConv
 from torch_geometric.nn.dense.linear import Linear
 
-__all__ = ["AGNN", "ConvHead", "HeadMajorDenseGATConv"]
+__all__ = ["AGNN", "ConvHead", "HeadMajorDenseGATConv", "SharedNormDenseGCNConv"]
+
+
+class SharedNormDenseGCNConv(DenseGCNConv):
+    r"""torch_geometric's :class:`~torch_geometric.nn.dense.DenseGCNConv`, its normalised adjacency reusable.
+
+    The parent normalises ``A + I`` to ``D^-1/2 (A + I) D^-1/2`` on every call; the A-GNN's two
+    convolutions work on the same W, so :meth:`normalise` does it once and
+    :meth:`forward_normalised` applies the layer to it. ``forward`` is the parent's, and the two
+    steps give its result (a test checks it).
+    """
+
+    @staticmethod
+    def normalise(adj: Tensor, loop_value: float = 1.0) -> Tensor:
+        """``D^-1/2 (A + loop I) D^-1/2`` of ``adj`` ``(B, N, N)``, as the parent computes it."""
+        adj = adj.clone()
+        idx = torch.arange(adj.shape[-1], dtype=torch.long, device=adj.device)
+        adj[:, idx, idx] = loop_value
+        deg_inv_sqrt = adj.sum(dim=-1).clamp(min=1).pow(-0.5)
+        return deg_inv_sqrt.unsqueeze(-1) * adj * deg_inv_sqrt.unsqueeze(-2)
+
+    def forward_normalised(self, x: Tensor, adj_norm: Tensor) -> Tensor:
+        """The layer on an adjacency already normalised by :meth:`normalise` (with this layer's loop)."""
+        out = torch.matmul(adj_norm, self.lin(x))
+        return out + self.bias if self.bias is not None else out
 
 
 class HeadMajorDenseGATConv(DenseGATConv):
@@ -144,10 +168,10 @@ class AGNN(nn.Module):
         self.nodes, self.horizon, self.channels = nodes, horizon, channels
         self.heads, self.hidden = heads, hidden
         self.gat_residual = gat_residual
-        self.gcn1 = DenseGCNConv(1, channels)
+        self.gcn1 = SharedNormDenseGCNConv(1, channels)
         self.gat = HeadMajorDenseGATConv(channels, channels, heads=heads, concat=False, residual=gat_residual)
         self.dropout = nn.Dropout(dropout)
-        self.gcn2 = DenseGCNConv(channels, channels)
+        self.gcn2 = SharedNormDenseGCNConv(channels, channels)
         self.fc1 = nn.Linear(nodes * channels, hidden)
         self.fc2 = nn.Linear(hidden, horizon)
 
@@ -163,9 +187,10 @@ class AGNN(nn.Module):
                 f"AGNN: expected x (B, {self.nodes}) and adj (B, {self.nodes}, {self.nodes}) "
                 f"(got {tuple(x.shape)} and {tuple(adj.shape)})"
             )
-        h = torch.relu(self.gcn1(x.unsqueeze(-1), adj))
+        norm = SharedNormDenseGCNConv.normalise(adj)  # W + I, normalised once for both convolutions
+        h = torch.relu(self.gcn1.forward_normalised(x.unsqueeze(-1), norm))
         h = self.dropout(self.gat(h, adj))
-        h = torch.relu(self.gcn2(h, adj))
+        h = torch.relu(self.gcn2.forward_normalised(h, norm))
         return torch.sigmoid(self.fc2(torch.relu(self.fc1(h.flatten(1)))))
 
     def __repr__(self) -> str:

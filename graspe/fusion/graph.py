@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-__all__ = ["FeatureLayout", "adjacency", "edge_reliability", "laplacian"]
+__all__ = ["FeatureLayout", "adjacency", "candidate_adjacency", "edge_reliability", "laplacian"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,12 @@ class FeatureLayout:
     n_point: int = 40
     n_traj: int = 20
     n_vel: int = 20
+
+    @property
+    def traj_slice(self) -> slice:
+        """Where f_traj lies in f_vec (the nodes that differ between the candidates of one observation)."""
+        start = self.n_img + self.n_point
+        return slice(start, start + self.n_traj)
 
     @property
     def n(self) -> int:
@@ -146,6 +152,62 @@ def adjacency(
         scale = 2.0 - edge_reliability(r_img.to(f_vec.dtype), r_point.to(f_vec.dtype), layout)
     w = torch.exp(-lambda_ * dist * scale)
     return w * (1.0 - torch.eye(layout.n, dtype=f_vec.dtype, device=f_vec.device))
+
+
+def candidate_adjacency(
+    f_vec: Tensor,
+    r_img: float | None = None,
+    r_point: float | None = None,
+    lambda_: float = 15.0,
+    layout: FeatureLayout | None = None,
+) -> Tensor:
+    """W (Eq. 7) of the K candidates of one observation, the same values as :func:`adjacency`.
+
+    The rows of ``f_vec`` share every node but the trajectory nodes (f_img, f_point and f_vel
+    are the observation's), and r_img, r_point are the observation's. So W is the same for all K
+    outside the trajectory rows and columns: that block is computed once, and per candidate only
+    the ``n_traj x N`` strip (about a fifth of the exponentials of :func:`adjacency`). Each entry
+    is the same expression as in :func:`adjacency` (``|f_i - f_j|`` is exactly symmetric), so the
+    result is bit-identical to it.
+
+    Args:
+        f_vec: ``(K, N)`` feature vectors of one observation's candidates (rows equal outside
+            ``layout.traj_slice``; only the first row's shared nodes are read).
+        r_img, r_point: The observation's reliabilities; ``None`` for both gives r_ij = 1.
+        lambda_: lambda > 0 (15).
+        layout: Node layout of f_vec.
+
+    Returns:
+        ``(K, N, N)`` W.
+    """
+    layout = layout or FeatureLayout()
+    if f_vec.dim() != 2 or f_vec.shape[1] != layout.n or f_vec.shape[0] < 1:
+        raise ValueError(
+            f"candidate_adjacency: expected f_vec of shape (K, {layout.n}), K >= 1 (got {tuple(f_vec.shape)})"
+        )
+    k, n = f_vec.shape
+    if (r_img is None) != (r_point is None):
+        raise ValueError("candidate_adjacency: give both r_img and r_point, or neither")
+    rel = (
+        None
+        if r_img is None or r_point is None
+        else (torch.full((1,), r_img, dtype=f_vec.dtype), torch.full((1,), r_point, dtype=f_vec.dtype))
+    )
+    r1_img, r1_point = rel if rel is not None else (None, None)
+    shared = adjacency(f_vec[:1], r1_img, r1_point, lambda_, layout)  # (1, N, N)
+    w = shared.expand(k, n, n).clone()
+    ts = layout.traj_slice
+    dist = (f_vec[:, ts].unsqueeze(2) - f_vec.unsqueeze(1)).abs()  # (K, n_traj, N)
+    if rel is None:
+        strip = torch.exp(-lambda_ * dist * torch.ones((), dtype=f_vec.dtype, device=f_vec.device))
+    else:
+        scale = 2.0 - edge_reliability(rel[0], rel[1], layout)[:, ts]  # (1, n_traj, N)
+        strip = torch.exp(-lambda_ * dist * scale)
+    idx = torch.arange(layout.n_traj, device=f_vec.device)
+    strip[:, idx, idx + ts.start] = 0.0
+    w[:, ts, :] = strip
+    w[:, :, ts] = strip.transpose(1, 2)
+    return w
 
 
 def laplacian(w: Tensor) -> Tensor:

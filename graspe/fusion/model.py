@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,7 +39,7 @@ from torch import Tensor, nn
 
 from graspe.fusion.agnn import AGNN, ConvHead
 from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet
-from graspe.fusion.graph import FeatureLayout, adjacency
+from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency
 from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
@@ -150,6 +152,16 @@ class GraspeNet(nn.Module):
             return adjacency(f_vec, None, None, lam, self.layout)
         return adjacency(f_vec, r_img, r_point, lam, self.layout)
 
+    def candidate_graph(self, f_vec: Tensor, r_img: float, r_point: float) -> Tensor | None:
+        """:meth:`graph` for the K candidates of one observation (rows of ``f_vec`` equal outside
+        f_traj), through :func:`~graspe.fusion.graph.candidate_adjacency`: the same W, cheaper."""
+        lam = self.graph_params.lambda_
+        if self.variant == "no-agnn":
+            return None
+        if self.variant == "no-reliability":
+            return candidate_adjacency(f_vec, None, None, lam, self.layout)
+        return candidate_adjacency(f_vec, r_img, r_point, lam, self.layout)
+
     def fuse(self, f_vec: Tensor, w: Tensor | None) -> Tensor:
         """E_hat ``(S, T)`` from f_vec ``(S, N)`` and W."""
         if isinstance(self.head, ConvHead):
@@ -215,6 +227,8 @@ class GraspePredictor:
         reliability: alpha, beta, C thresholds.
         image_norm, point_norm: Reliability normalisations.
         trajectory: Trajectory band geometry.
+        overlap_reliability: Compute r_img and r_point on a second thread while the encoders run
+            (the same results; on two cores the cycle is shorter by about the reliability time).
     """
 
     def __init__(
@@ -225,6 +239,7 @@ class GraspePredictor:
         image_norm: ImageReliabilityParams | None = None,
         point_norm: PointReliabilityParams | None = None,
         trajectory: TrajectoryImageParams | None = None,
+        overlap_reliability: bool = True,
     ) -> None:
         self.net = net.eval()
         flush_subnormal_weights_(self.net)
@@ -237,6 +252,18 @@ class GraspePredictor:
         self.rasteriser = TrajectoryRasteriser(
             camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory
         )
+        self.overlap_reliability = overlap_reliability
+        self._pool: ThreadPoolExecutor | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_pool"] = None  # a thread pool does not travel; the copy starts its own
+        return state
+
+    def _reliability_pool(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="graspe-reliability")
+        return self._pool
 
     @property
     def profile(self) -> ModelProfile:
@@ -245,14 +272,32 @@ class GraspePredictor:
 
     def predict_prepared(self, prepared: PreparedObservation, candidates: np.ndarray) -> Prediction:
         """E_hat for ``candidates`` ``(K, 2)`` from an already prepared observation."""
+        return self._predict(
+            prepared.image,
+            prepared.points,
+            prepared.velocity,
+            lambda: (prepared.r_img, prepared.r_point),
+            candidates,
+            dict(prepared.timings_ms),
+        )
+
+    def _predict(
+        self,
+        image: np.ndarray,
+        points: np.ndarray,
+        velocity: np.ndarray,
+        reliabilities: Callable[[], tuple[float, float]],
+        candidates: np.ndarray,
+        timings: dict[str, float],
+    ) -> Prediction:
+        """The encoders, then ``reliabilities()`` (which may still be computing), W and the head."""
         c = np.asarray(candidates, np.float32).reshape(-1, 2)
-        timings = dict(prepared.timings_ms)
         with torch.inference_mode():
             t0 = time.perf_counter()
             f_img, f_point, f_vel = self.net.encode_observations(
-                torch.from_numpy(prepared.image).unsqueeze(0).contiguous(memory_format=torch.channels_last),
-                torch.from_numpy(prepared.points).unsqueeze(0),
-                torch.from_numpy(prepared.velocity).unsqueeze(0),
+                torch.from_numpy(image).unsqueeze(0).contiguous(memory_format=torch.channels_last),
+                torch.from_numpy(points).unsqueeze(0),
+                torch.from_numpy(velocity).unsqueeze(0),
             )
             t1 = time.perf_counter()
             traj = torch.from_numpy(self.rasteriser.render(c))
@@ -263,27 +308,52 @@ class GraspePredictor:
                 [f_img.expand(k, -1), f_point.expand(k, -1), f_traj, f_vel.expand(k, -1)], dim=1
             )
             t3 = time.perf_counter()
-            r_img = torch.full((k,), prepared.r_img)
-            r_point = torch.full((k,), prepared.r_point)
-            w = self.net.graph(f_vec, r_img, r_point)
+            r_img, r_point = reliabilities()
             t4 = time.perf_counter()
-            e_hat = self.net.fuse(f_vec, w).numpy()
+            w = self.net.candidate_graph(f_vec, r_img, r_point)
             t5 = time.perf_counter()
+            e_hat = self.net.fuse(f_vec, w).numpy()
+            t6 = time.perf_counter()
         timings.update(
             encoders=(t1 - t0) * 1e3,
             trajectory_image=(t2 - t1) * 1e3,
             traj_net=(t3 - t2) * 1e3,
-            graph=(t4 - t3) * 1e3,
-            gnn=(t5 - t4) * 1e3,
+            reliability_wait=(t4 - t3) * 1e3,
+            graph=(t5 - t4) * 1e3,
+            gnn=(t6 - t5) * 1e3,
         )
-        return Prediction(e_hat, prepared.r_img, prepared.r_point, timings)
+        return Prediction(e_hat, r_img, r_point, timings)
 
     def predict(self, observation: Observation, candidates: np.ndarray) -> Prediction:
-        """E_hat ``(K, T)`` for ``candidates`` ``(K, 2)`` of (v [m/s], w [rad/s])."""
+        """E_hat ``(K, T)`` for ``candidates`` ``(K, 2)`` of (v [m/s], w [rad/s]).
+
+        With ``overlap_reliability`` (the default) r_img and r_point are computed on a second thread
+        while the encoders run (numpy, OpenCV and torch release the GIL), and awaited before the graph
+        needs them; ``timings_ms["reliability"]`` is then their own duration and
+        ``reliability_wait`` how long the graph waited for them.
+        """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
             raise ValueError(f"predict: expected candidates of shape (K, 2) with K >= 1 (got {c.shape})")
         t0 = time.perf_counter()
-        prediction = self.predict_prepared(self.preprocessor.prepare(observation), c)
+        timings: dict[str, float] = {}
+        pre = self.preprocessor
+
+        def timed_reliabilities() -> tuple[float, float]:
+            t = time.perf_counter()
+            r = pre.reliabilities(observation)
+            timings["reliability"] = (time.perf_counter() - t) * 1e3
+            return r
+
+        if self.overlap_reliability:
+            future = self._reliability_pool().submit(timed_reliabilities)
+            reliabilities: Callable[[], tuple[float, float]] = future.result
+        else:
+            r = timed_reliabilities()
+            reliabilities = lambda: r  # noqa: E731
+        t1 = time.perf_counter()
+        image, points, velocity = pre.inputs(observation)
+        timings["preprocess"] = (time.perf_counter() - t1) * 1e3
+        prediction = self._predict(image, points, velocity, reliabilities, c, timings)
         prediction.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return prediction

@@ -152,26 +152,36 @@ class Preprocessor:
         return cls(profile.image_w, profile.image_h, profile.n_p, history_steps, reliability, image_norm,
                    point_norm, profile.point_range_m)
 
-    def prepare(self, observation: Observation) -> PreparedObservation:
-        """Reliabilities and model inputs of one observation."""
-        t0 = time.perf_counter()
+    def reliabilities(self, observation: Observation) -> tuple[float, float]:
+        """``(r_img, r_point)`` of an observation (0 for a modality that did not arrive)."""
         cam, scan = observation.camera, observation.lidar
         r_img = 0.0 if cam is None else image_reliability(cam.image, self.reliability, self.image_norm).r_img
         r_point = 0.0 if scan is None else point_reliability(scan, self.reliability, self.point_norm).r_point
-        t1 = time.perf_counter()
+        return float(r_img), float(r_point)
+
+    def inputs(self, observation: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(image, points, velocity)``, the encoders' inputs (see :class:`PreparedObservation`)."""
+        cam, scan = observation.camera, observation.lidar
         image = _prepare_image(cam, self.image_w, self.image_h)
         points = (
             sample_points(front_points(scan, self.point_range_m), self.n_p)
             if scan is not None
             else np.zeros((self.n_p, 3), np.float32)
         )
-        velocity = prepare_velocity(observation.velocity_history, self.history_steps)
+        return image, points, prepare_velocity(observation.velocity_history, self.history_steps)
+
+    def prepare(self, observation: Observation) -> PreparedObservation:
+        """Reliabilities and model inputs of one observation."""
+        t0 = time.perf_counter()
+        r_img, r_point = self.reliabilities(observation)
+        t1 = time.perf_counter()
+        image, points, velocity = self.inputs(observation)
         t2 = time.perf_counter()
         return PreparedObservation(
             image,
             points,
             velocity,
-            float(r_img),
-            float(r_point),
+            r_img,
+            r_point,
             {"reliability": (t1 - t0) * 1e3, "preprocess": (t2 - t1) * 1e3},
         )

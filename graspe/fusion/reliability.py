@@ -64,6 +64,8 @@ __all__ = [
     "ImageReliabilityParams",
     "PointReliability",
     "PointReliabilityParams",
+    "covering_arc",
+    "feature_masks",
     "image_reliability",
     "observation_reliability",
     "point_reliability",
@@ -286,6 +288,41 @@ def _azimuth_step(azimuth: np.ndarray) -> tuple[float, bool]:
     return step, circular
 
 
+def covering_arc(need: np.ndarray) -> tuple[int, int] | None:
+    """``(start, length)`` of the shortest circular run of columns that holds every True of ``need``.
+
+    ``need`` is ``(C,)`` bool over the columns of a full ring; ``None`` when it has no True. The
+    run starts at ``start`` and wraps around past column ``C - 1``.
+    """
+    idx = np.flatnonzero(need)
+    if idx.size == 0:
+        return None
+    cols = need.size
+    gaps = np.diff(np.append(idx, idx[0] + cols))  # from each needed column to the next, circularly
+    k = int(np.argmax(gaps))
+    return int(idx[(k + 1) % idx.size]), int(cols - gaps[k] + 1)
+
+
+def _masks_on_columns(
+    points: np.ndarray,
+    ranges: np.ndarray,
+    step: float,
+    circular: bool,
+    params: ReliabilityParams,
+    norm: PointReliabilityParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(edge, planar)`` of an organised (part of a) scan; see :func:`feature_masks`."""
+    c, ok = ring_smoothness(points, ranges, step, circular, norm)
+    with np.errstate(invalid="ignore"):
+        planar = ok & (c <= params.c_min)
+        edge = ok & (c >= params.c_max)
+    reach = norm.neighbours * neighbour_stride(step, norm)
+    padded = _ring_pad(planar.astype(np.uint8), reach, circular)
+    cols = planar.shape[1]
+    ends = (padded[:, :cols] == 1) & (padded[:, 2 * reach : 2 * reach + cols] == 1)
+    return edge & ends, planar
+
+
 def feature_masks(
     scan: LidarScan,
     params: ReliabilityParams | None = None,
@@ -298,6 +335,11 @@ def feature_masks(
     ``front_only``. ``planar``: S_planar, ``c_l <= C_min``. ``edge``: S_edge, ``c_l >= C_max`` with
     planar points at both ends of the window (a corner between two surfaces; a lone noisy point
     is no edge). The smoothness always uses whole rings.
+
+    With ``front_only`` on a full revolution, edge and planar points are only looked for in the
+    arc of columns that holds the valid points (with the margin that their windows and the
+    end test reach): the same masks on every valid point, for about half the work; outside that
+    arc both masks are False.
     """
     params = params or ReliabilityParams()
     norm = norm or PointReliabilityParams()
@@ -312,15 +354,20 @@ def feature_masks(
     if front_only:
         valid &= front_mask(points, scan.mount)
     step, circular = _azimuth_step(np.asarray(scan.azimuth_rad, np.float64))
-    c, ok = ring_smoothness(points, ranges, step, circular, norm)
-    with np.errstate(invalid="ignore"):
-        planar = ok & (c <= params.c_min)
-        edge = ok & (c >= params.c_max)
-    reach = norm.neighbours * neighbour_stride(step, norm)
-    padded = _ring_pad(planar.astype(np.uint8), reach, circular)
-    cols = planar.shape[1]
-    ends = (padded[:, :cols] == 1) & (padded[:, 2 * reach : 2 * reach + cols] == 1)
-    return valid, edge & ends, planar
+    cols = ranges.shape[1]
+    arc = covering_arc(np.asarray(valid.any(axis=0))) if front_only and circular else None
+    margin = 2 * norm.neighbours * neighbour_stride(step, norm)  # a window, then the end test
+    if arc is None or arc[1] + 2 * margin >= cols:
+        edge, planar = _masks_on_columns(points, ranges, step, circular, params, norm)
+        return valid, edge, planar
+    sel = (arc[0] - margin + np.arange(arc[1] + 2 * margin)) % cols
+    edge_arc, planar_arc = _masks_on_columns(points[:, sel], ranges[:, sel], step, False, params, norm)
+    inner = sel[margin:-margin]  # the arc itself, where the results equal the whole ring's
+    edge = np.zeros_like(valid)
+    planar = np.zeros_like(valid)
+    edge[:, inner] = edge_arc[:, margin:-margin]
+    planar[:, inner] = planar_arc[:, margin:-margin]
+    return valid, edge, planar
 
 
 def point_reliability(

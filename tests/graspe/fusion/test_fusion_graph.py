@@ -9,8 +9,8 @@ import torch
 from torch_geometric.nn import DenseGATConv, DenseGCNConv, GATConv, GCNConv
 from torch_geometric.utils import dense_to_sparse
 
-from graspe.fusion.agnn import AGNN, ConvHead, HeadMajorDenseGATConv
-from graspe.fusion.graph import FeatureLayout, adjacency, edge_reliability, laplacian
+from graspe.fusion.agnn import AGNN, ConvHead, HeadMajorDenseGATConv, SharedNormDenseGCNConv
+from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency, edge_reliability, laplacian
 
 torch.set_num_threads(1)
 LAYOUT = FeatureLayout()
@@ -169,3 +169,46 @@ def test_adjacency_refuses_wrong_node_count() -> None:
     """A feature vector whose length is not N raises ValueError naming the expected shape."""
     with pytest.raises(ValueError, match=r"\(B, 120\)"):
         adjacency(torch.rand(2, 119), torch.rand(2), torch.rand(2))
+
+
+@pytest.mark.parametrize("reliable", [True, False])
+def test_candidate_adjacency_is_bit_identical_to_adjacency(reliable: bool) -> None:
+    """K candidates of one observation (rows equal outside f_traj): the shared-block W is Eq. 7's exactly."""
+    g = torch.Generator().manual_seed(5)
+    k, ts = 7, LAYOUT.traj_slice
+    f = torch.rand(1, N, generator=g).expand(k, N).clone()
+    f[:, ts] = torch.rand(k, LAYOUT.n_traj, generator=g)
+    f[2, ts] = f[0, ts]  # two candidates with the same trajectory, and nodes equal across the slice
+    f[3, ts.start] = f[3, 0]
+    r_img, r_point = (0.27, 0.81) if reliable else (None, None)
+    ref = adjacency(
+        f,
+        None if r_img is None else torch.full((k,), r_img),
+        None if r_point is None else torch.full((k,), r_point),
+        15.0,
+        LAYOUT,
+    )
+    got = candidate_adjacency(f, r_img, r_point, 15.0, LAYOUT)
+    assert torch.equal(got, ref)
+    with pytest.raises(ValueError, match="both"):
+        candidate_adjacency(f, 0.5, None)
+    with pytest.raises(ValueError, match=r"\(K, 120\)"):
+        candidate_adjacency(f[:, :100], 0.5, 0.5)
+
+
+def test_shared_norm_gcn_equals_dense_gcn_and_agnn_its_layers() -> None:
+    """W + I normalised once, then the layer: DenseGCNConv's output; A-GNN is the chain of the parents."""
+    torch.manual_seed(6)
+    ref, ours = DenseGCNConv(4, 5), SharedNormDenseGCNConv(4, 5)
+    ours.load_state_dict(ref.state_dict())
+    ours.bias.data.copy_(torch.randn(5))
+    ref.bias.data.copy_(ours.bias.data)
+    x, f = torch.randn(3, N, 4), torch.rand(3, N)
+    w = adjacency(f, torch.rand(3), torch.rand(3))
+    torch.testing.assert_close(ours.forward_normalised(x, SharedNormDenseGCNConv.normalise(w)), ref(x, w))
+    torch.testing.assert_close(ours(x, w), ref(x, w))
+    head = AGNN(N, 10).eval()
+    h = torch.relu(DenseGCNConv.forward(head.gcn1, f.unsqueeze(-1), w))
+    h = torch.relu(DenseGCNConv.forward(head.gcn2, head.gat(h, w), w))
+    chain = torch.sigmoid(head.fc2(torch.relu(head.fc1(h.flatten(1)))))
+    torch.testing.assert_close(head(f, w), chain)

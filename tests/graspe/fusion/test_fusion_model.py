@@ -9,6 +9,7 @@ import pytest
 import torch
 import torchvision
 
+from graspe.errors import InvalidSensorDataError
 from graspe.fusion.bench import bench_inference, untrained_predictor
 from graspe.fusion.encoders import ImgNet, MaxPool2x2, PointNet, TrajNet, VelNet
 from graspe.fusion.model import (
@@ -104,6 +105,55 @@ def test_batched_equals_one_at_a_time(predictor) -> None:
     batch = predictor.predict(obs, cands).e_hat
     single = np.concatenate([predictor.predict(obs, cands[k : k + 1]).e_hat for k in range(9)])
     np.testing.assert_allclose(batch, single, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("variant", ["graspe", "no-reliability", "no-agnn"])
+def test_predictor_equals_the_training_forward(variant: str) -> None:
+    """The online predictor's shortcuts (one graph block shared by the candidates, the inference form
+    of the encoders) give the probabilities of GraspeNet.forward, the path that training uses."""
+    predictor = untrained_predictor("tiny", variant, seed=7)
+    torch.manual_seed(7)  # the same weights, built as untrained_predictor builds them
+    reference = GraspeNet(PROFILES["tiny"], variant).eval()
+    obs = synthetic_observation(np.random.default_rng(8))
+    cands = np.random.default_rng(9).uniform([0, -1], [1.5, 1], (5, 2)).astype(np.float32)
+    prepared = predictor.preprocessor.prepare(obs)
+    with torch.no_grad():
+        expected = reference(
+            torch.from_numpy(prepared.image).unsqueeze(0),
+            torch.from_numpy(prepared.points).unsqueeze(0),
+            torch.from_numpy(prepared.velocity).unsqueeze(0),
+            torch.tensor([prepared.r_img]),
+            torch.tensor([prepared.r_point]),
+            torch.from_numpy(predictor.rasteriser.render(cands)),
+            torch.zeros(5, dtype=torch.long),
+        ).numpy()
+    np.testing.assert_allclose(predictor.predict(obs, cands).e_hat, expected, atol=1e-5, rtol=0)
+
+
+def test_overlapped_reliability_gives_the_same_prediction() -> None:
+    """Computing r_img and r_point on the second thread changes nothing but the timings, and errors
+    in the observation still reach the caller."""
+    import pickle
+
+    overlapped = untrained_predictor("tiny", "graspe", seed=2)
+    serial = untrained_predictor("tiny", "graspe", seed=2)
+    serial.overlap_reliability = False
+    cands = np.random.default_rng(3).uniform([0, -1], [1.5, 1], (4, 2)).astype(np.float32)
+    for seed in range(3):
+        obs = synthetic_observation(np.random.default_rng(seed))
+        a, b = overlapped.predict(obs, cands), serial.predict(obs, cands)
+        np.testing.assert_array_equal(a.e_hat, b.e_hat)
+        assert (a.r_img, a.r_point) == (b.r_img, b.r_point)
+        assert {"reliability", "reliability_wait", "preprocess", "encoders"} <= set(a.timings_ms)
+    copy_ = pickle.loads(pickle.dumps(overlapped))  # the thread pool does not travel; the copy works
+    np.testing.assert_array_equal(copy_.predict(obs, cands).e_hat, a.e_hat)
+
+    def broken(observation: Observation) -> tuple[float, float]:
+        raise InvalidSensorDataError("lidar", "a scan the reliability cannot read")
+
+    overlapped.preprocessor.reliabilities = broken  # type: ignore[method-assign]
+    with pytest.raises(InvalidSensorDataError, match="cannot read"):
+        overlapped.predict(obs, cands)
 
 
 def test_subnormal_weights_are_zeroed_and_predictions_unchanged() -> None:

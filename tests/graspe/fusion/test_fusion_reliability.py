@@ -12,6 +12,7 @@ import pytest
 from graspe.errors import InvalidSensorDataError
 from graspe.fusion.reliability import (
     PointReliabilityParams,
+    covering_arc,
     feature_masks,
     image_reliability,
     observation_reliability,
@@ -162,6 +163,44 @@ def test_missing_modality_has_zero_reliability() -> None:
     assert r_img > 0.5 and r_point > 0.0
     bare = Observation(0.0, obs.odometry, None, None, obs.velocity_history)
     assert observation_reliability(bare) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    "mount",
+    [
+        MountPose(x=-0.2, z=0.75),
+        MountPose(x=-0.2, z=0.75, yaw=math.pi),  # the front arc wraps around the ring's first column
+        MountPose(x=0.6, z=0.75, yaw=0.4),  # a sensor ahead of the footprint: the arc exceeds 180 deg
+        MountPose(x=-0.2, z=0.75, pitch=0.3),
+    ],
+    ids=["back", "wrapped", "ahead", "tilted"],
+)
+def test_front_arc_masks_equal_the_whole_ring_on_valid_points(mount: MountPose) -> None:
+    """Looking for features only in the front arc gives the whole ring's edge and planar masks on
+    every valid point, so r_point is unchanged."""
+    rng = np.random.default_rng(11)
+    scan = synthetic_scan(
+        rng, mount=mount, boxes=BOXES, cylinders=(Cylinder(2.5, -1.0, 0.2, 2.0),),
+        grass=(GrassVolume(1.0, 3.0, -6.0, -3.0, 0.9, 0.5),),
+    )
+    valid, edge, planar = feature_masks(scan)
+    _, edge_ring, planar_ring = feature_masks(scan, front_only=False)
+    assert valid.sum() > 1000 and (edge & valid).sum() > 0 and (planar & valid).sum() > 0
+    np.testing.assert_array_equal(edge & valid, edge_ring & valid)
+    np.testing.assert_array_equal(planar & valid, planar_ring & valid)
+
+
+def test_covering_arc() -> None:
+    """The shortest circular run of columns holding every needed column, wrapping when that is shorter."""
+    need = np.zeros(20, bool)
+    assert covering_arc(need) is None
+    need[[3, 7]] = True
+    assert covering_arc(need) == (3, 5)
+    need[:] = False
+    need[[1, 18]] = True
+    assert covering_arc(need) == (18, 4)
+    need[:] = True
+    assert covering_arc(need)[1] == 20  # type: ignore[index]
 
 
 def test_full_scan_is_fast() -> None:
