@@ -109,18 +109,23 @@ class HeadMajorDenseGATConv(DenseGATConv):
         adj = adj.unsqueeze(0) if adj.dim() == 2 else adj
         heads, c = self.heads, self.out_channels
         b, n, _ = x.size()
+        # Missing edges (zeros of adj, the diagonal excepted with add_loop), counted without copying
+        # adj: on the feature graph every pair is connected and the mask below is skipped.
+        absent = adj.numel() - int(torch.count_nonzero(adj))
         if add_loop:
-            adj = adj.clone()
-            idx = torch.arange(n, dtype=torch.long, device=adj.device)
-            adj[:, idx, idx] = 1.0
+            diag = adj.diagonal(dim1=-2, dim2=-1)
+            absent -= diag.numel() - int(torch.count_nonzero(diag))
         h = self.lin(x).view(b, n, heads, c)
         a_src = (h * self.att_src).sum(dim=-1).transpose(1, 2)  # (B, H, N)
         a_dst = (h * self.att_dst).sum(dim=-1).transpose(1, 2)
         alpha = F.leaky_relu(
             a_dst.unsqueeze(-1) + a_src.unsqueeze(-2), self.negative_slope
         )  # (B, H, dst, src)
-        missing = adj == 0
-        if bool(missing.any()):  # on the feature graph every pair is connected: usually skipped
+        if absent:
+            missing = adj == 0
+            if add_loop:
+                idx = torch.arange(n, dtype=torch.long, device=adj.device)
+                missing[:, idx, idx] = False
             alpha = alpha.masked_fill(missing.unsqueeze(1), float("-inf"))
         alpha = alpha.softmax(dim=-1)
         alpha = F.dropout(alpha, p=self.dropout, training=self.training)

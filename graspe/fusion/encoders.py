@@ -13,15 +13,18 @@ over (0, 1) from the first step.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
+from typing import TypeVar
 
 import torch
 from torch import Tensor, nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval, fuse_linear_bn_eval
 from torchvision.models.resnet import BasicBlock
 
 from graspe.fusion.cbam import CBAM
 
-__all__ = ["ImgNet", "MaxPool2x2", "PointNet", "TrajNet", "VelNet"]
+__all__ = ["ImgNet", "MaxPool2x2", "PointNet", "TrajNet", "VelNet", "fold_batch_norms"]
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -40,6 +43,40 @@ def _init_weights(module: nn.Module) -> None:
             m.reset_parameters()
         elif isinstance(m, CBAM):
             m.reset_parameters()
+
+
+_M = TypeVar("_M", bound=nn.Module)
+_CONV = (nn.Conv1d, nn.Conv2d)
+_NORM = (nn.BatchNorm1d, nn.BatchNorm2d)
+
+
+def fold_batch_norms(module: _M) -> _M:
+    """An eval-mode copy of ``module`` with every batch norm folded into the layer before it.
+
+    In eval mode a batch norm is an affine map per channel, so it can be merged into the weights
+    and bias of the convolution or linear layer that feeds it (torch's ``fuse_conv_bn_eval`` and
+    ``fuse_linear_bn_eval``); the norm becomes an identity. Folded here: consecutive (convolution,
+    norm) and (linear, norm) pairs in a ``Sequential`` (ImgNet's stem and shortcuts, PointNet's
+    MLP), the two pairs of each ResNet ``BasicBlock``, and each encoder's ``fc`` / ``out_norm``.
+    The copy computes the same function up to rounding, with a fifth fewer operations in ImgNet;
+    ``module`` itself is left as it is (its state dict keeps its layout).
+    """
+    m = copy.deepcopy(module).eval()
+    for sub in list(m.modules()):
+        if isinstance(sub, nn.Sequential):
+            for i in range(len(sub) - 1):
+                a, b = sub[i], sub[i + 1]
+                if isinstance(a, _CONV) and isinstance(b, _NORM):
+                    sub[i], sub[i + 1] = fuse_conv_bn_eval(a, b), nn.Identity()
+                elif isinstance(a, nn.Linear) and isinstance(b, nn.BatchNorm1d):
+                    sub[i], sub[i + 1] = fuse_linear_bn_eval(a, b), nn.Identity()
+        if isinstance(sub, BasicBlock):
+            sub.conv1, sub.bn1 = fuse_conv_bn_eval(sub.conv1, sub.bn1), nn.Identity()
+            sub.conv2, sub.bn2 = fuse_conv_bn_eval(sub.conv2, sub.bn2), nn.Identity()
+        fc, norm = getattr(sub, "fc", None), getattr(sub, "out_norm", None)
+        if isinstance(fc, nn.Linear) and isinstance(norm, nn.BatchNorm1d):
+            sub.fc, sub.out_norm = fuse_linear_bn_eval(fc, norm), nn.Identity()
+    return m
 
 
 class ImgNet(nn.Module):

@@ -38,11 +38,12 @@ import torch
 from torch import Tensor, nn
 
 from graspe.fusion.agnn import AGNN, ConvHead
-from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet
+from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet, fold_batch_norms
 from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency
 from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
+from graspe.fusion.runtime import keep_heap_pad
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
@@ -219,7 +220,9 @@ class GraspePredictor:
     ``predict`` computes r_img, r_point, f_img, f_point and f_vel once per observation, then the
     trajectory images, f_traj, W and the head for all K candidates in one batch. The predictor
     takes ``net`` over: it is put in eval mode and its subnormal weights are set to zero
-    (:func:`flush_subnormal_weights_`).
+    (:func:`flush_subnormal_weights_`); ``predict`` runs ``inference_net``, a copy made at
+    construction with the batch norms folded (:func:`~graspe.fusion.encoders.fold_batch_norms`),
+    so a change to ``net``'s weights afterwards needs a new predictor.
 
     Args:
         net: The model (put in eval mode).
@@ -241,9 +244,14 @@ class GraspePredictor:
         trajectory: TrajectoryImageParams | None = None,
         overlap_reliability: bool = True,
     ) -> None:
+        keep_heap_pad()  # no page faults on the cycle's megabyte tensors (graspe.fusion.runtime)
         self.net = net.eval()
         flush_subnormal_weights_(self.net)
-        self.net.img_net.to(memory_format=torch.channels_last)  # same results, faster convolutions on a CPU
+        # What predict runs: batch norms folded into their layers, ImgNet channels-last (the same
+        # function, fewer and faster operations on a CPU; a test checks it against GraspeNet.forward).
+        self.inference_net = fold_batch_norms(self.net)
+        flush_subnormal_weights_(self.inference_net)
+        self.inference_net.img_net.to(memory_format=torch.channels_last)
         self.camera = camera
         p, g = net.profile, net.graph_params
         self.preprocessor = Preprocessor.for_profile(
@@ -274,7 +282,7 @@ class GraspePredictor:
         """E_hat for ``candidates`` ``(K, 2)`` from an already prepared observation."""
         return self._predict(
             prepared.image,
-            prepared.points,
+            lambda: prepared.points,
             prepared.velocity,
             lambda: (prepared.r_img, prepared.r_point),
             candidates,
@@ -284,53 +292,58 @@ class GraspePredictor:
     def _predict(
         self,
         image: np.ndarray,
-        points: np.ndarray,
+        points: Callable[[], np.ndarray],
         velocity: np.ndarray,
         reliabilities: Callable[[], tuple[float, float]],
         candidates: np.ndarray,
         timings: dict[str, float],
     ) -> Prediction:
-        """The encoders, then ``reliabilities()`` (which may still be computing), W and the head."""
+        """The image and velocity encoders and TrajNet, then ``points()`` and PointNet, then
+        ``reliabilities()``, W and the head (the two callables may still be computing)."""
         c = np.asarray(candidates, np.float32).reshape(-1, 2)
+        net = self.inference_net
         with torch.inference_mode():
             t0 = time.perf_counter()
-            f_img, f_point, f_vel = self.net.encode_observations(
-                torch.from_numpy(image).unsqueeze(0).contiguous(memory_format=torch.channels_last),
-                torch.from_numpy(points).unsqueeze(0),
-                torch.from_numpy(velocity).unsqueeze(0),
-            )
+            img = torch.from_numpy(image).unsqueeze(0).contiguous(memory_format=torch.channels_last)
+            f_img = net.img_net(img)
+            f_vel = net.vel_net(torch.from_numpy(velocity).unsqueeze(0))
             t1 = time.perf_counter()
             traj = torch.from_numpy(self.rasteriser.render(c))
             t2 = time.perf_counter()
-            f_traj = self.net.encode_trajectories(traj)
+            f_traj = net.encode_trajectories(traj)
+            t3 = time.perf_counter()
+            pts = points()
+            t4 = time.perf_counter()
+            f_point = net.point_net(torch.from_numpy(pts).unsqueeze(0))
             k = c.shape[0]
             f_vec = torch.cat(
                 [f_img.expand(k, -1), f_point.expand(k, -1), f_traj, f_vel.expand(k, -1)], dim=1
             )
-            t3 = time.perf_counter()
-            r_img, r_point = reliabilities()
-            t4 = time.perf_counter()
-            w = self.net.candidate_graph(f_vec, r_img, r_point)
             t5 = time.perf_counter()
-            e_hat = self.net.fuse(f_vec, w).numpy()
+            r_img, r_point = reliabilities()
             t6 = time.perf_counter()
+            w = net.candidate_graph(f_vec, r_img, r_point)
+            t7 = time.perf_counter()
+            e_hat = net.fuse(f_vec, w).numpy()
+            t8 = time.perf_counter()
         timings.update(
-            encoders=(t1 - t0) * 1e3,
+            encoders=(t1 - t0 + t5 - t4) * 1e3,
             trajectory_image=(t2 - t1) * 1e3,
             traj_net=(t3 - t2) * 1e3,
-            reliability_wait=(t4 - t3) * 1e3,
-            graph=(t5 - t4) * 1e3,
-            gnn=(t6 - t5) * 1e3,
+            wait=(t4 - t3 + t6 - t5) * 1e3,
+            graph=(t7 - t6) * 1e3,
+            gnn=(t8 - t7) * 1e3,
         )
         return Prediction(e_hat, r_img, r_point, timings)
 
     def predict(self, observation: Observation, candidates: np.ndarray) -> Prediction:
         """E_hat ``(K, T)`` for ``candidates`` ``(K, 2)`` of (v [m/s], w [rad/s]).
 
-        With ``overlap_reliability`` (the default) r_img and r_point are computed on a second thread
-        while the encoders run (numpy, OpenCV and torch release the GIL), and awaited before the graph
-        needs them; ``timings_ms["reliability"]`` is then their own duration and
-        ``reliability_wait`` how long the graph waited for them.
+        With ``overlap_reliability`` (the default) the front points and then r_img and r_point are
+        computed on a second thread while the image, velocity and trajectory encoders run (numpy,
+        OpenCV and torch release the GIL), and awaited where PointNet and the graph need them.
+        ``timings_ms``: ``points`` and ``reliability`` are then their own durations on that thread,
+        ``wait`` how long the cycle waited for them; ``preprocess`` is the image and velocity input.
         """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
@@ -339,20 +352,28 @@ class GraspePredictor:
         timings: dict[str, float] = {}
         pre = self.preprocessor
 
+        def timed_points() -> np.ndarray:
+            t = time.perf_counter()
+            p = pre.point_input(observation)
+            timings["points"] = (time.perf_counter() - t) * 1e3
+            return p
+
         def timed_reliabilities() -> tuple[float, float]:
             t = time.perf_counter()
             r = pre.reliabilities(observation)
             timings["reliability"] = (time.perf_counter() - t) * 1e3
             return r
 
+        points: Callable[[], np.ndarray]
+        reliabilities: Callable[[], tuple[float, float]]
         if self.overlap_reliability:
-            future = self._reliability_pool().submit(timed_reliabilities)
-            reliabilities: Callable[[], tuple[float, float]] = future.result
+            pool = self._reliability_pool()
+            points, reliabilities = pool.submit(timed_points).result, pool.submit(timed_reliabilities).result
         else:
-            r = timed_reliabilities()
-            reliabilities = lambda: r  # noqa: E731
+            p, r = timed_points(), timed_reliabilities()
+            points, reliabilities = (lambda: p), (lambda: r)
         t1 = time.perf_counter()
-        image, points, velocity = pre.inputs(observation)
+        image, velocity = pre.image_input(observation), pre.velocity_input(observation)
         timings["preprocess"] = (time.perf_counter() - t1) * 1e3
         prediction = self._predict(image, points, velocity, reliabilities, c, timings)
         prediction.timings_ms["total"] = (time.perf_counter() - t0) * 1e3

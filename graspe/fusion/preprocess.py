@@ -159,16 +159,24 @@ class Preprocessor:
         r_point = 0.0 if scan is None else point_reliability(scan, self.reliability, self.point_norm).r_point
         return float(r_img), float(r_point)
 
+    def image_input(self, observation: Observation) -> np.ndarray:
+        """``(3, h, w)`` uint8 image at the profile's size (zeros when no image)."""
+        return _prepare_image(observation.camera, self.image_w, self.image_h)
+
+    def point_input(self, observation: Observation) -> np.ndarray:
+        """``(N_p, 3)`` float32 points of the front half-plane (zeros when no scan)."""
+        scan = observation.lidar
+        if scan is None:
+            return np.zeros((self.n_p, 3), np.float32)
+        return sample_points(front_points(scan, self.point_range_m), self.n_p)
+
+    def velocity_input(self, observation: Observation) -> np.ndarray:
+        """``(steps, 2)`` float32 velocity history V_t."""
+        return prepare_velocity(observation.velocity_history, self.history_steps)
+
     def inputs(self, observation: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(image, points, velocity)``, the encoders' inputs (see :class:`PreparedObservation`)."""
-        cam, scan = observation.camera, observation.lidar
-        image = _prepare_image(cam, self.image_w, self.image_h)
-        points = (
-            sample_points(front_points(scan, self.point_range_m), self.n_p)
-            if scan is not None
-            else np.zeros((self.n_p, 3), np.float32)
-        )
-        return image, points, prepare_velocity(observation.velocity_history, self.history_steps)
+        return self.image_input(observation), self.point_input(observation), self.velocity_input(observation)
 
     def prepare(self, observation: Observation) -> PreparedObservation:
         """Reliabilities and model inputs of one observation."""

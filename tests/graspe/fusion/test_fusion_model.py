@@ -11,7 +11,7 @@ import torchvision
 
 from graspe.errors import InvalidSensorDataError
 from graspe.fusion.bench import bench_inference, untrained_predictor
-from graspe.fusion.encoders import ImgNet, MaxPool2x2, PointNet, TrajNet, VelNet
+from graspe.fusion.encoders import ImgNet, MaxPool2x2, PointNet, TrajNet, VelNet, fold_batch_norms
 from graspe.fusion.model import (
     PROFILES,
     VARIANTS,
@@ -55,6 +55,34 @@ def test_encoders_output_features_in_unit_interval(
     f = module(inputs)
     assert f.shape == (2, out) and ((f >= 0) & (f <= 1)).all()
     assert type(module).__name__ in repr(module)
+
+
+def test_folded_batch_norms_compute_the_same_function() -> None:
+    """Each encoder with its batch norms folded into the layers before them: no norm left, the same
+    outputs (with trained-looking running statistics), and the original untouched."""
+    torch.manual_seed(1)
+    p = PROFILES["tiny"]
+    tw, th = p.trajectory_size
+    cases = [
+        (ImgNet(8, 40), torch.randint(0, 256, (2, 3, 48, 64), dtype=torch.uint8)),
+        (PointNet((8, 16), 40), torch.randn(2, 50, 3) * 5),
+        (VelNet(4, 50, 20), torch.randn(2, 50, 2)),
+        (TrajNet(th, tw, (2, 4, 4), 20), torch.randint(0, 2, (2, 1, th, tw), dtype=torch.uint8)),
+    ]
+    for enc, x in cases:
+        for m in enc.modules():
+            if isinstance(m, torch.nn.BatchNorm1d | torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+                m.weight.data.uniform_(0.5, 1.5)
+                m.bias.data.uniform_(-0.3, 0.3)
+        enc.eval()
+        keys = set(enc.state_dict())
+        folded = fold_batch_norms(enc)
+        assert not any(isinstance(m, torch.nn.modules.batchnorm._BatchNorm) for m in folded.modules())
+        with torch.no_grad():
+            torch.testing.assert_close(folded(x), enc(x), atol=1e-5, rtol=1e-4)
+        assert set(enc.state_dict()) == keys
 
 
 def test_point_sampling_is_deterministic_and_pads() -> None:
@@ -144,7 +172,7 @@ def test_overlapped_reliability_gives_the_same_prediction() -> None:
         a, b = overlapped.predict(obs, cands), serial.predict(obs, cands)
         np.testing.assert_array_equal(a.e_hat, b.e_hat)
         assert (a.r_img, a.r_point) == (b.r_img, b.r_point)
-        assert {"reliability", "reliability_wait", "preprocess", "encoders"} <= set(a.timings_ms)
+        assert {"reliability", "points", "wait", "preprocess", "encoders"} <= set(a.timings_ms)
     copy_ = pickle.loads(pickle.dumps(overlapped))  # the thread pool does not travel; the copy works
     np.testing.assert_array_equal(copy_.predict(obs, cands).e_hat, a.e_hat)
 
@@ -175,13 +203,21 @@ def test_subnormal_weights_are_zeroed_and_predictions_unchanged() -> None:
     camera = SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT)
     obs = synthetic_observation(np.random.default_rng(4))
     cands = np.random.default_rng(5).uniform([0, -1], [1.5, 1], (6, 2)).astype(np.float32)
-    with_subnormals = copy.deepcopy(net.state_dict())
-    reference = GraspePredictor(copy.deepcopy(net), camera)
-    reference.net.load_state_dict(with_subnormals)  # the same predictor with its subnormals put back
-    assert subnormals(reference.net) == n_sub
-    expected = reference.predict(obs, cands).e_hat
+    reference = copy.deepcopy(net)  # keeps its subnormals
     predictor = GraspePredictor(net, camera)
-    assert subnormals(net) == 0
+    assert subnormals(net) == 0 and subnormals(predictor.inference_net) == 0
+    assert subnormals(reference) == n_sub
+    prepared = predictor.preprocessor.prepare(obs)
+    with torch.no_grad():
+        expected = reference(
+            torch.from_numpy(prepared.image).unsqueeze(0),
+            torch.from_numpy(prepared.points).unsqueeze(0),
+            torch.from_numpy(prepared.velocity).unsqueeze(0),
+            torch.tensor([prepared.r_img]),
+            torch.tensor([prepared.r_point]),
+            torch.from_numpy(predictor.rasteriser.render(cands)),
+            torch.zeros(6, dtype=torch.long),
+        ).numpy()
     np.testing.assert_allclose(predictor.predict(obs, cands).e_hat, expected, atol=1e-6, rtol=0)
     assert flush_subnormal_weights_(net) == 0  # nothing left to flush
 
