@@ -283,15 +283,30 @@ def obstacle_points(scan: LidarScan | None, config: DWAConfig) -> np.ndarray:
     A return is an obstacle when its footprint-frame height lies in
     ``(obstacle_min_height_m, obstacle_max_height_m]`` (above the ground, below the robot's top) and it
     lies within reach of any candidate trajectory. Non-finite points are dropped.
+
+    Only the returns that can pass both tests are turned into points, in the arithmetic of
+    :meth:`~graspe.interfaces.LidarScan.points_footprint`: a point of range r lies at least
+    ``r - |t|`` from the footprint origin (t the mount's offset), so with a height of at most
+    ``z_max`` in magnitude its horizontal distance is at least ``sqrt((r - |t|)^2 - z_max^2)``.
     """
     if scan is None:
         return np.zeros((0, 2))
-    with np.errstate(invalid="ignore", over="ignore"):  # infinite ranges become non-finite points
-        pts = np.asarray(scan.points_footprint(), dtype=np.float64)
+    reach = config.v_max_mps * config.horizon_s + math.hypot(*config.half_extent_m) + 0.1  # [m]
+    z_abs = max(abs(config.obstacle_min_height_m), abs(config.obstacle_max_height_m))
+    t = scan.mount.translation()
+    r_max = float(np.linalg.norm(t)) + math.hypot(reach, z_abs) + 1e-6
+    ranges = np.asarray(scan.ranges_m)
+    with np.errstate(invalid="ignore"):
+        rows, cols = np.nonzero(np.isfinite(ranges) & (ranges <= r_max))
+    el, az = scan.elevation_rad, scan.azimuth_rad
+    ce, se, ca, sa = np.cos(el)[rows], np.sin(el)[rows], np.cos(az)[cols], np.sin(az)[cols]
+    r = ranges[rows, cols].astype(np.float64)
+    sensor = np.stack([r * ce * ca, r * ce * sa, r * se], axis=-1)
+    sensor = sensor.astype(np.float32).astype(np.float64)  # as LidarScan.points_sensor rounds them
+    pts = (sensor @ scan.mount.rotation().T + t).astype(np.float32).astype(np.float64)
     pts = pts[np.isfinite(pts).all(axis=1)]
     z = pts[:, 2]
     pts = pts[(z > config.obstacle_min_height_m) & (z <= config.obstacle_max_height_m)]
-    reach = config.v_max_mps * config.horizon_s + math.hypot(*config.half_extent_m) + 0.1  # [m]
     pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= reach]
     return np.ascontiguousarray(pts[:, :2])
 
@@ -305,17 +320,26 @@ def footprint_samples(config: DWAConfig) -> np.ndarray:
     return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
-def collision_index(trajectories: np.ndarray, points_xy: np.ndarray, config: DWAConfig) -> np.ndarray:
+def collision_index(
+    trajectories: np.ndarray, points_xy: np.ndarray, config: DWAConfig, prefilter: bool = True
+) -> np.ndarray:
     """Index of the first pose of each trajectory whose footprint covers an obstacle.
 
     The obstacle points are rasterised into an occupancy grid of ``grid_cell_m`` cells around the
     robot (as a costmap) and the footprint is sampled at the same spacing, so a check costs the same
     for any number of points; contact is found to within about 0.7 cell (covered by the margin).
 
+    With ``prefilter`` (the same result, faster) the footprint samples are only looked up for the
+    poses near an obstacle: every sample of a pose lies within ``r = floor(R / cell) + 1`` cells of
+    the pose centre's cell on each axis (R the footprint's circumradius), so a pose whose
+    ``(2 r + 1)``-cell square holds no occupied cell, counted in O(1) from the grid's summed-area
+    table, cannot cover one.
+
     Args:
         trajectories: ``(K, S, 3)`` poses.
         points_xy: ``(N, 2)`` obstacle points in the footprint frame [m].
         config: Footprint, margin and grid cell.
+        prefilter: Skip the poses that the summed-area table clears.
 
     Returns:
         ``(K,)`` int: the first colliding sample, or ``S`` (one past the end) when none collides.
@@ -325,24 +349,38 @@ def collision_index(trajectories: np.ndarray, points_xy: np.ndarray, config: DWA
     if points_xy.shape[0] == 0:
         return first
     cell = config.grid_cell_m
+    fp = footprint_samples(config)  # (M, 2)
     lo = points_xy.min(axis=0) - cell
     size = np.floor((points_xy.max(axis=0) + cell - lo) / cell).astype(np.int64) + 1
     grid = np.zeros((int(size[0]), int(size[1])), dtype=bool)
     cells = np.floor((points_xy - lo) / cell).astype(np.int64)
     grid[cells[:, 0], cells[:, 1]] = True
-    fp = footprint_samples(config)  # (M, 2)
-    c = np.cos(trajectories[..., 2])[..., None]
-    sn = np.sin(trajectories[..., 2])[..., None]
-    wx = trajectories[..., 0:1] + c * fp[None, None, :, 0] - sn * fp[None, None, :, 1]  # (K, S, M)
-    wy = trajectories[..., 1:2] + sn * fp[None, None, :, 0] + c * fp[None, None, :, 1]
-    ix = np.floor((wx - lo[0]) / cell).astype(np.int64)
-    iy = np.floor((wy - lo[1]) / cell).astype(np.int64)
-    inside = (ix >= 0) & (ix < size[0]) & (iy >= 0) & (iy < size[1])
-    hit = np.zeros(ix.shape, dtype=bool)
-    hit[inside] = grid[ix[inside], iy[inside]]
-    hit_pose: np.ndarray = np.any(hit, axis=-1)  # (K, S)
-    any_hit = hit_pose.any(axis=1)
-    first[any_hit] = hit_pose[any_hit].argmax(axis=1)
+    poses = trajectories.reshape(-1, 3)
+    near = np.ones(poses.shape[0], dtype=bool)
+    if prefilter:
+        sat = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1), dtype=np.int64)  # summed-area table
+        sat[1:, 1:] = grid.cumsum(axis=0).cumsum(axis=1)
+        r = math.floor(float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) / cell + 1e-6) + 1  # rounding-safe
+        centre = np.floor((poses[:, :2] - lo) / cell).astype(np.int64)
+        x0, y0 = np.clip(centre - r, 0, size).T  # the square, clipped to the grid: [x0, x1) x [y0, y1)
+        x1, y1 = np.clip(centre + r + 1, 0, size).T
+        occupied = sat[x1, y1] - sat[x0, y1] - sat[x1, y0] + sat[x0, y0]
+        near = (occupied > 0) & (x1 > x0) & (y1 > y0)
+    hit_pose = np.zeros(poses.shape[0], dtype=bool)
+    if near.any():
+        p = poses[near]
+        cos, sin = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
+        wx = p[:, 0:1] + cos * fp[None, :, 0] - sin * fp[None, :, 1]  # (n, M)
+        wy = p[:, 1:2] + sin * fp[None, :, 0] + cos * fp[None, :, 1]
+        ix = np.floor((wx - lo[0]) / cell).astype(np.int64)
+        iy = np.floor((wy - lo[1]) / cell).astype(np.int64)
+        inside = (ix >= 0) & (ix < size[0]) & (iy >= 0) & (iy < size[1])
+        hit = np.zeros(ix.shape, dtype=bool)
+        hit[inside] = grid[ix[inside], iy[inside]]
+        hit_pose[near] = hit.any(axis=1)
+    hits = hit_pose.reshape(k, s)
+    any_hit = hits.any(axis=1)
+    first[any_hit] = hits[any_hit].argmax(axis=1)
     return first
 
 

@@ -25,6 +25,7 @@ from graspe.planner.dwa import (
     DWAConfig,
     DWAPlanner,
     admissible_velocities,
+    collision_index,
     dynamic_window,
     heading_term,
     obstacle_distance,
@@ -120,6 +121,26 @@ def test_obstacle_ahead_removes_straight_candidate_and_planner_turns() -> None:
     assert chosen.admissible and d.w_radps > 0.0
     assert chosen.distance > straight.distance
     assert d.lidar_trusted and d.e_hat is None and d.r_point is None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_collision_prefilter_gives_the_brute_force_result(seed: int) -> None:
+    """The summed-area-table prefilter only skips poses that cannot touch an occupied cell: the first
+    collision of every trajectory is the one that checking every footprint sample gives."""
+    rng = np.random.default_rng(seed)
+    clusters = rng.uniform([-1.0, -4.0], [5.0, 4.0], (12, 2))
+    pts = np.concatenate([c + rng.normal(0.0, 0.15, (40, 2)) for c in clusters])
+    pts = np.concatenate([pts, rng.uniform([-6.0, -6.0], [6.0, 6.0], (30, 2))])  # scattered returns
+    poses = np.zeros((24, 40, 3))
+    ramp = np.linspace(0, 3, 40)[None]
+    poses[..., 0] = rng.uniform(-1.0, 6.0, (24, 1)) + ramp * rng.uniform(-1, 1, (24, 1))
+    poses[..., 1] = rng.uniform(-5.0, 5.0, (24, 1)) + ramp * rng.uniform(-1, 1, (24, 1))
+    poses[..., 2] = rng.uniform(-math.pi, math.pi, (24, 40))
+    poses[:3, :, :2] += 20.0  # far outside the grid
+    fast = collision_index(poses, pts, CFG)
+    brute = collision_index(poses, pts, CFG, prefilter=False)
+    np.testing.assert_array_equal(fast, brute)
+    assert 0 < int((brute < 40).sum()) < 24  # some trajectories collide, some do not
 
 
 def test_admissibility_is_stopping_distance() -> None:
