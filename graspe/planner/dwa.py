@@ -50,6 +50,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -685,18 +686,49 @@ class DWAPlanner:
     * after ``fallback_max_cycles`` cycles (one full turn by default) stop and stay stopped until a
       candidate passes again.
 
+    With a predictor and ``overlap`` (the default), the LiDAR half of the cycle (obstacle points,
+    free distances and angles, V_a) runs on a second thread while the predictor scores the
+    candidates: the two do not depend on each other, and numpy releases the GIL. The decision is
+    the same; ``timings_ms["obstacles"]`` is then that thread's time and ``obstacles_wait`` how long
+    the cycle waited for it after the prediction.
+
     Args:
         config: Planner settings.
+        overlap: Run the LiDAR geometry beside the predictor.
     """
 
-    def __init__(self, config: DWAConfig | None = None) -> None:
+    def __init__(self, config: DWAConfig | None = None, overlap: bool = True) -> None:
         self.config = config if config is not None else DWAConfig()
+        self.overlap = overlap
+        self._pool: ThreadPoolExecutor | None = None
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
         c = self.config
         n = max(1, math.ceil(c.horizon_s / c.trajectory_dt_s - 1e-9))
         self._times_s = np.linspace(0.0, c.horizon_s, n + 1)
         self._times_s.setflags(write=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_pool"] = None  # a thread pool does not travel; a copy starts its own
+        return state
+
+    def _geometry(
+        self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """``(points, free_d, admissible, ms)``: the LiDAR half of a cycle (lines 10-12)."""
+        t = time.perf_counter()
+        c = self.config
+        points = obstacle_points(lidar, c)
+        free_d = obstacle_distance(cand, points, c)
+        free_a = np.full(cand.shape[0], np.inf)
+        turning = cand[:, 0] <= 0
+        if turning.any():
+            free_a[turning] = turn_clearance(cand[turning, 1], points, c)
+        admissible = admissible_velocities(cand, free_d, free_a, c)
+        if lidar is None and not has_predictor:
+            admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
+        return points, free_d, admissible, (time.perf_counter() - t) * 1e3
 
     @property
     def fallback_cycles(self) -> int:
@@ -781,6 +813,13 @@ class DWAPlanner:
         traj = predict_trajectory(cand, self._times_s)
         timings["window"] = (time.perf_counter() - t) * 1e3
 
+        # The LiDAR half (V_a, dist), beside the prediction when there is one.
+        geometry = None
+        if predictor is not None and self.overlap:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dwa-geometry")
+            geometry = self._pool.submit(self._geometry, cand, lidar, True)
+
         # GrASPE: every candidate in one batch (DESIGN item 8).
         e_hat: np.ndarray | None = None
         e_min: np.ndarray | None = None
@@ -799,17 +838,13 @@ class DWAPlanner:
             lidar_trusted = True
 
         # V_a and the terms of Q.
-        t = time.perf_counter()
-        points = obstacle_points(lidar, c)
-        free_d = obstacle_distance(cand, points, c)
-        free_a = np.full(cand.shape[0], np.inf)
-        turning = cand[:, 0] <= 0
-        if turning.any():
-            free_a[turning] = turn_clearance(cand[turning, 1], points, c)
-        admissible = admissible_velocities(cand, free_d, free_a, c)
-        if lidar is None and predictor is None:
-            admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
-        timings["obstacles"] = (time.perf_counter() - t) * 1e3
+        if geometry is not None:
+            t = time.perf_counter()
+            points, free_d, admissible, timings["obstacles"] = geometry.result()
+            timings["obstacles_wait"] = (time.perf_counter() - t) * 1e3
+        else:
+            has_predictor = predictor is not None
+            points, free_d, admissible, timings["obstacles"] = self._geometry(cand, lidar, has_predictor)
         heading = heading_term(traj, goal_fp, c.weights.d_th)
         velocity = velocity_term(cand, c.v_max_mps)
         distance = distance_term(free_d, c.distance_cap_m)

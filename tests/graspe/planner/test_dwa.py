@@ -274,6 +274,31 @@ def test_batched_choice_equals_one_at_a_time_loop() -> None:
     assert agreements > 100 and gated > 10
 
 
+def test_geometry_beside_the_predictor_gives_the_same_decisions() -> None:
+    """The LiDAR half on the second thread changes no decision (over a run with fallback turns),
+    and a planner copy made with pickle works."""
+    import pickle
+
+    rng = np.random.default_rng(12)
+    overlapped, serial = DWAPlanner(), DWAPlanner(overlap=False)
+    for i in range(40):
+        posts = [
+            Cylinder(*map(float, rng.uniform((0.8, -2.0, 0.05), (4.0, 2.0, 0.3))), 1.0)
+            for _ in range(int(rng.integers(0, 6)))
+        ]
+        obs = observation(
+            v=float(rng.uniform(0, 1)), w=float(rng.uniform(-1, 1)), lidar=ray_cast_scan(posts, columns=360)
+        )
+        e = constant_e(float(rng.choice([0.3, 0.9])))
+        predictor = FakePredictor(e, r_point=float(rng.choice([0.2, 0.8])))
+        a = overlapped.plan(obs, (6.0, float(i % 5) - 2.0), predictor).to_dict()
+        b = serial.plan(obs, (6.0, float(i % 5) - 2.0), predictor).to_dict()
+        a.pop("timings_ms"), b.pop("timings_ms")
+        assert a == b
+    copy_ = pickle.loads(pickle.dumps(overlapped))
+    assert copy_.plan(obs, (6.0, 0.0), predictor).mode == serial.plan(obs, (6.0, 0.0), predictor).mode
+
+
 def test_select_candidate_without_gate_is_argmax() -> None:
     """Without a predictor the choice is the argmax of Q over V_r (first index on ties)."""
     q = np.array([1.0, 3.0, 3.0, 2.0])
