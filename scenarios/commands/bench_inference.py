@@ -1,4 +1,5 @@
-"""``graspe bench inference``: cycle time of the prediction model for K candidates."""
+"""``graspe bench inference`` (the prediction model for K candidates) and ``graspe bench planning``
+(a whole planning cycle of Algorithm 1, sensor data to velocity command)."""
 
 from __future__ import annotations
 
@@ -10,26 +11,50 @@ from typing import Any
 def _cmd_bench_inference(args: argparse.Namespace) -> int:
     import torch
 
-    from graspe.fusion.bench import bench_inference, untrained_predictor
-    from graspe.fusion.checkpoint import load_checkpoint
-    from graspe.fusion.errors import CheckpointError
+    from graspe.fusion.bench import bench_inference
 
     torch.set_num_threads(args.threads)
-    if args.checkpoint:
-        ckpt = load_checkpoint(args.checkpoint)
-        if args.profile is not None and args.profile != ckpt.profile:
-            raise CheckpointError(args.checkpoint, f"holds profile {ckpt.profile!r}, not {args.profile!r}")
-        predictor = ckpt.predictor()
-    else:
-        predictor = untrained_predictor(args.profile or "cpu", args.variant, args.seed)
+    predictor = _predictor_from_args(args)
     result = bench_inference(predictor, args.candidates, args.repeats, args.warmup, args.seed)
     result["checkpoint"] = args.checkpoint
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 
 
+def _predictor_from_args(args: argparse.Namespace) -> Any:
+    from graspe.fusion.bench import untrained_predictor
+    from graspe.fusion.checkpoint import load_checkpoint
+    from graspe.fusion.errors import CheckpointError
+
+    if args.checkpoint:
+        ckpt = load_checkpoint(args.checkpoint)
+        if args.profile is not None and args.profile != ckpt.profile:
+            raise CheckpointError(args.checkpoint, f"holds profile {ckpt.profile!r}, not {args.profile!r}")
+        return ckpt.predictor()
+    return untrained_predictor(args.profile or "cpu", args.variant, args.seed)
+
+
+def _cmd_bench_planning(args: argparse.Namespace) -> int:
+    import torch
+
+    from graspe.planner.bench import bench_planning
+    from graspe.planner.dwa import DWAConfig, DWAPlanner
+
+    torch.set_num_threads(args.threads)
+    predictor = None if args.method == "dwa" else _predictor_from_args(args)
+    result: dict[str, Any] = {"method": args.method}
+    if predictor is not None:
+        result.update(
+            profile=predictor.profile.name, variant=predictor.net.variant, checkpoint=args.checkpoint
+        )
+    result["threads"] = torch.get_num_threads()
+    result.update(bench_planning(DWAPlanner(DWAConfig()), predictor, args.repeats, args.warmup, args.seed))
+    print(json.dumps(result, indent=None if args.json else 2))
+    return 0
+
+
 def register(sub: Any, bench: Any) -> None:
-    """Add ``bench inference``."""
+    """Add ``bench inference`` and ``bench planning``."""
     from graspe.fusion.profiles import PROFILES, VARIANTS
 
     p = bench.add_parser("inference", help="median cycle time of the prediction model from a raw observation")
@@ -48,3 +73,20 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true", help="compact JSON")
     p.set_defaults(func=_cmd_bench_inference)
+
+    p = bench.add_parser(
+        "planning", help="median planning cycle (Algorithm 1), sensor data in to velocity command out"
+    )
+    p.add_argument("--method", choices=("graspe", "dwa"), default="graspe",
+                   help="graspe: the planner with the predictor; dwa: the LiDAR-only DWA")
+    p.add_argument("--profile", choices=tuple(PROFILES), default=None,
+                   help="model profile (default cpu, or the checkpoint's)")
+    p.add_argument("--variant", choices=VARIANTS, default="graspe", help="variant of an untrained model")
+    p.add_argument("--checkpoint", default=None, help="a trained checkpoint (random weights otherwise)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1; the cycle's own second thread uses the other core)")
+    p.add_argument("--repeats", type=int, default=50)
+    p.add_argument("--warmup", type=int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="compact JSON")
+    p.set_defaults(func=_cmd_bench_planning)

@@ -510,3 +510,19 @@ def test_decision_records_terms_and_is_json_safe() -> None:
     assert {"window", "predict", "obstacles", "total"} <= set(out["timings_ms"])
     assert out["prediction_timings_ms"] == {"gnn": 0.1}
     assert d.e_hat is not None and not d.e_hat.flags.writeable
+
+
+def test_planning_bench_reports_the_cycle_and_its_stages() -> None:
+    """bench_planning times whole cycles, with and without a predictor, and counts their modes."""
+    from graspe.fusion.bench import untrained_predictor
+    from graspe.planner.bench import bench_planning
+
+    for predictor in (None, untrained_predictor("tiny")):
+        r = bench_planning(DWAPlanner(), predictor, repeats=3, warmup=1)
+        assert r["cycle_ms"] > 0 and r["rate_hz"] == pytest.approx(1000 / r["cycle_ms"], rel=1e-2)
+        assert sum(r["modes"].values()) == 3 and r["candidates"] > 0
+        assert {"window", "obstacles", "total"} <= set(r["stages_ms"])
+        assert ("predict" in r["stages_ms"]) == (predictor is not None)
+        assert bool(r["prediction_stages_ms"]) == (predictor is not None)
+    with pytest.raises(ValueError, match="repeats"):
+        bench_planning(DWAPlanner(), None, repeats=0)
