@@ -12,6 +12,7 @@ Channel attention then spatial attention, each a multiplicative gate:
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 __all__ = ["CBAM"]
@@ -50,9 +51,14 @@ class CBAM(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         """Gate ``x`` by channel, then by spatial attention."""
-        avg = self.mlp(x.mean(dim=(2, 3), keepdim=True))
-        mx = self.mlp(x.amax(dim=(2, 3), keepdim=True))
-        x = x * torch.sigmoid(avg + mx)
+        b, c = x.shape[:2]
+        # The shared MLP (1x1 convolutions on 1x1 maps) as linear maps with the same weights, on the
+        # average- and max-pooled vectors at once: the same values, a quarter of the operations.
+        down: Tensor = self.mlp[0].weight  # type: ignore[assignment]
+        up: Tensor = self.mlp[2].weight  # type: ignore[assignment]
+        pooled = torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))])  # (2B, C)
+        att = F.linear(torch.relu(F.linear(pooled, down.view(down.shape[0], c))), up.view(c, -1))
+        x = x * torch.sigmoid(att[:b] + att[b:]).view(b, c, 1, 1)
         s = torch.cat([x.mean(dim=1, keepdim=True), x.amax(dim=1, keepdim=True)], dim=1)
         return x * torch.sigmoid(self.spatial(s))
 

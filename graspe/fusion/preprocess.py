@@ -65,12 +65,13 @@ def front_points(scan: LidarScan, max_range_m: float | None = None) -> np.ndarra
     r = np.asarray(scan.ranges_m, np.float32)
     el = np.asarray(scan.elevation_rad, np.float32)
     az = np.asarray(scan.azimuth_rad, np.float32)
-    ce, se = np.cos(el)[:, None], np.sin(el)[:, None]
-    ok = np.isfinite(r) & (r > 0)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(r) & (r > 0)
     rr = r[ok]
     rows, cols = np.nonzero(ok)
-    cos_e, sin_e = ce[rows, 0], se[rows, 0]
-    pts = np.stack([rr * cos_e * np.cos(az[cols]), rr * cos_e * np.sin(az[cols]), rr * sin_e], axis=1)
+    cos_e, sin_e = np.cos(el)[rows], np.sin(el)[rows]
+    cos_a, sin_a = np.cos(az)[cols], np.sin(az)[cols]  # per column, then gathered: the same values
+    pts = np.stack([rr * cos_e * cos_a, rr * cos_e * sin_a, rr * sin_e], axis=1)
     rot = scan.mount.rotation().astype(np.float32)
     pts = pts @ rot.T + scan.mount.translation().astype(np.float32)
     keep = pts[:, 0] > 0

@@ -57,6 +57,23 @@ def test_encoders_output_features_in_unit_interval(
     assert type(module).__name__ in repr(module)
 
 
+def test_cbam_is_channel_then_spatial_attention() -> None:
+    """CBAM's gates, with its shared MLP as 1x1 convolutions on the pooled maps (the textbook form)."""
+    from graspe.fusion.cbam import CBAM
+
+    torch.manual_seed(2)
+    cbam = CBAM(32).eval()
+    x = torch.randn(3, 32, 6, 8)
+    with torch.no_grad():
+        gate_c = torch.sigmoid(
+            cbam.mlp(x.mean(dim=(2, 3), keepdim=True)) + cbam.mlp(x.amax(dim=(2, 3), keepdim=True))
+        )
+        y = x * gate_c
+        s = torch.cat([y.mean(dim=1, keepdim=True), y.amax(dim=1, keepdim=True)], dim=1)
+        expected = y * torch.sigmoid(cbam.spatial(s))
+        torch.testing.assert_close(cbam(x), expected)
+
+
 def test_folded_batch_norms_compute_the_same_function() -> None:
     """Each encoder with its batch norms folded into the layers before them: no norm left, the same
     outputs (with trained-looking running statistics), and the original untouched."""
