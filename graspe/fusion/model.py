@@ -268,9 +268,13 @@ class GraspePredictor:
         state["_pool"] = None  # a thread pool does not travel; the copy starts its own
         return state
 
-    def _reliability_pool(self) -> ThreadPoolExecutor:
+    def side_thread(self) -> ThreadPoolExecutor:
+        """The predictor's second thread (one worker, started on first use), where
+        ``overlap_reliability`` puts the points and reliabilities. A caller with work of its own
+        that can run beside a prediction (the planner's LiDAR geometry) may queue it here too:
+        one worker thread on the second core, rather than two threads sharing it."""
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="graspe-reliability")
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="graspe-side")
         return self._pool
 
     @property
@@ -367,7 +371,7 @@ class GraspePredictor:
         points: Callable[[], np.ndarray]
         reliabilities: Callable[[], tuple[float, float]]
         if self.overlap_reliability:
-            pool = self._reliability_pool()
+            pool = self.side_thread()
             points, reliabilities = pool.submit(timed_points).result, pool.submit(timed_reliabilities).result
         else:
             p, r = timed_points(), timed_reliabilities()

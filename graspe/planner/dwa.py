@@ -688,9 +688,11 @@ class DWAPlanner:
 
     With a predictor and ``overlap`` (the default), the LiDAR half of the cycle (obstacle points,
     free distances and angles, V_a) runs on a second thread while the predictor scores the
-    candidates: the two do not depend on each other, and numpy releases the GIL. The decision is
-    the same; ``timings_ms["obstacles"]`` is then that thread's time and ``obstacles_wait`` how long
-    the cycle waited for it after the prediction.
+    candidates: the two do not depend on each other, and numpy releases the GIL. A predictor with
+    a ``side_thread()`` (:class:`~graspe.fusion.model.GraspePredictor`) lends its own second
+    thread, so that the cycle runs on two threads, not three. The decision is the same;
+    ``timings_ms["obstacles"]`` is then that thread's time and ``obstacles_wait`` how long the
+    cycle waited for it after the prediction.
 
     Args:
         config: Planner settings.
@@ -816,9 +818,14 @@ class DWAPlanner:
         # The LiDAR half (V_a, dist), beside the prediction when there is one.
         geometry = None
         if predictor is not None and self.overlap:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dwa-geometry")
-            geometry = self._pool.submit(self._geometry, cand, lidar, True)
+            side = getattr(predictor, "side_thread", None)  # GraspePredictor's: one thread, not two
+            if callable(side):
+                pool = side()
+            else:
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dwa-geometry")
+                pool = self._pool
+            geometry = pool.submit(self._geometry, cand, lidar, True)
 
         # GrASPE: every candidate in one batch (DESIGN item 8).
         e_hat: np.ndarray | None = None
