@@ -223,8 +223,23 @@ def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
     return ckpt
 
 
-def slim_checkpoint(ckpt: Checkpoint) -> Checkpoint:
-    """The checkpoint reduced to what inference needs: the best weights as the weights, no optimiser
-    or random-generator state (a quarter of the size; it can no longer be resumed)."""
-    best = ckpt.best_state_dict if ckpt.best_state_dict is not None else ckpt.state_dict
-    return dataclasses.replace(ckpt, state_dict=best, best_state_dict=None, optimizer=None, rng=None)
+def slim_checkpoint(ckpt: Checkpoint, weights: str = "best") -> Checkpoint:
+    """The checkpoint reduced to what inference needs: one set of weights, no optimiser or
+    random-generator state (a quarter of the size; it can no longer be resumed).
+
+    Args:
+        ckpt: A training checkpoint.
+        weights: ``best`` (the epoch of the lowest validation loss) or ``latest`` (the last epoch;
+            ``best_epoch`` then records it).
+
+    Raises:
+        ValueError: For another ``weights``.
+    """
+    if weights == "best":
+        best = ckpt.best_state_dict if ckpt.best_state_dict is not None else ckpt.state_dict
+        return dataclasses.replace(ckpt, state_dict=best, best_state_dict=None, optimizer=None, rng=None)
+    if weights == "latest":
+        return dataclasses.replace(
+            ckpt, best_state_dict=None, best_epoch=ckpt.epoch, optimizer=None, rng=None
+        )
+    raise ValueError(f"slim_checkpoint: weights must be 'best' or 'latest' (got {weights!r})")

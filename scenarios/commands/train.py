@@ -112,7 +112,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from graspe.fusion.checkpoint import load_checkpoint, save_checkpoint, slim_checkpoint
 
     ckpt = load_checkpoint(args.checkpoint)
-    out = save_checkpoint(args.out, slim_checkpoint(ckpt))
+    slim = slim_checkpoint(ckpt, args.weights)
+    out = save_checkpoint(args.out, slim)
     print(
         json.dumps(
             {
@@ -120,6 +121,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
                 "bytes": out.stat().st_size,
                 "profile": ckpt.profile,
                 "variant": ckpt.variant,
+                "weights": args.weights,
+                "weights_epoch": slim.best_epoch,
                 "best_epoch": ckpt.best_epoch,
                 "epochs": ckpt.epoch,
             }
@@ -132,5 +135,7 @@ def register_export(sub: Any) -> None:
     """Add ``export-model``."""
     p = sub.add_parser("export-model", help="write a checkpoint's best weights alone, for shipping")
     p.add_argument("--checkpoint", required=True, help="training checkpoint")
+    p.add_argument("--weights", choices=("best", "latest"), default="best",
+                   help="best: the epoch of the lowest validation loss (default); latest: the last epoch")
     p.add_argument("--out", required=True, help="slim checkpoint to write")
     p.set_defaults(func=_cmd_export)

@@ -64,6 +64,24 @@ def test_checkpoint_round_trip_reproduces_predictions(trained: Path, data: Path)
         torch.testing.assert_close(net(*x), again(*x))
 
 
+@pytest.mark.parametrize("weights", ["best", "latest"])
+def test_export_model_writes_the_chosen_weights_alone(
+    trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], weights: str
+) -> None:
+    """export-model keeps one set of weights (the best or the last epoch's) and no optimiser state."""
+    out = tmp_path / f"{weights}.pt"
+    assert main(["export-model", "--checkpoint", str(trained), "--out", str(out), "--weights", weights]) == 0
+    report = json.loads(capsys.readouterr().out)
+    full, slim = load_checkpoint(trained), load_checkpoint(out)
+    expected = full.best_state_dict if weights == "best" else full.state_dict
+    assert expected is not None and slim.optimizer is None and slim.best_state_dict is None
+    assert all(torch.equal(slim.state_dict[k], v) for k, v in expected.items())
+    epoch = full.best_epoch if weights == "best" else full.epoch
+    assert slim.best_epoch == report["weights_epoch"] == epoch
+    with pytest.raises(SystemExit):
+        main(["export-model", "--checkpoint", str(trained), "--out", str(out), "--weights", "median"])
+
+
 def test_mismatched_checkpoints_are_refused(trained: Path, tmp_path: Path) -> None:
     """Checkpoints of another profile definition, schema or format version, or no checkpoint, are refused."""
     raw = torch.load(trained, weights_only=True)
