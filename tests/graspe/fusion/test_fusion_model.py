@@ -152,6 +152,23 @@ def test_batched_equals_one_at_a_time(predictor) -> None:
     np.testing.assert_allclose(batch, single, atol=1e-5, rtol=0)
 
 
+def _training_forward(
+    net: GraspeNet, predictor: GraspePredictor, obs: Observation, cands: np.ndarray
+) -> np.ndarray:
+    """E_hat of ``net`` through GraspeNet.forward (the training path) on the predictor's inputs."""
+    prepared = predictor.preprocessor.prepare(obs)
+    with torch.no_grad():
+        return net(
+            torch.from_numpy(prepared.image).unsqueeze(0),
+            torch.from_numpy(prepared.points).unsqueeze(0),
+            torch.from_numpy(prepared.velocity).unsqueeze(0),
+            torch.tensor([prepared.r_img]),
+            torch.tensor([prepared.r_point]),
+            torch.from_numpy(predictor.rasteriser.render(cands)),
+            torch.zeros(len(cands), dtype=torch.long),
+        ).numpy()
+
+
 @pytest.mark.parametrize("variant", ["graspe", "no-reliability", "no-agnn"])
 def test_predictor_equals_the_training_forward(variant: str) -> None:
     """The online predictor's shortcuts (one graph block shared by the candidates, the inference form
@@ -161,17 +178,7 @@ def test_predictor_equals_the_training_forward(variant: str) -> None:
     reference = GraspeNet(PROFILES["tiny"], variant).eval()
     obs = synthetic_observation(np.random.default_rng(8))
     cands = np.random.default_rng(9).uniform([0, -1], [1.5, 1], (5, 2)).astype(np.float32)
-    prepared = predictor.preprocessor.prepare(obs)
-    with torch.no_grad():
-        expected = reference(
-            torch.from_numpy(prepared.image).unsqueeze(0),
-            torch.from_numpy(prepared.points).unsqueeze(0),
-            torch.from_numpy(prepared.velocity).unsqueeze(0),
-            torch.tensor([prepared.r_img]),
-            torch.tensor([prepared.r_point]),
-            torch.from_numpy(predictor.rasteriser.render(cands)),
-            torch.zeros(5, dtype=torch.long),
-        ).numpy()
+    expected = _training_forward(reference, predictor, obs, cands)
     np.testing.assert_allclose(predictor.predict(obs, cands).e_hat, expected, atol=1e-5, rtol=0)
 
 
@@ -224,17 +231,7 @@ def test_subnormal_weights_are_zeroed_and_predictions_unchanged() -> None:
     predictor = GraspePredictor(net, camera)
     assert subnormals(net) == 0 and subnormals(predictor.inference_net) == 0
     assert subnormals(reference) == n_sub
-    prepared = predictor.preprocessor.prepare(obs)
-    with torch.no_grad():
-        expected = reference(
-            torch.from_numpy(prepared.image).unsqueeze(0),
-            torch.from_numpy(prepared.points).unsqueeze(0),
-            torch.from_numpy(prepared.velocity).unsqueeze(0),
-            torch.tensor([prepared.r_img]),
-            torch.tensor([prepared.r_point]),
-            torch.from_numpy(predictor.rasteriser.render(cands)),
-            torch.zeros(6, dtype=torch.long),
-        ).numpy()
+    expected = _training_forward(reference, predictor, obs, cands)
     np.testing.assert_allclose(predictor.predict(obs, cands).e_hat, expected, atol=1e-6, rtol=0)
     assert flush_subnormal_weights_(net) == 0  # nothing left to flush
 
