@@ -27,6 +27,7 @@ Variants (the paper's ablations): ``graspe``; ``no-reliability`` (r_ij = 1 in Eq
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -262,6 +263,7 @@ class GraspePredictor:
         )
         self.overlap_reliability = overlap_reliability
         self._pool: ThreadPoolExecutor | None = None
+        self._pool_pid = 0
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -273,8 +275,9 @@ class GraspePredictor:
         ``overlap_reliability`` puts the points and reliabilities. A caller with work of its own
         that can run beside a prediction (the planner's LiDAR geometry) may queue it here too:
         one worker thread on the second core, rather than two threads sharing it."""
-        if self._pool is None:
+        if self._pool is None or self._pool_pid != os.getpid():  # a forked child has no such thread
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="graspe-side")
+            self._pool_pid = os.getpid()
         return self._pool
 
     @property

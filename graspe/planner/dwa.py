@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -703,6 +704,7 @@ class DWAPlanner:
         self.config = config if config is not None else DWAConfig()
         self.overlap = overlap
         self._pool: ThreadPoolExecutor | None = None
+        self._pool_pid = 0
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
         c = self.config
@@ -822,8 +824,9 @@ class DWAPlanner:
             if callable(side):
                 pool = side()
             else:
-                if self._pool is None:
+                if self._pool is None or self._pool_pid != os.getpid():  # not a pool forked from a parent
                     self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dwa-geometry")
+                    self._pool_pid = os.getpid()
                 pool = self._pool
             geometry = pool.submit(self._geometry, cand, lidar, True)
 

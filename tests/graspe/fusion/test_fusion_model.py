@@ -208,6 +208,34 @@ def test_overlapped_reliability_gives_the_same_prediction() -> None:
         overlapped.predict(obs, cands)
 
 
+def _predict_in_child(predictor: GraspePredictor, obs: Observation, cands: np.ndarray, conn: object) -> None:
+    conn.send(predictor.predict(obs, cands).e_hat)  # type: ignore[attr-defined]
+
+
+def test_a_forked_child_starts_its_own_side_thread() -> None:
+    """A process forked after the predictor's side thread started (a worker pool) does not inherit a
+    dead thread: its prediction completes and equals the parent's."""
+    import multiprocessing as mp
+
+    if "fork" not in mp.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    predictor = untrained_predictor("tiny", "graspe", seed=4)
+    obs = synthetic_observation(np.random.default_rng(6))
+    cands = np.random.default_rng(7).uniform([0, -1], [1.5, 1], (3, 2)).astype(np.float32)
+    expected = predictor.predict(obs, cands).e_hat  # starts the side thread here
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_predict_in_child, args=(predictor, obs, cands, child))
+    proc.start()
+    try:
+        assert parent.poll(60), "the forked child's prediction did not complete"
+        np.testing.assert_array_equal(parent.recv(), expected)
+    finally:
+        proc.join(10)
+        if proc.is_alive():
+            proc.kill()
+
+
 def test_subnormal_weights_are_zeroed_and_predictions_unchanged() -> None:
     """The predictor sets subnormal weights (the slow float path of a CPU) to zero; every weight
     that small contributes nothing, so the probabilities stay the same."""
