@@ -147,22 +147,18 @@ class GraspeNet(nn.Module):
 
     def graph(self, f_vec: Tensor, r_img: Tensor, r_point: Tensor) -> Tensor | None:
         """W ``(S, N, N)`` (Eq. 7); r_ij = 1 for ``no-reliability``; ``None`` for ``no-agnn``."""
-        lam = self.graph_params.lambda_
         if self.variant == "no-agnn":
             return None
-        if self.variant == "no-reliability":
-            return adjacency(f_vec, None, None, lam, self.layout)
-        return adjacency(f_vec, r_img, r_point, lam, self.layout)
+        ri, rp = (None, None) if self.variant == "no-reliability" else (r_img, r_point)
+        return adjacency(f_vec, ri, rp, self.graph_params.lambda_, self.layout)
 
     def candidate_graph(self, f_vec: Tensor, r_img: float, r_point: float) -> Tensor | None:
         """:meth:`graph` for the K candidates of one observation (rows of ``f_vec`` equal outside
         f_traj), through :func:`~graspe.fusion.graph.candidate_adjacency`: the same W, cheaper."""
-        lam = self.graph_params.lambda_
         if self.variant == "no-agnn":
             return None
-        if self.variant == "no-reliability":
-            return candidate_adjacency(f_vec, None, None, lam, self.layout)
-        return candidate_adjacency(f_vec, r_img, r_point, lam, self.layout)
+        ri, rp = (None, None) if self.variant == "no-reliability" else (r_img, r_point)
+        return candidate_adjacency(f_vec, ri, rp, self.graph_params.lambda_, self.layout)
 
     def fuse(self, f_vec: Tensor, w: Tensor | None) -> Tensor:
         """E_hat ``(S, T)`` from f_vec ``(S, N)`` and W."""
