@@ -44,7 +44,7 @@ from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency
 from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
-from graspe.fusion.runtime import keep_heap_pad
+from graspe.fusion.runtime import FrozenTraces, keep_heap_pad
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
@@ -229,6 +229,11 @@ class GraspePredictor:
         trajectory: Trajectory band geometry.
         overlap_reliability: Compute r_img and r_point on a second thread while the encoders run
             (the same results; on two cores the cycle is shorter by about the reliability time).
+        trace_encoders: Run the four encoders of ``inference_net`` as frozen TorchScript traces,
+            made on the first prediction of each input shape and kept only where bit-identical
+            (:class:`~graspe.fusion.runtime.FrozenTraces`): they run without holding the interpreter
+            lock, so the second thread's work no longer stalls them. The graph and the head, whose
+            GAT layer branches on W's values, run as they are.
     """
 
     def __init__(
@@ -240,6 +245,7 @@ class GraspePredictor:
         point_norm: PointReliabilityParams | None = None,
         trajectory: TrajectoryImageParams | None = None,
         overlap_reliability: bool = True,
+        trace_encoders: bool = True,
     ) -> None:
         keep_heap_pad()  # no page faults on the cycle's megabyte tensors (graspe.fusion.runtime)
         self.net = net.eval()
@@ -258,6 +264,7 @@ class GraspePredictor:
             camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory
         )
         self.overlap_reliability = overlap_reliability
+        self.traces = FrozenTraces(trace_encoders)
         self._pool: ThreadPoolExecutor | None = None
         self._pool_pid = 0
 
@@ -304,20 +311,20 @@ class GraspePredictor:
         """The image and velocity encoders and TrajNet, then ``points()`` and PointNet, then
         ``reliabilities()``, W and the head (the two callables may still be computing)."""
         c = np.asarray(candidates, np.float32).reshape(-1, 2)
-        net = self.inference_net
+        net, run = self.inference_net, self.traces
         with torch.inference_mode():
             t0 = time.perf_counter()
             img = torch.from_numpy(image).unsqueeze(0).contiguous(memory_format=torch.channels_last)
-            f_img = net.img_net(img)
-            f_vel = net.vel_net(torch.from_numpy(velocity).unsqueeze(0))
+            f_img = run("img_net", net.img_net, img)
+            f_vel = run("vel_net", net.vel_net, torch.from_numpy(velocity).unsqueeze(0))
             t1 = time.perf_counter()
             traj = torch.from_numpy(self.rasteriser.render(c))
             t2 = time.perf_counter()
-            f_traj = net.encode_trajectories(traj)
+            f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1))  # GraspeNet.encode_trajectories
             t3 = time.perf_counter()
             pts = points()
             t4 = time.perf_counter()
-            f_point = net.point_net(torch.from_numpy(pts).unsqueeze(0))
+            f_point = run("point_net", net.point_net, torch.from_numpy(pts).unsqueeze(0))
             k = c.shape[0]
             f_vec = torch.cat(
                 [f_img.expand(k, -1), f_point.expand(k, -1), f_traj, f_vel.expand(k, -1)], dim=1

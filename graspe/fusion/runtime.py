@@ -8,6 +8,14 @@ it in the A-GNN (measured with ``graspe bench inference``). :func:`keep_heap_pad
 keep a pad of freed memory at the heap's top instead (``M_TOP_PAD``, as the environment variable
 ``MALLOC_TOP_PAD_`` would), which removes those faults; it costs at most that much resident
 memory. On other C libraries it does nothing.
+
+The planning cycle runs two threads in one process: the encoders on the caller's thread, the
+reliabilities and the planner's LiDAR geometry on a second one. Every PyTorch operation called from
+Python holds the interpreter lock while it is dispatched, so the encoders' hundred-odd small
+operations and the second thread's numpy code kept waiting for each other: the encoders took
+6.3 ms beside the second thread against 4.9 ms alone. :class:`FrozenTraces` runs a module as a
+frozen TorchScript trace instead, whose whole forward runs in C++ with the lock released (the
+cpu-profile planning cycle: 11.3 -> 8.5 ms, with bit-identical outputs).
 """
 
 from __future__ import annotations
@@ -15,9 +23,17 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+import logging
 import sys
+import warnings
+from typing import Any
 
-__all__ = ["HEAP_PAD_BYTES", "keep_heap_pad"]
+import torch
+from torch import Tensor, nn
+
+__all__ = ["HEAP_PAD_BYTES", "FrozenTraces", "keep_heap_pad"]
+
+_log = logging.getLogger(__name__)
 
 HEAP_PAD_BYTES = 32 * 1024 * 1024
 """Freed memory kept at the heap's top (32 MiB: a few cycles' worth of the paper profile's tensors)."""
@@ -41,3 +57,67 @@ def keep_heap_pad(pad_bytes: int = HEAP_PAD_BYTES) -> bool:
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
     return bool(mallopt(_M_TOP_PAD, int(pad_bytes)))
+
+
+class FrozenTraces:
+    """Frozen TorchScript traces of inference modules, made on first use, one per input shape.
+
+    ``traces(name, module, *inputs)`` returns ``module(*inputs)``: the first call for a given
+    ``name`` and input shapes and dtypes traces ``module`` on those inputs
+    (:func:`torch.jit.trace`, then :func:`torch.jit.freeze`) and keeps the trace only if its
+    output is bit-identical to the module's own; later calls run the trace, which holds the
+    interpreter lock only to enter and leave it. A module whose tracing fails, or whose trace
+    differs, keeps running as it is (logged once).
+
+    A trace records one path through ``forward``: only modules whose control flow depends on the
+    inputs' shapes and dtypes alone (never on their values) may be given here. The traces freeze
+    the weights as they are at tracing time, so a change to a module's weights needs a new
+    instance. Copies (``pickle``, ``copy.deepcopy``) start without traces and make their own.
+
+    Args:
+        enabled: ``False`` runs every module as it is (the reference the traces are tested against).
+        max_traces: Input shapes traced at most; calls with further shapes run the modules as they
+            are (a caller that varies K every cycle does not grow the cache without bound).
+    """
+
+    def __init__(self, enabled: bool = True, max_traces: int = 32) -> None:
+        self.enabled = enabled
+        self.max_traces = max_traces
+        self._cache: dict[tuple[Any, ...], Any] = {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"enabled": self.enabled, "max_traces": self.max_traces, "_cache": {}}
+
+    def traced(self) -> list[str]:
+        """Names of the modules that run as traces (once per input shape)."""
+        return sorted(key[0] for key, fn in self._cache.items() if isinstance(fn, torch.jit.ScriptModule))
+
+    def __call__(self, name: str, module: nn.Module, *inputs: Tensor) -> Tensor:
+        if not self.enabled:
+            return module(*inputs)
+        key = (name, *((tuple(t.shape), t.dtype) for t in inputs))
+        fn = self._cache.get(key)
+        if fn is None:
+            if len(self._cache) >= self.max_traces:
+                return module(*inputs)
+            fn, out = self._trace(name, module, inputs)
+            self._cache[key] = fn
+            return out
+        return fn(*inputs)
+
+    @staticmethod
+    def _trace(name: str, module: nn.Module, inputs: tuple[Tensor, ...]) -> tuple[Any, Tensor]:
+        """The trace of ``module`` on ``inputs`` (or ``module`` itself) and the module's own output."""
+        expected = module(*inputs)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # TracerWarning, and TorchScript's deprecation notice
+                traced = torch.jit.freeze(torch.jit.trace(module.eval(), inputs, check_trace=False))
+                got = traced(*inputs)
+        except Exception as exc:  # any failure leaves the module running as it is
+            _log.warning("FrozenTraces: %s runs untraced: tracing failed (%s)", name, exc)
+            return module, expected
+        if not (isinstance(got, Tensor) and got.dtype == expected.dtype and torch.equal(got, expected)):
+            _log.warning("FrozenTraces: %s runs untraced: its trace's output differs", name)
+            return module, expected
+        return traced, expected

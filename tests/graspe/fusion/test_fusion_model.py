@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -206,6 +207,65 @@ def test_overlapped_reliability_gives_the_same_prediction() -> None:
     overlapped.preprocessor.reliabilities = broken  # type: ignore[method-assign]
     with pytest.raises(InvalidSensorDataError, match="cannot read"):
         overlapped.predict(obs, cands)
+
+
+@pytest.mark.parametrize("variant", ["graspe", "no-agnn"])
+def test_traced_encoders_give_the_same_prediction(variant: str) -> None:
+    """With the encoders as frozen traces the probabilities and reliabilities are bit-identical to
+    the untraced predictor's, for several observations (one without a camera, one without a scan)
+    and candidate counts; the graph and the head stay untraced; a copy makes its own traces."""
+    import pickle
+
+    traced = untrained_predictor("tiny", variant, seed=5)
+    plain = untrained_predictor("tiny", variant, seed=5)
+    plain.traces.enabled = False
+    rng = np.random.default_rng(6)
+    observations = [synthetic_observation(np.random.default_rng(s)) for s in range(3)]
+    observations[1] = dataclasses.replace(observations[1], camera=None)
+    observations[2] = dataclasses.replace(observations[2], lidar=None)
+    for obs in observations:
+        for k in (1, 4, 4, 15):
+            cands = rng.uniform([0, -1], [1.5, 1], (k, 2)).astype(np.float32)
+            a, b = traced.predict(obs, cands), plain.predict(obs, cands)
+            np.testing.assert_array_equal(a.e_hat, b.e_hat)
+            assert (a.r_img, a.r_point) == (b.r_img, b.r_point)
+    assert set(traced.traces.traced()) == {"img_net", "vel_net", "point_net", "traj_net"}
+    assert traced.traces.traced().count("traj_net") == 3  # one trace per candidate count
+    assert plain.traces.traced() == []
+    copy_ = pickle.loads(pickle.dumps(traced))
+    assert copy_.traces.traced() == []
+    np.testing.assert_array_equal(copy_.predict(obs, cands).e_hat, a.e_hat)
+
+
+def test_frozen_traces_keep_a_module_untraced_when_its_trace_fails_or_differs() -> None:
+    """A module that cannot be traced, or whose trace does not give its own output, keeps running
+    as it is; past ``max_traces`` shapes, new shapes run untraced."""
+    from graspe.fusion.runtime import FrozenTraces
+
+    class Counting(torch.nn.Module):  # Python state the trace freezes: the trace's output differs
+        def __init__(self) -> None:
+            super().__init__()
+            self.calls = 0
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            self.calls += 1
+            return x + self.calls
+
+    class Untraceable(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return x.numpy().sum()  # type: ignore[return-value]
+
+    traces = FrozenTraces(max_traces=2)
+    x = torch.ones(3)
+    counting = Counting()
+    assert torch.equal(traces("counting", counting, x), x + 1)
+    assert torch.equal(traces("counting", counting, x), x + counting.calls)  # still counting: untraced
+    assert counting.calls == 3  # the module's own call, tracing's, this one
+    assert traces("untraceable", Untraceable(), x) == 3.0
+    assert traces.traced() == []
+    linear = torch.nn.Linear(3, 2)
+    y = traces("linear", linear, torch.ones(1, 3))  # a third shape, beyond max_traces
+    assert torch.equal(y, linear(torch.ones(1, 3))) and traces.traced() == []
 
 
 def _predict_in_child(predictor: GraspePredictor, obs: Observation, cands: np.ndarray, conn: object) -> None:
