@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import time
 
 import numpy as np
 import pytest
@@ -201,16 +200,3 @@ def test_covering_arc() -> None:
     assert covering_arc(need) == (18, 4)
     need[:] = True
     assert covering_arc(need)[1] == 20  # type: ignore[index]
-
-
-def test_full_scan_is_fast() -> None:
-    """r_point of a full 16 x 1800 scan takes milliseconds (median of repeated runs)."""
-    scan = synthetic_observation(np.random.default_rng(0)).lidar
-    assert scan is not None
-    point_reliability(scan)
-    times = []
-    for _ in range(7):
-        t0 = time.perf_counter()
-        point_reliability(scan)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.05

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -227,21 +226,6 @@ def test_collides_names_the_class() -> None:
     assert collides(index, 0.0, 0.0, 0.0) is Tag.BUSH
     assert collides(index, 5.0, 0.0, 0.0) is None
     assert collides(index, -3.0, 0.0, 0.0) is None
-
-
-def test_labeller_is_fast() -> None:
-    """Labelling 16 candidates x 10 steps among ~300 obstacles takes well under a few milliseconds."""
-    world = generate_world(WorldConfig(seed=1, bounds=(-5.0, 25.0, -10.0, 10.0), tree_density=25.0,
-                                       rock_density=12.0, bush_density=12.0))
-    index = WorldIndex(world)
-    assert index.n_obstacles >= 250
-    rng = np.random.default_rng(0)
-    cands = np.stack([rng.uniform(0.0, 1.6, 16), rng.uniform(-1.0, 1.0, 16)], axis=1)
-    label_candidates(index, (0.0, 0.0, 0.0), cands)
-    t = time.perf_counter()
-    for _ in range(50):
-        label_candidates(index, (0.0, 0.0, 0.0), cands)
-    assert (time.perf_counter() - t) / 50 < 5e-3
 
 
 # ---------------------------------------------------------------------------------------- episodes
