@@ -5,6 +5,13 @@ It is *predicted traversable* when ``min_t E_hat_t >= e_th`` (the planner's test
 FPR = non-traversable candidates predicted traversable / all non-traversable candidates; FNR =
 traversable candidates predicted non-traversable / all traversable candidates. A rate whose
 denominator is empty is reported as ``None``.
+
+Two threshold-free scores come with them (not in the paper): ``auc``, the ROC area over all
+candidates, and ``auc_within_observation``, the same area over pairs of candidates *of one
+observation* only. The first rewards a model that tells easy scenes from hard ones; the second asks
+what a planner needs, which of the candidates in front of it are safe. A model that has learnt only
+that slower candidates fail less often scores as well as the ``slower_is_safer`` reference that
+:func:`evaluate_checkpoint` reports beside it (score ``-v``).
 """
 
 from __future__ import annotations
@@ -18,7 +25,14 @@ import numpy as np
 from graspe.fusion.dataset import CONDITIONS
 from graspe.params import PlannerParams
 
-__all__ = ["Rates", "evaluate_checkpoint", "evaluate_predictions", "roc_auc", "traversability_rates"]
+__all__ = [
+    "Rates",
+    "evaluate_checkpoint",
+    "evaluate_predictions",
+    "roc_auc",
+    "traversability_rates",
+    "within_observation_auc",
+]
 
 
 @dataclass(frozen=True)
@@ -107,6 +121,42 @@ def roc_auc(e_hat: np.ndarray, labels: np.ndarray) -> float | None:
     return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
+def within_observation_auc(e_hat: np.ndarray, labels: np.ndarray) -> float | None:
+    """ROC area of ``min_t E_hat_t`` over the pairs of candidates of one observation.
+
+    The probability that, of a traversable and a non-traversable candidate of the *same* observation,
+    the traversable one scores higher (ties count half), pooled over all such pairs; ``None`` when no
+    observation has candidates of both classes.
+
+    Args:
+        e_hat: ``(M, K, T)`` predictions of ``M`` observations with ``K`` candidates each.
+        labels: ``(M, K, T)`` labels.
+    """
+    e = np.asarray(e_hat, np.float64)
+    y = np.asarray(labels)
+    if e.shape != y.shape or e.ndim != 3:
+        raise ValueError(
+            f"within_observation_auc: expected e_hat and labels of one shape (M, K, T) "
+            f"(got {e.shape} and {y.shape})"
+        )
+    score = e.min(axis=2)
+    positive = np.asarray((y >= 0.5).all(axis=2))
+    pairs = positive[:, :, None] & ~positive[:, None, :]  # (M, K, K): traversable i, non-traversable j
+    n = int(pairs.sum())
+    if n == 0:
+        return None
+    diff = (score[:, :, None] - score[:, None, :])[pairs]
+    return float(((diff > 0).sum() + 0.5 * (diff == 0).sum()) / n)
+
+
+def _scores(e_hat: np.ndarray, labels: np.ndarray, e_th: float) -> dict[str, Any]:
+    return {
+        **traversability_rates(e_hat, labels, e_th).to_dict(),
+        "auc": roc_auc(e_hat, labels),
+        "auc_within_observation": within_observation_auc(e_hat, labels) if e_hat.ndim == 3 else None,
+    }
+
+
 def evaluate_predictions(
     e_hat: np.ndarray, labels: np.ndarray, condition: np.ndarray, e_th: float = PlannerParams().e_th
 ) -> dict[str, Any]:
@@ -119,17 +169,14 @@ def evaluate_predictions(
         e_th: Success probability threshold.
 
     Returns:
-        ``{"fpr", "fnr", "samples", ..., "auc", "by_condition": {name: {...}}}`` (every condition
-        listed, with zero samples where absent).
+        ``{"fpr", "fnr", "samples", ..., "auc", "auc_within_observation", "by_condition": {name:
+        {...}}}`` (every condition listed, with zero samples where absent).
     """
-    out = {**traversability_rates(e_hat, labels, e_th).to_dict(), "auc": roc_auc(e_hat, labels)}
+    e, y = np.asarray(e_hat), np.asarray(labels)
+    out = _scores(e, y, e_th)
     cond = np.asarray(condition)
     out["by_condition"] = {
-        name: {
-            **traversability_rates(e_hat[cond == i], labels[cond == i], e_th).to_dict(),
-            "auc": roc_auc(e_hat[cond == i], labels[cond == i]),
-        }
-        for i, name in enumerate(CONDITIONS)
+        name: _scores(e[cond == i], y[cond == i], e_th) for i, name in enumerate(CONDITIONS)
     }
     out["e_th"] = float(e_th)
     return out
@@ -147,7 +194,8 @@ def evaluate_checkpoint(
     """FPR and FNR of a checkpoint's model on one split of a data set (overall and by condition).
 
     The rows go through the checkpoint's own preprocessing (profile sizes, reliability settings);
-    the model is the best validation epoch's unless ``best`` is False.
+    the model is the best validation epoch's unless ``best`` is False. Beside the model's scores,
+    ``slower_is_safer`` holds the two ROC areas of the score ``-v`` on the same candidates.
 
     Raises:
         DatasetError: If the split is empty.
@@ -164,6 +212,12 @@ def evaluate_checkpoint(
         raise DatasetError(data_dir, "split", f"no observations in the {split} split")
     e_hat = predict_split(predictor.net, predictor.rasteriser, data)
     out = evaluate_predictions(e_hat, data.labels, data.condition, e_th)
+    # the reference a model must beat to be using the scene at all: slower candidates fail less often
+    slower = np.repeat(-data.candidates[:, :, :1].astype(np.float64), data.labels.shape[2], axis=2)
+    out["slower_is_safer"] = {
+        "auc": roc_auc(slower, data.labels),
+        "auc_within_observation": within_observation_auc(slower, data.labels),
+    }
     out.update(
         checkpoint=str(checkpoint),
         profile=ckpt.profile,

@@ -40,11 +40,17 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(results))
         return 0
-    print(f"{'method':<20} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'samples':>8}")
+    print(f"{'method':<20} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'AUC-o':>5} {'samples':>8}")
     for name, r in results.items():
-        print(f"{name:<20} {'all':<10} {_fmt(r['fpr'])} {_fmt(r['fnr'])} {_fmt(r['auc'])} {r['samples']:>8}")
-        for cond, c in r["by_condition"].items():
-            print(f"{'':<20} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} {_fmt(c['auc'])} {c['samples']:>8}")
+        rows = [("all", r), *r["by_condition"].items()]
+        for i, (cond, c) in enumerate(rows):
+            print(f"{name if i == 0 else '':<20} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} "
+                  f"{_fmt(c['auc'])} {_fmt(c['auc_within_observation'])} {c['samples']:>8}")
+    ref = next(iter(results.values()))["slower_is_safer"]
+    print(f"{'slower is safer (-v)':<20} {'all':<10} {'':>5} {'':>5} {_fmt(ref['auc'])} "
+          f"{_fmt(ref['auc_within_observation'])}")
+    print("AUC-o: ROC area over pairs of candidates of one observation (which of the candidates in front of "
+          "the robot are safe)")
     return 0
 
 

@@ -12,7 +12,13 @@ import torch
 from graspe.errors import ParameterError
 from graspe.fusion.checkpoint import load_checkpoint
 from graspe.fusion.errors import CheckpointError
-from graspe.fusion.evaluate import evaluate_checkpoint, evaluate_predictions, roc_auc, traversability_rates
+from graspe.fusion.evaluate import (
+    evaluate_checkpoint,
+    evaluate_predictions,
+    roc_auc,
+    traversability_rates,
+    within_observation_auc,
+)
 from graspe.fusion.synthetic import synthetic_dataset
 from graspe.fusion.train import OPTIMIZERS, TrainConfig, make_optimizer, scheduled_lr, train
 from scenarios.cli import main
@@ -190,12 +196,30 @@ def test_auc_ranks_traversable_above_non_traversable() -> None:
     assert roc_auc(e_hat[:1], labels[:1]) is None
 
 
+def test_within_observation_auc_compares_candidates_of_one_observation_only() -> None:
+    """A score that separates the observations but not their candidates has a high AUC over all
+    candidates and 0.5 within observations; a score that orders each observation's candidates right
+    has 1.0 within, however its levels differ between observations."""
+    labels = np.array([[1.0, 0.0], [1.0, 1.0], [1.0, 0.0]])[:, :, None] * np.ones(3)  # (M=3, K=2, T=3)
+    per_scene = np.array([[0.2, 0.2], [0.9, 0.9], [0.2, 0.2]])[:, :, None] * np.ones(3)
+    assert roc_auc(per_scene, labels) == 0.75  # 4 of 8 pairs right, 4 tied
+    assert within_observation_auc(per_scene, labels) == 0.5
+    per_candidate = np.array([[0.3, 0.1], [0.5, 0.5], [0.95, 0.9]])[:, :, None] * np.ones(3)
+    assert within_observation_auc(per_candidate, labels) == 1.0
+    assert roc_auc(per_candidate, labels) < 1.0
+    assert within_observation_auc(per_scene[1:2], labels[1:2]) is None  # no observation of both classes
+    with pytest.raises(ValueError, match="one shape"):
+        within_observation_auc(per_scene[:, :, 0], labels[:, :, 0])
+
+
 def test_evaluate_checkpoint_by_condition(trained: Path, data: Path) -> None:
     """Evaluating a checkpoint on the test split reports FPR, FNR and samples overall and by condition."""
     r = evaluate_checkpoint(trained, data, "test", progress=False)
     assert r["samples"] == sum(c["samples"] for c in r["by_condition"].values()) > 0
     assert set(r["by_condition"]) == {"clear", "low_light", "occlusion", "grass"}
     assert r["variant"] == "graspe" and 0.0 <= r["mse"] <= 1.0
+    for scores in (r, r["slower_is_safer"]):
+        assert "auc_within_observation" in scores and "auc" in scores
 
 
 def test_commands_train_evaluate_bench(
