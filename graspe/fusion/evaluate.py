@@ -11,7 +11,8 @@ candidates, and ``auc_within_observation``, the same area over pairs of candidat
 observation* only. The first rewards a model that tells easy scenes from hard ones; the second asks
 what a planner needs, which of the candidates in front of it are safe. A model that has learnt only
 that slower candidates fail less often scores as well as the ``slower_is_safer`` reference that
-:func:`evaluate_checkpoint` reports beside it (score ``-v``).
+:func:`evaluate_checkpoint` reports beside it (score ``-v``). :func:`lidar_reference` scores the
+planner's own LiDAR collision check on the same candidates: what a learned model has to beat.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ __all__ = [
     "Rates",
     "evaluate_checkpoint",
     "evaluate_predictions",
+    "lidar_reference",
     "roc_auc",
     "traversability_rates",
     "within_observation_auc",
@@ -226,4 +228,54 @@ def evaluate_checkpoint(
         epoch=ckpt.best_epoch if best else ckpt.epoch,
         mse=float(np.mean((e_hat - data.labels) ** 2)),
     )
+    return out
+
+
+def lidar_reference(
+    data_dir: str | os.PathLike[str],
+    split: str = "test",
+    e_th: float = PlannerParams().e_th,
+    step_dt_s: float | None = None,
+) -> dict[str, Any]:
+    """Rates and ROC areas of the planner's LiDAR collision check on one split, as a reference model.
+
+    Each candidate's labelled horizon (T steps of ``step_dt_s``) is checked against the obstacle
+    returns of its observation's scan with the LiDAR-only DWA's rules (:func:`~graspe.planner.dwa.
+    obstacle_points`, :func:`~graspe.planner.dwa.collision_index`: every return between the ground
+    and the robot's top is an obstacle, pliable or not). Its score is 1 for a collision-free horizon
+    and half the free fraction of the horizon otherwise, less ``1e-3 v`` (the slower of two equal
+    candidates first), the same at every step; so at ``e_th`` it predicts traversable exactly the
+    collision-free candidates. A row without a scan sees nothing in the way.
+
+    Returns:
+        The fields of :func:`evaluate_predictions`, plus ``split``.
+
+    Raises:
+        DatasetError: If the split is empty.
+    """
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.errors import DatasetError
+    from graspe.params import GraphParams
+    from graspe.planner.dwa import DWAConfig, collision_index, obstacle_points, predict_trajectory
+
+    config = DWAConfig()
+    dt = GraphParams().step_dt_s if step_dt_s is None else float(step_dt_s)
+    scores, labels, conditions = [], [], []
+    for part in iter_shards(data_dir, (split,)):
+        t = part.labels.shape[2]
+        times = np.arange(1, t + 1) * dt
+        for row in range(len(part)):
+            obs = observation_from_record(part, row)
+            cand = part.candidates[row].astype(np.float64)
+            points = obstacle_points(obs.lidar, config)
+            first = collision_index(predict_trajectory(cand, times), points, config)
+            free = np.minimum(first, t) / t
+            score = np.where(first >= t, 1.0, 0.5 * free) - 1e-3 * cand[:, 0]
+            scores.append(np.repeat(score[:, None], t, axis=1))
+            labels.append(part.labels[row])
+            conditions.append(part.condition[row])
+    if not scores:
+        raise DatasetError(data_dir, "split", f"no observations in the {split} split")
+    out = evaluate_predictions(np.stack(scores), np.stack(labels), np.asarray(conditions), e_th)
+    out["split"] = split
     return out

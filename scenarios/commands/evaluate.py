@@ -21,7 +21,7 @@ def _fmt(x: float | None) -> str:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from graspe.fusion.evaluate import evaluate_checkpoint
+    from graspe.fusion.evaluate import evaluate_checkpoint, lidar_reference
     from scenarios.io import write_json_atomic
 
     torch.set_num_threads(args.threads)
@@ -35,6 +35,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             cache_dir="" if args.no_cache else args.cache_dir,
             progress=not args.json,
         )
+    if args.lidar_reference:
+        results["lidar-collision-check"] = lidar_reference(args.data, args.split, args.e_th)
     if args.out:
         write_json_atomic(args.out, results)
     if args.json:
@@ -46,7 +48,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         for i, (cond, c) in enumerate(rows):
             print(f"{name if i == 0 else '':<20} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} "
                   f"{_fmt(c['auc'])} {_fmt(c['auc_within_observation'])} {c['samples']:>8}")
-    ref = next(iter(results.values()))["slower_is_safer"]
+    ref = results[args.checkpoint[0][0]]["slower_is_safer"]
     print(f"{'slower is safer (-v)':<20} {'all':<10} {'':>5} {'':>5} {_fmt(ref['auc'])} "
           f"{_fmt(ref['auc_within_observation'])}")
     print("AUC-o: ROC area over pairs of candidates of one observation (which of the candidates in front of "
@@ -71,6 +73,12 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")
     p.add_argument("--cache-dir", default=None, help="cache of the preprocessed data (default DATA/.cache)")
+    p.add_argument(
+        "--lidar-reference",
+        action="store_true",
+        help="also score the LiDAR-only DWA's collision check on the same candidates "
+        "(entry lidar-collision-check)",
+    )
     p.add_argument("--out", default=None, help="also write the JSON to this file")
     p.add_argument("--json", action="store_true", help="print JSON keyed by method name")
     p.set_defaults(func=_cmd_evaluate)

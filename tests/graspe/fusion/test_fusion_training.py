@@ -15,6 +15,7 @@ from graspe.fusion.errors import CheckpointError
 from graspe.fusion.evaluate import (
     evaluate_checkpoint,
     evaluate_predictions,
+    lidar_reference,
     roc_auc,
     traversability_rates,
     within_observation_auc,
@@ -212,6 +213,18 @@ def test_within_observation_auc_compares_candidates_of_one_observation_only() ->
         within_observation_auc(per_scene[:, :, 0], labels[:, :, 0])
 
 
+def test_lidar_reference_sees_every_obstacle_and_takes_grass_for_a_wall(data: Path) -> None:
+    """The LiDAR collision check, scored as a model on the synthetic scenes, passes no candidate that
+    hits a trunk or rock (FPR 0), and rejects most candidates through pliable grass (the LiDAR-only
+    DWA's failure); its scores rank the candidates of one observation better than chance."""
+    r = lidar_reference(data, "train")
+    assert r["split"] == "train" and r["samples"] == sum(c["samples"] for c in r["by_condition"].values())
+    assert r["negatives"] > 0 and r["fpr"] == 0.0
+    grass, clear = r["by_condition"]["grass"], r["by_condition"]["clear"]
+    assert grass["fnr"] > 0.5 > clear["fnr"]
+    assert r["auc_within_observation"] > 0.5
+
+
 def test_evaluate_checkpoint_by_condition(trained: Path, data: Path) -> None:
     """Evaluating a checkpoint on the test split reports FPR, FNR and samples overall and by condition."""
     r = evaluate_checkpoint(trained, data, "test", progress=False)
@@ -263,15 +276,16 @@ def test_commands_train_evaluate_bench(
                 f"ablation={out}",
                 "--threads",
                 "1",
+                "--lidar-reference",
                 "--json",
             ]
         )
         == 0
     )
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"ablation"} and {"fpr", "fnr", "samples", "by_condition"} <= set(
-        result["ablation"]
-    )
+    assert set(result) == {"ablation", "lidar-collision-check"}
+    for entry in result.values():
+        assert {"fpr", "fnr", "samples", "auc", "auc_within_observation", "by_condition"} <= set(entry)
     assert (
         main(
             [
