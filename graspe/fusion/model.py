@@ -318,11 +318,15 @@ class GraspePredictor:
             f_img = run("img_net", net.img_net, img)
             f_vel = run("vel_net", net.vel_net, torch.from_numpy(velocity).unsqueeze(0))
             t1 = time.perf_counter()
-            traj = torch.from_numpy(self.rasteriser.render(c))
+            marked = self.rasteriser.params.uses_points  # the bev-lidar view draws on the points
+            pts = points() if marked else None
+            tp = time.perf_counter()
+            traj = torch.from_numpy(self.rasteriser.render(c, pts))
             t2 = time.perf_counter()
             f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1))  # GraspeNet.encode_trajectories
             t3 = time.perf_counter()
-            pts = points()
+            if pts is None:
+                pts = points()
             t4 = time.perf_counter()
             f_point = run("point_net", net.point_net, torch.from_numpy(pts).unsqueeze(0))
             k = c.shape[0]
@@ -338,9 +342,9 @@ class GraspePredictor:
             t8 = time.perf_counter()
         timings.update(
             encoders=(t1 - t0 + t5 - t4) * 1e3,
-            trajectory_image=(t2 - t1) * 1e3,
+            trajectory_image=(t2 - tp) * 1e3,
             traj_net=(t3 - t2) * 1e3,
-            wait=(t4 - t3 + t6 - t5) * 1e3,
+            wait=(tp - t1 + t4 - t3 + t6 - t5) * 1e3,
             graph=(t7 - t6) * 1e3,
             gnn=(t8 - t7) * 1e3,
         )

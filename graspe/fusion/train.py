@@ -102,7 +102,7 @@ class TrainConfig:
             (resuming with more ``epochs`` stretches the schedule over the new total).
         batch_observations: Observations per step (each with its K candidates); the profile's by default.
         e_th: Threshold for the validation FPR / FNR (0.56).
-        trajectory_view: View of the trajectory images, ``camera`` or ``bev``
+        trajectory_view: View of the trajectory images, ``camera``, ``bev`` or ``bev-lidar``
             (:class:`~graspe.fusion.trajectory_image.TrajectoryImageParams`).
         balanced: Weight each sample's squared error so that traversable and non-traversable
             candidates weigh equally in the loss (not in the paper; off by default). With few
@@ -270,8 +270,12 @@ def _step_inputs(
 ) -> tuple[tuple[torch.Tensor, ...], torch.Tensor]:
     """Model inputs of observations ``idx`` with all their candidates, and the labels ``(S, T)``."""
     k = data.candidates.shape[1]
-    cands = data.candidates[idx].reshape(-1, 2)
-    traj = torch.from_numpy(rasteriser.render(cands))
+    if rasteriser.params.uses_points:  # each observation's candidates marked with its own points
+        traj = torch.from_numpy(
+            np.concatenate([rasteriser.render(data.candidates[i], data.points[i]) for i in idx])
+        )
+    else:
+        traj = torch.from_numpy(rasteriser.render(data.candidates[idx].reshape(-1, 2)))
     obs_index = torch.arange(len(idx)).repeat_interleave(k)
     inputs = (
         torch.from_numpy(data.images[idx]),

@@ -12,6 +12,14 @@ the band polygon maps to a polygon. Two views (:class:`TrajectoryImageParams`):
   reach is visible (the camera view misses the ground the camera does not see: with the camera
   tilted 0.1 rad down, the nearest visible ground lies 1.3 m ahead, and most slow or turning
   candidates draw an empty image).
+- ``bev-lidar`` (not in the paper): the ``bev`` band, with the pixels of the band under a LiDAR
+  return between ``mark_min_height_m`` and ``mark_max_height_m`` set to 2 instead of 1. The
+  paper's I_traj knows nothing of the scene, so whether a band crosses what the scan shows must be
+  learnt through the graph from PointNet's 40 global features; measured on the collected data,
+  the shipped models ranked the candidates of one observation no better than "slower is safer",
+  and worse than the planner's plain LiDAR collision check (``graspe evaluate
+  --lidar-reference``). Here the crossing is in TrajNet's input, and the graph is left to weigh
+  it against the camera (a return may be pliable grass).
 
 For a turn tighter than half the footprint width (``|v / w| < width / 2``) the inner edge of the
 band would cross the centre of rotation; it is clamped to the centre, so the band becomes the
@@ -32,7 +40,7 @@ from graspe.validation import require_positive, require_positive_int
 __all__ = ["VIEWS", "TrajectoryImageParams", "TrajectoryRasteriser", "extrapolate_arc"]
 
 
-VIEWS = ("camera", "bev")
+VIEWS = ("camera", "bev", "bev-lidar")
 
 
 @dataclass(frozen=True)
@@ -50,6 +58,9 @@ class TrajectoryImageParams:
             camera tilted only slightly down sees the ground from a metre or more ahead, so
             slow candidates and tight turns draw nothing in the camera view.
         bev_forward_m, bev_back_m, bev_half_width_m: Extent of the ``bev`` view [m].
+        mark_min_height_m, mark_max_height_m: Heights above the ground (footprint z) between which
+            a LiDAR return marks the band in the ``bev-lidar`` view [m] (the LiDAR-only DWA's
+            obstacle heights).
     """
 
     footprint_width_m: float = 0.5
@@ -59,6 +70,8 @@ class TrajectoryImageParams:
     bev_forward_m: float = 4.0
     bev_back_m: float = 0.5
     bev_half_width_m: float = 3.0
+    mark_min_height_m: float = 0.15
+    mark_max_height_m: float = 1.0
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -69,6 +82,14 @@ class TrajectoryImageParams:
             raise ParameterError(name, "view", self.view, f"expected one of {VIEWS}")
         for f in ("bev_forward_m", "bev_back_m", "bev_half_width_m"):
             require_positive(name, f, getattr(self, f))
+        if not self.mark_max_height_m > self.mark_min_height_m:
+            raise ParameterError(name, "mark_max_height_m", self.mark_max_height_m,
+                                 f"expected above mark_min_height_m ({self.mark_min_height_m})")
+
+    @property
+    def uses_points(self) -> bool:
+        """Whether the images depend on the observation's points (the ``bev-lidar`` view)."""
+        return self.view == "bev-lidar"
 
 
 def extrapolate_arc(
@@ -172,18 +193,37 @@ class TrajectoryRasteriser:
         v = (p.bev_forward_m - poly[..., 0]) / (p.bev_forward_m + p.bev_back_m) * self.out_h - 0.5
         return np.stack([u, v], axis=-1)
 
-    def render(self, candidates: np.ndarray) -> np.ndarray:
-        """``(K, out_h, out_w)`` uint8 binary trajectory images of ``candidates`` ``(K, 2)``."""
+    def obstacle_mask(self, points: np.ndarray) -> np.ndarray:
+        """``(out_h, out_w)`` bool top-down mask of the pixels holding a return of ``points`` ``(n, 3)``
+        (footprint frame) between the marking heights; non-finite points are ignored."""
+        p = self.params
+        pts = np.asarray(points, np.float64).reshape(-1, 3)
+        with np.errstate(invalid="ignore"):
+            keep = np.isfinite(pts).all(axis=1) & (pts[:, 2] > p.mark_min_height_m) & (
+                pts[:, 2] <= p.mark_max_height_m
+            )
+        uv = np.floor(self._bev_pixels(pts[keep, :2]) + 0.5)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < self.out_w) & (uv[:, 1] >= 0) & (uv[:, 1] < self.out_h)
+        mask = np.zeros((self.out_h, self.out_w), bool)
+        mask[uv[inside, 1].astype(np.int64), uv[inside, 0].astype(np.int64)] = True
+        return mask
+
+    def render(self, candidates: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
+        """``(K, out_h, out_w)`` uint8 trajectory images of ``candidates`` ``(K, 2)``: 1 on the band
+        (2 where the ``bev-lidar`` view marks a return of ``points`` ``(n, 3)``, footprint frame, on
+        it; ``points`` is ignored by the other views, and ``None`` marks nothing: no scan)."""
         c = np.asarray(candidates, np.float64).reshape(-1, 2)
         out = np.zeros((c.shape[0], self.out_h, self.out_w), np.uint8)
         moving = np.abs(c[:, 0]) > 1e-6
         if not moving.any():
             return out
         polys = self.band_polygons(c)
-        if self.params.view == "bev":
+        if self.params.view in ("bev", "bev-lidar"):
             uv_all = np.round(np.clip(self._bev_pixels(polys), -1e6, 1e6) * 16.0).astype(np.int32)
             for k in np.flatnonzero(moving):
                 cv2.fillPoly(out[k], [uv_all[k]], 1, lineType=cv2.LINE_8, shift=4)
+            if self.params.uses_points and points is not None:
+                out[:, self.obstacle_mask(points)] *= 2
             return out
         cam = (polys - self.origin) @ self.rot_t.T  # (K, m, 3) camera frame: x depth, y left, z up
         limit = 1e6  # keeps the fixed-point coordinates in int32; the near plane bounds them anyway

@@ -79,9 +79,10 @@ def _register_train(sub: Any) -> None:
     p.add_argument("--batch", type=int, default=None, help="observations per step (the profile's by default)")
     p.add_argument(
         "--trajectory-view",
-        choices=("camera", "bev"),
+        choices=("camera", "bev", "bev-lidar"),
         default="camera",
-        help="trajectory image drawn in the camera's view (default) or top-down",
+        help="trajectory image drawn in the camera's view (default) or top-down; bev-lidar: top-down "
+        "with the band's pixels under a LiDAR return marked (not in the paper)",
     )
     p.add_argument(
         "--balanced",

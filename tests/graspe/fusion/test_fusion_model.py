@@ -165,7 +165,7 @@ def _training_forward(
             torch.from_numpy(prepared.velocity).unsqueeze(0),
             torch.tensor([prepared.r_img]),
             torch.tensor([prepared.r_point]),
-            torch.from_numpy(predictor.rasteriser.render(cands)),
+            torch.from_numpy(predictor.rasteriser.render(cands, prepared.points)),
             torch.zeros(len(cands), dtype=torch.long),
         ).numpy()
 
@@ -179,6 +179,24 @@ def test_predictor_equals_the_training_forward(variant: str) -> None:
     reference = GraspeNet(PROFILES["tiny"], variant).eval()
     obs = synthetic_observation(np.random.default_rng(8))
     cands = np.random.default_rng(9).uniform([0, -1], [1.5, 1], (5, 2)).astype(np.float32)
+    expected = _training_forward(reference, predictor, obs, cands)
+    np.testing.assert_allclose(predictor.predict(obs, cands).e_hat, expected, atol=1e-5, rtol=0)
+
+
+def test_bev_lidar_predictor_equals_the_training_forward() -> None:
+    """With the bev-lidar trajectory view the predictor marks the bands with the observation's own
+    points, as training does (the points are awaited before the trajectory images)."""
+    from graspe.fusion.trajectory_image import TrajectoryImageParams
+
+    torch.manual_seed(11)
+    net = GraspeNet(PROFILES["tiny"], "graspe").eval()
+    reference = copy.deepcopy(net)
+    camera = SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT)
+    predictor = GraspePredictor(net, camera, trajectory=TrajectoryImageParams(view="bev-lidar"))
+    obs = synthetic_observation(np.random.default_rng(12))
+    cands = np.random.default_rng(13).uniform([0, -1], [1.5, 1], (6, 2)).astype(np.float32)
+    prepared = predictor.preprocessor.prepare(obs)
+    assert (predictor.rasteriser.render(cands, prepared.points) == 2).any()  # the scene marks some band
     expected = _training_forward(reference, predictor, obs, cands)
     np.testing.assert_allclose(predictor.predict(obs, cands).e_hat, expected, atol=1e-5, rtol=0)
 

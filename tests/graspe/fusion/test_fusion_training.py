@@ -43,6 +43,18 @@ def trained(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def test_training_with_the_bev_lidar_view(data: Path, tmp_path: Path) -> None:
+    """A model trained on bev-lidar trajectory images records the view, and its predictor and the
+    evaluation draw the bands with each observation's points."""
+    out = tmp_path / "marked.pt"
+    config = TrainConfig(profile="tiny", epochs=1, seed=0, trajectory_view="bev-lidar")
+    train(data, out, config, progress=False)
+    ckpt = load_checkpoint(out)
+    assert ckpt.trajectory.view == "bev-lidar" and ckpt.predictor().rasteriser.params.uses_points
+    r = evaluate_checkpoint(out, data, "test", progress=False)
+    assert r["samples"] > 0 and r["auc_within_observation"] is not None
+
+
 def test_training_lowers_the_loss(trained: Path) -> None:
     """Four epochs on a small synthetic data set lower the training loss, and every epoch is validated."""
     history = load_checkpoint(trained).history

@@ -87,3 +87,30 @@ def test_bev_view_shows_every_moving_candidate() -> None:
     assert left_mean < 63.5 < right_mean
     with pytest.raises(ParameterError, match="view"):
         TrajectoryImageParams(view="sideways")
+
+
+def test_bev_lidar_view_marks_the_band_where_a_return_stands_on_it() -> None:
+    """The bev-lidar view is the bev band, with 2 where a return between the marking heights lies on
+    the band; ground returns, returns off the band, above the robot or non-finite mark nothing, and
+    no scan gives the plain bev images."""
+    kwargs = dict(horizon=10, step_dt_s=0.3)
+    bev = TrajectoryRasteriser(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT, 64, 48,
+                               params=TrajectoryImageParams(view="bev"), **kwargs)
+    marked = TrajectoryRasteriser(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT, 64, 48,
+                                  params=TrajectoryImageParams(view="bev-lidar"), **kwargs)
+    assert marked.params.uses_points and not bev.params.uses_points
+    cands = np.array([[1.0, 0.0], [1.0, 0.8], [0.0, 0.0]])
+    trunk = np.array([[2.0, 0.0, 0.5], [2.0, 0.05, 0.7]])  # straight ahead, at trunk height
+    ignored = np.array([[2.5, 0.0, 0.02], [2.0, 2.5, 0.5], [3.0, 0.0, 1.6], [np.nan, 0.0, 0.5]])
+    plain = bev.render(cands)
+    np.testing.assert_array_equal(marked.render(cands), plain)  # no scan: nothing marked
+    np.testing.assert_array_equal(marked.render(cands, ignored), plain)
+    img = marked.render(cands, np.concatenate([trunk, ignored]))
+    assert set(np.unique(img)) == {0, 1, 2}
+    np.testing.assert_array_equal(img > 0, plain > 0)  # the same band, only marked
+    assert (img[0] == 2).sum() >= 1  # the straight band crosses the trunk
+    assert (img[1] == 2).sum() == 0 and (img[2] == 0).all()  # the left turn passes it; no motion, no band
+    assert marked.obstacle_mask(trunk).sum() >= 1
+    assert marked.obstacle_mask(ignored).sum() == 1  # only the return off the band, at trunk height
+    with pytest.raises(ParameterError, match="mark_max_height_m"):
+        TrajectoryImageParams(mark_min_height_m=1.0, mark_max_height_m=0.5)
