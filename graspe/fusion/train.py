@@ -107,6 +107,12 @@ class TrainConfig:
         balanced: Weight each sample's squared error so that traversable and non-traversable
             candidates weigh equally in the loss (not in the paper; off by default). With few
             negatives plain MSE keeps most predictions above e_th early in training.
+        rank_weight: Weight of a ranking term added to the MSE (not in the paper; 0, off, by
+            default): over every pair of a traversable and a non-traversable candidate of the same
+            observation, ``softplus(-(s_i - s_j) / rank_scale)`` with ``s = min_t E_hat_t``. The
+            MSE rewards telling easy scenes from hard ones as much as telling the candidates of one
+            scene apart; this term asks only for the second, which is what the planner's gate needs.
+        rank_scale: Score difference at which the ranking term is about ``softplus(-1)`` (0.1).
     """
 
     profile: str = "cpu"
@@ -121,9 +127,16 @@ class TrainConfig:
     balanced: bool = False
     optimizer: str = "adamw"
     lr_schedule: str = "constant"
+    rank_weight: float = 0.0
+    rank_scale: float = 0.1
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        if not (math.isfinite(self.rank_weight) and self.rank_weight >= 0.0):
+            raise ParameterError(
+                "TrainConfig", "rank_weight", self.rank_weight, "expected a finite value >= 0"
+            )
+        require_positive("TrainConfig", "rank_scale", self.rank_scale)
         if self.optimizer not in OPTIMIZERS:
             raise ParameterError("TrainConfig", "optimizer", self.optimizer, f"expected one of {OPTIMIZERS}")
         if self.lr_schedule not in LR_SCHEDULES:
@@ -290,6 +303,18 @@ def _step_inputs(
     return inputs, labels
 
 
+def _rank_loss(e_hat: torch.Tensor, labels: torch.Tensor, k: int, scale: float) -> torch.Tensor:
+    """Mean ``softplus(-(s_i - s_j) / scale)`` over the (traversable i, non-traversable j) pairs of
+    candidates of one observation (rows in blocks of ``k``); 0 when no observation has both."""
+    score = e_hat.min(dim=1).values.view(-1, k)
+    positive = (labels >= 0.5).all(dim=1).view(-1, k)
+    pairs = positive[:, :, None] & ~positive[:, None, :]
+    if not bool(pairs.any()):
+        return e_hat.sum() * 0.0
+    diff = (score[:, :, None] - score[:, None, :])[pairs]
+    return nn.functional.softplus(-diff / scale).mean()
+
+
 def _loss(e_hat: torch.Tensor, labels: torch.Tensor, positive_fraction: float | None) -> torch.Tensor:
     """MSE over samples and steps (Appendix); class-balanced when ``positive_fraction`` is given."""
     if positive_fraction is None or not 0.0 < positive_fraction < 1.0:
@@ -426,6 +451,8 @@ def train(
             "balanced": False,
             "optimizer": "adam",
             "lr_schedule": "constant",
+            "rank_weight": 0.0,
+            "rank_scale": 0.1,
         }
         keys = (
             "profile",
@@ -438,6 +465,8 @@ def train(
             "balanced",
             "optimizer",
             "lr_schedule",
+            "rank_weight",
+            "rank_scale",
         )
         same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]
@@ -483,7 +512,12 @@ def train(
                     group["lr"] = scheduled_lr(config, step, config.epochs * steps)
                 step += 1
                 opt.zero_grad(set_to_none=True)
-                loss = _loss(net(*inputs), labels, positive_fraction if config.balanced else None)
+                e_hat = net(*inputs)
+                loss = _loss(e_hat, labels, positive_fraction if config.balanced else None)
+                if config.rank_weight > 0.0:
+                    loss = loss + config.rank_weight * _rank_loss(
+                        e_hat, labels, epoch_set.candidates.shape[1], config.rank_scale
+                    )
                 loss.backward()
                 opt.step()
                 total += loss.item() * labels.shape[0]

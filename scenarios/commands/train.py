@@ -25,6 +25,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         balanced=args.balanced,
         optimizer=args.optimizer,
         lr_schedule=args.lr_schedule,
+        rank_weight=args.rank_weight,
+        rank_scale=args.rank_scale,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -88,6 +90,16 @@ def _register_train(sub: Any) -> None:
         "--balanced",
         action="store_true",
         help="weigh traversable and non-traversable candidates equally in the MSE (not in the paper)",
+    )
+    p.add_argument(
+        "--rank-weight",
+        type=float,
+        default=0.0,
+        help="weight of a ranking term over the candidates of each observation (not in the paper; "
+        "default 0: off)",
+    )
+    p.add_argument(
+        "--rank-scale", type=float, default=0.1, help="score difference the ranking term is scaled by (0.1)"
     )
     p.add_argument(
         "--optimizer",

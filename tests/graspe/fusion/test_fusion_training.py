@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from graspe.fusion.evaluate import (
     within_observation_auc,
 )
 from graspe.fusion.synthetic import synthetic_dataset
-from graspe.fusion.train import OPTIMIZERS, TrainConfig, make_optimizer, scheduled_lr, train
+from graspe.fusion.train import OPTIMIZERS, TrainConfig, _rank_loss, make_optimizer, scheduled_lr, train
 from scenarios.cli import main
 
 torch.set_num_threads(1)
@@ -44,15 +45,33 @@ def trained(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_training_with_the_bev_lidar_view(data: Path, tmp_path: Path) -> None:
-    """A model trained on bev-lidar trajectory images records the view, and its predictor and the
-    evaluation draw the bands with each observation's points."""
+    """A model trained on bev-lidar trajectory images (here with the ranking term) records the view
+    and the term's weight, and its predictor and the evaluation draw the bands with each
+    observation's points."""
     out = tmp_path / "marked.pt"
-    config = TrainConfig(profile="tiny", epochs=1, seed=0, trajectory_view="bev-lidar")
+    config = TrainConfig(profile="tiny", epochs=1, seed=0, trajectory_view="bev-lidar", rank_weight=0.5)
     train(data, out, config, progress=False)
     ckpt = load_checkpoint(out)
     assert ckpt.trajectory.view == "bev-lidar" and ckpt.predictor().rasteriser.params.uses_points
+    assert ckpt.config["rank_weight"] == 0.5 and math.isfinite(ckpt.history[0]["train_loss"])
     r = evaluate_checkpoint(out, data, "test", progress=False)
     assert r["samples"] > 0 and r["auc_within_observation"] is not None
+
+
+def test_rank_loss_looks_only_at_pairs_within_an_observation() -> None:
+    """The ranking term is small when each observation's traversable candidates score above its
+    non-traversable ones, however the observations' levels differ, large when they are swapped,
+    zero without a mixed observation; its gradient raises the traversable and lowers the other."""
+    labels = torch.tensor([[1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [1.0, 0.0]])  # 2 observations x 2
+    right = torch.tensor([[0.3, 0.3], [0.1, 0.1], [0.95, 0.95], [0.9, 0.9]])
+    swapped = right[[1, 0, 3, 2]]
+    assert _rank_loss(right, labels, 2, 0.001) < 1e-6 < 0.5 < _rank_loss(swapped, labels, 2, 0.001)
+    assert _rank_loss(right, torch.ones(4, 2), 2, 0.1) == 0.0
+    e = torch.full((4, 2), 0.5, requires_grad=True)
+    _rank_loss(e, labels, 2, 0.1).backward()
+    assert e.grad is not None and e.grad[0].sum() < 0 < e.grad[1].sum()  # descent raises row 0
+    with pytest.raises(ParameterError, match="rank_weight"):
+        TrainConfig(rank_weight=-1.0)
 
 
 def test_training_lowers_the_loss(trained: Path) -> None:
