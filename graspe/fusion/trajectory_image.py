@@ -4,7 +4,7 @@ A candidate ``(v, w)`` is extrapolated for T steps of ``step_dt_s`` along a unic
 footprint origin; the band of the footprint's width swept along the arc, on the ground plane
 z = 0, is projected by a ground-plane homography ("projected to a blank image using homography
 projection") and rasterised as a binary image at the model's image size. Lines map to lines, so
-the band polygon maps to a polygon. Two views (:class:`TrajectoryImageParams`):
+the band polygon maps to a polygon. Three views (:class:`TrajectoryImageParams`):
 
 - ``camera`` (default): through the camera intrinsics and mount, the band where the robot would
   drive in the RGB image; the part behind the camera is clipped at a near plane.
