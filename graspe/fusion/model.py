@@ -27,7 +27,6 @@ Variants (the paper's ablations): ``graspe``; ``no-reliability`` (r_ij = 1 in Eq
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -48,6 +47,7 @@ from graspe.fusion.runtime import FrozenTraces, keep_heap_pad
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
+from graspe.side_thread import SideThread
 
 __all__ = [
     "PROFILES",
@@ -265,23 +265,14 @@ class GraspePredictor:
         )
         self.overlap_reliability = overlap_reliability
         self.traces = FrozenTraces(trace_encoders)
-        self._pool: ThreadPoolExecutor | None = None
-        self._pool_pid = 0
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_pool"] = None  # a thread pool does not travel; the copy starts its own
-        return state
+        self._side = SideThread("graspe-side")  # copies and forked children start their own
 
     def side_thread(self) -> ThreadPoolExecutor:
         """The predictor's second thread (one worker, started on first use), where
         ``overlap_reliability`` puts the points and reliabilities. A caller with work of its own
         that can run beside a prediction (the planner's LiDAR geometry) may queue it here too:
         one worker thread on the second core, rather than two threads sharing it."""
-        if self._pool is None or self._pool_pid != os.getpid():  # a forked child has no such thread
-            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="graspe-side")
-            self._pool_pid = os.getpid()
-        return self._pool
+        return self._side.executor()
 
     @property
     def profile(self) -> ModelProfile:

@@ -49,9 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -60,6 +58,7 @@ import numpy as np
 from graspe.errors import InvalidSensorDataError, ParameterError
 from graspe.interfaces import LidarScan, Observation, Prediction, TraversabilityPredictor, Twist
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams
+from graspe.side_thread import SideThread
 from graspe.validation import require_positive, require_positive_int, require_range
 
 DecisionMode = Literal[
@@ -703,19 +702,13 @@ class DWAPlanner:
     def __init__(self, config: DWAConfig | None = None, overlap: bool = True) -> None:
         self.config = config if config is not None else DWAConfig()
         self.overlap = overlap
-        self._pool: ThreadPoolExecutor | None = None
-        self._pool_pid = 0
+        self._side = SideThread("dwa-geometry")  # copies and forked children start their own
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
         c = self.config
         n = max(1, math.ceil(c.horizon_s / c.trajectory_dt_s - 1e-9))
         self._times_s = np.linspace(0.0, c.horizon_s, n + 1)
         self._times_s.setflags(write=False)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_pool"] = None  # a thread pool does not travel; a copy starts its own
-        return state
 
     def _geometry(
         self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool
@@ -821,13 +814,7 @@ class DWAPlanner:
         geometry = None
         if predictor is not None and self.overlap:
             side = getattr(predictor, "side_thread", None)  # GraspePredictor's: one thread, not two
-            if callable(side):
-                pool = side()
-            else:
-                if self._pool is None or self._pool_pid != os.getpid():  # not a pool forked from a parent
-                    self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dwa-geometry")
-                    self._pool_pid = os.getpid()
-                pool = self._pool
+            pool = side() if callable(side) else self._side.executor()
             geometry = pool.submit(self._geometry, cand, lidar, True)
 
         # GrASPE: every candidate in one batch (DESIGN item 8).
