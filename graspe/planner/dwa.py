@@ -83,6 +83,10 @@ class DWAConfig:
         w_max_radps: Yaw-rate bound of V_s, w_max [rad/s].
         a_v_mps2: Linear acceleration and braking limit, v̇_max [m/s^2] (V_d and V_a).
         a_w_radps2: Angular acceleration and braking limit, ω̇_max [rad/s^2] (V_d and V_a).
+        j_v_mps3: Linear jerk limit of the braking in V_a [m/s^3]: the commands go through the
+            jerk-limited shaper (:class:`~graspe.planner.shaping.VelocityShaper`, Spot's 3.0), which
+            reaches full deceleration only after ``a / j``. ``inf`` is Fox et al.'s instant braking.
+        j_w_radps3: Angular jerk limit of the braking in V_a [rad/s^3] (as ``j_v_mps3``).
         window_dt_s: Δt of V_d [s]. Algorithm 1 initialises one Δt next to T and uses it in V_d; it is
             read as the extrapolation step of the horizon (GraphParams.step_dt_s, 0.3 s), so V_d spans
             ±0.3 m/s and ±0.3 rad/s at the default accelerations.
@@ -133,6 +137,8 @@ class DWAConfig:
     w_max_radps: float = 1.0
     a_v_mps2: float = 1.0
     a_w_radps2: float = 1.0
+    j_v_mps3: float = 3.0
+    j_w_radps3: float = 3.0
     window_dt_s: float = GraphParams().step_dt_s
     n_v: int = 3
     n_w: int = 5
@@ -167,6 +173,10 @@ class DWAConfig:
             "max_sensor_age_s", "recovery_w_radps",
         ):
             require_positive(name, f, getattr(self, f))
+        for f in ("j_v_mps3", "j_w_radps3"):  # inf: instant braking
+            value = getattr(self, f)
+            if not (isinstance(value, int | float) and value > 0.0 and not math.isnan(value)):
+                raise ParameterError(name, f, value, "expected a number > 0 (inf for instant braking)")
         for f in ("n_v", "n_w", "horizon_steps", "fallback_max_cycles"):
             require_positive_int(name, f, getattr(self, f))
         require_range(name, "v_min_mps", self.v_min_mps, 0.0, self.v_max_mps)
@@ -451,9 +461,10 @@ def admissible_velocities(
 ) -> np.ndarray:
     """V_a (line 12): velocities from which the robot stops before the nearest obstacle on its curve.
 
-    Fox et al.'s ``v <= sqrt(2 dist v̇_b)``, with the path covered during one reaction time added:
-    ``v t_r + v^2 / (2 v̇) <= dist``. An in-place turn (``v = 0``) must stop within its free angle:
-    ``|w| t_r + w^2 / (2 ω̇) <= angle``.
+    Fox et al.'s ``v <= sqrt(2 dist v̇_b)``, with the path covered during one reaction time added and
+    the braking jerk-limited as the shaper brakes (:func:`braking_distance`): ``v t_r + b(v) <= dist``,
+    which is ``v t_r + v^2 / (2 v̇) <= dist`` at infinite jerk. An in-place turn (``v = 0``) must stop
+    within its free angle: ``|w| t_r + b(|w|) <= angle``.
 
     Args:
         candidates: ``(K, 2)`` velocities.
@@ -466,9 +477,26 @@ def admissible_velocities(
     """
     v, w = candidates[:, 0], np.abs(candidates[:, 1])
     tr = config.reaction_time_s
-    stop_d = v * tr + v * v / (2.0 * config.a_v_mps2)  # [m]
-    stop_a = w * tr + w * w / (2.0 * config.a_w_radps2)  # [rad]
+    stop_d = v * tr + braking_distance(v, config.a_v_mps2, config.j_v_mps3)  # [m]
+    stop_a = w * tr + braking_distance(w, config.a_w_radps2, config.j_w_radps3)  # [rad]
     return np.where(v > 0, stop_d <= free_distance_m, stop_a <= free_angle_rad)
+
+
+def braking_distance(speed: np.ndarray, accel: float, jerk: float) -> np.ndarray:
+    """Distance (or angle) covered while braking from ``speed`` to rest with the deceleration limited
+    to ``accel`` and its rate of change to ``jerk``, starting at zero deceleration (the profile the
+    jerk-limited shaper follows).
+
+    The deceleration ramps up at ``jerk``, holds at ``accel`` when the speed allows, and ramps down;
+    the speed curve is point-symmetric about the braking's midpoint, so the distance is
+    ``speed * duration / 2`` with the duration ``speed / accel + accel / jerk`` when ``speed >=
+    accel^2 / jerk`` and ``2 sqrt(speed / jerk)`` below it. ``jerk = inf`` gives ``speed^2 / (2 accel)``.
+    """
+    s = np.abs(np.asarray(speed, dtype=np.float64))
+    if math.isinf(jerk):
+        return s * s / (2.0 * accel)
+    duration = np.where(s >= accel * accel / jerk, s / accel + accel / jerk, 2.0 * np.sqrt(s / jerk))
+    return s * duration / 2.0
 
 
 def heading_term(trajectories: np.ndarray, goal_xy: np.ndarray, d_th: float) -> np.ndarray:
@@ -992,6 +1020,7 @@ __all__ = [
     "DecisionMode",
     "Window",
     "admissible_velocities",
+    "braking_distance",
     "collision_index",
     "distance_term",
     "dynamic_window",

@@ -25,6 +25,7 @@ from graspe.planner.dwa import (
     DWAConfig,
     DWAPlanner,
     admissible_velocities,
+    braking_distance,
     collision_index,
     dynamic_window,
     heading_term,
@@ -144,13 +145,45 @@ def test_collision_prefilter_gives_the_brute_force_result(seed: int) -> None:
 
 
 def test_admissibility_is_stopping_distance() -> None:
-    """V_a admits v exactly when v·t_r + v²/(2a) fits in the free path (and turns in their free angle)."""
+    """At infinite jerk V_a admits v exactly when v·t_r + v²/(2a) fits in the free path (and turns in
+    their free angle), as Fox et al. write it."""
+    fox = dataclasses.replace(CFG, j_v_mps3=math.inf, j_w_radps3=math.inf)
     cand = np.array([[1.0, 0.0], [0.5, 0.0], [0.0, 0.5], [0.0, 0.5]])
     free_d = np.array([0.55, 0.55, 0.0, 0.0])
     free_a = np.array([np.inf, np.inf, 0.2, 0.1])
-    adm = admissible_velocities(cand, free_d, free_a, CFG)
+    adm = admissible_velocities(cand, free_d, free_a, fox)
     # 1.0: 0.1 + 0.5 = 0.6 > 0.55; 0.5: 0.05 + 0.125 <= 0.55; turn 0.5: 0.05 + 0.125 <= 0.2, > 0.1.
     assert adm.tolist() == [False, True, True, False]
+
+
+def test_admissibility_brakes_with_the_shapers_jerk() -> None:
+    """With the default jerk limit braking takes longer: the turn at 0.5 rad/s needs 0.05 + 0.208 rad."""
+    cand = np.array([[0.0, 0.5], [0.0, 0.5], [0.5, 0.0], [0.5, 0.0]])
+    free_d = np.array([0.0, 0.0, 0.26, 0.25])
+    free_a = np.array([0.26, 0.2, np.inf, np.inf])
+    assert admissible_velocities(cand, free_d, free_a, CFG).tolist() == [True, False, True, False]
+
+
+@pytest.mark.parametrize("speed", [0.05, 0.2, 1.0 / 3.0, 0.37, 0.5, 1.0])
+def test_braking_distance_is_the_shapers(speed: float) -> None:
+    """braking_distance is the distance the ruckig shaper covers from steady ``speed`` to rest."""
+    from graspe.planner.shaping import TwistLimits, VelocityShaper
+
+    limits = TwistLimits()
+    dt = 0.001
+    shaper = VelocityShaper(limits, dt_s=dt)
+    shaper.reset(Twist(speed, 0.0, 0.0))
+    shaper.set_target(Twist())
+    covered = 0.0
+    for _ in range(5000):
+        before = shaper.current.v_x
+        covered += 0.5 * (before + shaper.step().v_x) * dt
+        if shaper.current.v_x <= 0.0:
+            break
+    expected = braking_distance(np.array([speed]), limits.max_a_x_mps2, limits.max_j_x_mps3)[0]
+    assert covered == pytest.approx(expected, rel=2e-3, abs=1e-6)
+    assert braking_distance(np.array([speed]), 1.0, math.inf)[0] == pytest.approx(speed**2 / 2.0)
+    assert expected >= speed**2 / 2.0
 
 
 def test_obstacle_distance_ignores_speed_along_same_curve() -> None:
