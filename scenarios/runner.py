@@ -20,9 +20,10 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,7 +32,11 @@ from graspe.params import GraphParams, PlannerParams
 from scenarios.methods import get_method
 from scenarios.sweep import EpisodeTask, task_fields
 
-__all__ = ["load_predictor", "run_episode"]
+if TYPE_CHECKING:
+    from graspe.planner.dwa import Decision
+    from harness.worlds.ground_truth import WorldIndex
+
+__all__ = ["cycle_trace", "load_predictor", "run_episode"]
 
 
 @lru_cache(maxsize=8)
@@ -74,8 +79,13 @@ def _start_pose(task: EpisodeTask, start: tuple[float, float, float]) -> tuple[f
     return (x, y + float(rng.uniform(-0.3, 0.3)), yaw + float(rng.uniform(-0.1, 0.1)))
 
 
-def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int = 1) -> dict[str, Any]:
-    """Run one episode and return its record (see the module docstring)."""
+def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int = 1,
+                trace: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Run one episode and return its record (see the module docstring).
+
+    ``trace``, when given, receives one dict per planner cycle with everything behind the decision
+    (:func:`cycle_trace`), for ``graspe trace``.
+    """
     from graspe.planner.dwa import DWAConfig, DWAPlanner
     from graspe.planner.navigator import CycleRecord, Navigator
     from harness.sensor_models.camera import CameraConfig
@@ -145,6 +155,8 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                 entry["pred"] = "".join("1" if b else "0" for b in pred)
                 entry["true"] = "".join("1" if b else "0" for b in truth)
             cycles.append(entry)
+            if trace is not None:
+                trace(cycle_trace(rec.time_s, pose, d, index, graph))
 
         planner = DWAPlanner(DWAConfig())
         if task.realtime:
@@ -193,6 +205,36 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
         goal=list(scenario.goal), start=list(start),
     )
     return record
+
+
+def cycle_trace(time_s: float, pose: tuple[float, float, float], decision: Decision, index: WorldIndex,
+                graph: GraphParams) -> dict[str, Any]:
+    """One planner cycle in full: the true pose, the decision with every candidate's terms, E_hat and
+    timings (:meth:`~graspe.planner.dwa.Decision.to_dict`), each candidate's privileged label vector
+    at the true pose, and the nearest obstacles.
+
+    ``nearest`` lists the three non-pliable objects whose centres lie nearest the robot: tag, centre
+    ``(x, y)``, shape, size and the distance between the centres [m].
+    """
+    from harness.worlds.ground_truth import label_candidates
+
+    entry: dict[str, Any] = {"t": round(time_s, 3), "true_pose": [round(float(v), 4) for v in pose],
+                             "decision": decision.to_dict(candidates=True)}
+    if decision.candidates:
+        cand = np.array([[c.v_mps, c.w_radps] for c in decision.candidates], dtype=np.float64)
+        labels = label_candidates(index, pose, cand, graph.horizon, graph.step_dt_s)
+        entry["labels"] = np.asarray(labels).round(3).tolist()
+    x, y = pose[0], pose[1]
+    near = sorted(
+        (math.hypot(o.position[0] - x, o.position[1] - y), i)
+        for i, o in enumerate(index.world.objects) if not o.pliable
+    )[:3]
+    entry["nearest"] = [
+        {"tag": o.tag.name.lower(), "xy": [round(o.position[0], 3), round(o.position[1], 3)],
+         "shape": o.shape, "size": [round(v, 3) for v in o.size], "distance_m": round(d, 3)}
+        for d, o in ((d, index.world.objects[i]) for d, i in near)
+    ]
+    return entry
 
 
 def episode_worker(task: EpisodeTask) -> dict[str, Any]:

@@ -40,3 +40,41 @@ def test_unknown_method_is_a_clear_error(tmp_path: Path, capsys) -> None:  # typ
     code = main(["run", "--scenario", "s1-trees-v1", "--method", "nope", "--out", str(tmp_path)])
     assert code == 2
     assert "graspe" in capsys.readouterr().err
+
+
+def test_trace_writes_every_cycle_in_full(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """graspe trace writes one line per planner cycle with the decision, the labels and the nearest
+    obstacles, then the episode record, and the record is the one graspe run gives for that trial."""
+    out = tmp_path / "trace.jsonl"
+    args = ["trace", "--scenario", "s3-grass-v1", "--method", "dwa", "--trial", "1", "--seed", "3",
+            "--timeout", "2", "--out", str(out), "--last", "3"]
+    assert main(args) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    cycles, record = lines[:-1], lines[-1]["episode"]
+    assert len(cycles) == len(record["cycles"]) >= 15  # 10 Hz for 2 s
+    again = run_episode(EpisodeTask("s3-grass-v1", "dwa", 1, 4, timeout_s=2.0))
+    timed = ("wall_s", "cycle_ms")  # wall-clock figures
+    assert {k: v for k, v in record.items() if k not in timed} == {
+        k: v for k, v in again.items() if k not in timed}
+    for c, compact in zip(cycles, record["cycles"], strict=True):
+        d = c["decision"]
+        assert d["mode"] == compact["mode"] and c["t"] == compact["t"]
+        k = len(d["candidates"])
+        assert k == 15 and len(c["labels"]) == k and all(len(lab) == 10 for lab in c["labels"])
+        assert all(v in (0.0, 1.0) for lab in c["labels"] for v in lab)
+        if d["chosen"] is not None:  # the LiDAR-only DWA chooses only admissible velocities
+            assert d["candidates"][d["chosen"]]["admissible"]
+        dist = [n["distance_m"] for n in c["nearest"]]
+        assert len(dist) == 3 and dist == sorted(dist)
+        assert all(n["tag"] not in ("grass", "plant", "leaves") for n in c["nearest"])
+    shown = capsys.readouterr().out
+    assert "s3-grass-v1 dwa trial 1 (seed 4)" in shown and len(shown.strip().splitlines()) == 1 + 1 + 3
+
+
+def test_trace_refuses_a_negative_trial(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """A negative trial index exits 2 with a message that names it; nothing is written."""
+    out = tmp_path / "trace.jsonl"
+    args = ["trace", "--scenario", "s3-grass-v1", "--method", "dwa", "--trial", "-1", "--out", str(out)]
+    assert main(args) == 2
+    assert "--trial" in capsys.readouterr().err
+    assert not out.exists()

@@ -1,0 +1,92 @@
+"""``graspe trace``: one episode, every planner cycle in full, for reading a failure cycle by cycle.
+
+The JSON lines file holds one object per cycle (:func:`scenarios.runner.cycle_trace`): the true pose,
+the decision (mode, command, reliabilities, whether the LiDAR was trusted, each candidate's heading,
+velocity and distance terms, Q, free path, admissibility, min(E_hat) and gate result, the whole E_hat,
+the timings), each candidate's privileged label vector at the true pose, and the nearest non-pliable
+objects. The last line is the episode record, as ``graspe run`` writes it, under ``"episode"``.
+The terminal shows the outcome and the last cycles as a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from scenarios.io import write_bytes_atomic
+
+
+def _bits(flags: list[bool]) -> str:
+    return "".join("1" if f else "0" for f in flags)
+
+
+def summary_rows(cycles: list[dict[str, Any]]) -> list[str]:
+    """One text line per cycle: time, true pose, mode, command, r_point and the LiDAR switch, and per
+    candidate (in the planner's order) admissible, passing the gate and truly free as bit strings,
+    then the nearest obstacle."""
+    lines = [f"{'t':>6} {'x':>7} {'y':>7} {'yaw':>6} {'mode':<14} {'v':>5} {'w':>6} {'r_point':>7} lidar  "
+             "admissible / passes e_th / free (labels)   nearest obstacle"]
+    for c in cycles:
+        d = c["decision"]
+        cands = d.get("candidates") or []
+        adm = _bits([bool(k["admissible"]) for k in cands])
+        scored = bool(cands) and cands[0]["passes_e_th"] is not None
+        gate = _bits([bool(k["passes_e_th"]) for k in cands]) if scored else "-"
+        free = _bits([min(lab) >= 1.0 for lab in c.get("labels", [])]) or "-"
+        near = c["nearest"][0] if c.get("nearest") else None
+        near_s = f"{near['tag']} at {near['distance_m']:.2f} m" if near else "-"
+        rp = d.get("r_point")
+        x, y, yaw = c["true_pose"]
+        lines.append(
+            f"{c['t']:6.1f} {x:7.2f} {y:7.2f} {yaw:6.2f} {d['mode']:<14} "
+            f"{d['v_mps']:5.2f} {d['w_radps']:6.2f} "
+            f"{'-' if rp is None else f'{rp:.3f}':>7} {'on ' if d['lidar_trusted'] else 'off'}    "
+            f"{adm} / {gate} / {free}   {near_s}"
+        )
+    return lines
+
+
+def _cmd_trace(args: argparse.Namespace) -> int:
+    from scenarios.commands.run import _methods_arg, _scenarios_arg
+    from scenarios.runner import run_episode
+    from scenarios.sweep import EpisodeTask
+
+    scenario = _scenarios_arg(args.scenario)[0]
+    method = _methods_arg(args.method)[0]
+    if args.trial < 0:
+        from harness.errors import HarnessError
+
+        raise HarnessError(f"--trial must be >= 0 (got {args.trial})")
+    task = EpisodeTask(scenario, method, args.trial, args.seed + args.trial, mode=args.mode,
+                       timeout_s=args.timeout)
+    cycles: list[dict[str, Any]] = []
+    record = run_episode(task, models_dir=args.models, trace=cycles.append)
+    lines = [json.dumps(c, allow_nan=False) for c in cycles]
+    lines.append(json.dumps({"episode": record}, allow_nan=False))
+    out = write_bytes_atomic(Path(args.out), ("\n".join(lines) + "\n").encode())
+    outcome = "goal reached" if record["success"] else f"failed: {record['failure']}"
+    print(f"{scenario} {method} trial {args.trial} (seed {task.seed}): {outcome} after "
+          f"{record['time_s']:.1f} s, {len(cycles)} cycles -> {out}")
+    if args.last > 0:
+        print("\n".join(summary_rows(cycles[-args.last:])))
+    return 0
+
+
+def register(sub: Any, bench: Any) -> None:
+    """Add ``trace``."""
+    p = sub.add_parser("trace", help="one episode with every planner cycle in full (JSON lines), to read a "
+                                     "failure cycle by cycle")
+    p.add_argument("--scenario", required=True, help="scenario id (graspe scenario list)")
+    p.add_argument("--method", required=True, help="method name (dwa, graspe, graspe-no-reliability, "
+                                                    "graspe-no-agnn)")
+    p.add_argument("--trial", type=int, default=0, help="trial index, as in graspe run (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="base seed; the episode uses seed + trial (default 0)")
+    p.add_argument("--mode", choices=("ideal", "legged"), default="ideal",
+                   help="simulated base (default ideal)")
+    p.add_argument("--timeout", type=float, default=80.0, help="simulated time limit [s] (default 80)")
+    p.add_argument("--models", default=None, help="folder of <method>.pt checkpoints (default: shipped)")
+    p.add_argument("--out", required=True, help="JSON lines file to write")
+    p.add_argument("--last", type=int, default=20, help="cycles to show at the end (default 20; 0: none)")
+    p.set_defaults(func=_cmd_trace)
