@@ -34,7 +34,7 @@ from scenarios.sweep import EpisodeTask, task_fields
 
 if TYPE_CHECKING:
     from graspe.planner.dwa import Decision
-    from harness.worlds.ground_truth import WorldIndex
+    from harness.worlds.world import World
 
 __all__ = ["cycle_trace", "load_predictor", "run_episode"]
 
@@ -144,9 +144,12 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
             entry: dict[str, Any] = {"t": round(rec.time_s, 2), "r_img": _round(d.r_img),
                                      "r_point": _round(d.r_point), "v": round(d.v_mps, 3),
                                      "w": round(d.w_radps, 3), "mode": d.mode}
-            if d.e_hat is not None and len(d.candidates):
+            labels = None  # the privileged E_t of every candidate, when the counts or the trace need it
+            if len(d.candidates) and (d.e_hat is not None or trace is not None):
                 cand = np.array([[c.v_mps, c.w_radps] for c in d.candidates], dtype=np.float64)
-                truth = label_candidates(index, pose, cand, graph.horizon, graph.step_dt_s).min(axis=1) >= 1.0
+                labels = label_candidates(index, pose, cand, graph.horizon, graph.step_dt_s)
+            if d.e_hat is not None and labels is not None:
+                truth = labels.min(axis=1) >= 1.0
                 pred = np.asarray(d.e_hat).min(axis=1) >= gate
                 counts["fp"] += int(np.sum(pred & ~truth))
                 counts["fn"] += int(np.sum(~pred & truth))
@@ -156,7 +159,7 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                 entry["true"] = "".join("1" if b else "0" for b in truth)
             cycles.append(entry)
             if trace is not None:
-                trace(cycle_trace(rec.time_s, pose, d, index, graph))
+                trace(cycle_trace(rec.time_s, pose, d, labels, world))
 
         planner = DWAPlanner(DWAConfig())
         if task.realtime:
@@ -207,32 +210,28 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
     return record
 
 
-def cycle_trace(time_s: float, pose: tuple[float, float, float], decision: Decision, index: WorldIndex,
-                graph: GraphParams) -> dict[str, Any]:
+def cycle_trace(time_s: float, pose: tuple[float, float, float], decision: Decision,
+                labels: np.ndarray | None, world: World) -> dict[str, Any]:
     """One planner cycle in full: the true pose, the decision with every candidate's terms, E_hat and
     timings (:meth:`~graspe.planner.dwa.Decision.to_dict`), each candidate's privileged label vector
-    at the true pose, and the nearest obstacles.
+    ``labels`` at the true pose (``(K, T)``, ``None`` without candidates), and the nearest obstacles.
 
     ``nearest`` lists the three non-pliable objects whose centres lie nearest the robot: tag, centre
     ``(x, y)``, shape, size and the distance between the centres [m].
     """
-    from harness.worlds.ground_truth import label_candidates
-
     entry: dict[str, Any] = {"t": round(time_s, 3), "true_pose": [round(float(v), 4) for v in pose],
                              "decision": decision.to_dict(candidates=True)}
-    if decision.candidates:
-        cand = np.array([[c.v_mps, c.w_radps] for c in decision.candidates], dtype=np.float64)
-        labels = label_candidates(index, pose, cand, graph.horizon, graph.step_dt_s)
+    if labels is not None:
         entry["labels"] = np.asarray(labels).round(3).tolist()
     x, y = pose[0], pose[1]
     near = sorted(
-        (math.hypot(o.position[0] - x, o.position[1] - y), i)
-        for i, o in enumerate(index.world.objects) if not o.pliable
+        ((math.hypot(o.position[0] - x, o.position[1] - y), o) for o in world.objects if not o.pliable),
+        key=lambda pair: pair[0],
     )[:3]
     entry["nearest"] = [
         {"tag": o.tag.name.lower(), "xy": [round(o.position[0], 3), round(o.position[1], 3)],
          "shape": o.shape, "size": [round(v, 3) for v in o.size], "distance_m": round(d, 3)}
-        for d, o in ((d, index.world.objects[i]) for d, i in near)
+        for d, o in near
     ]
     return entry
 
