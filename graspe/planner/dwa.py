@@ -18,7 +18,15 @@ One planning cycle, in the paper's steps:
    (DESIGN item 7). Algorithm 1 wraps Q in a smoothing σ; a monotone σ does not change the argmax, so it
    is left out and Q is reported as the plain weighted sum.
 6. When ``r_point <= r_th`` (line 8) the point cloud is unreliable: ``V_a`` and the ``dist`` term are
-   dropped and ``V_r = V_s ∩ V_d``; otherwise ``V_r = V_s ∩ V_d ∩ V_a``.
+   dropped and ``V_r = V_s ∩ V_d``; otherwise ``V_r = V_s ∩ V_d ∩ V_a``. With ``solid_va`` (the
+   default; not in the paper) an unreliable scan keeps a V_a against its *solid* returns only
+   (:func:`solid_returns`: returns whose neighbours along the ring form a consistent surface), and
+   the fallback's turn is checked against them. What makes a scan unreliable is scattering (tall
+   grass puts each return at a random depth inside the patch), and scattered returns are what
+   :func:`solid_returns` leaves out; but r_point also falls when the robot is close to any solid
+   object, whose returns then fill the front half-plane while the range noise hides their planarity
+   from the smoothness at that range. Dropping V_a there left only the gate between the robot and a
+   trunk a metre away.
 7. Lines 16-24 take the best-Q velocity, ask GrASPE for its ``E_hat`` and, while ``min(E_hat) < e_th``,
    remove it and take the next. Here all K candidates are scored in **one** predictor call and the
    first candidate of ``V_r`` in descending-Q order that passes the gate is chosen
@@ -51,7 +59,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -118,6 +126,16 @@ class DWAConfig:
         max_sensor_age_s: A camera frame, scan or odometry older than this (against the
             observation's stamp) is treated as missing: reliability 0, never fresh [s].
         r_th: Point cloud reliability threshold r_th (0.4); ``r_point <= r_th`` drops V_a and dist.
+        solid_va: Whether an unreliable scan (``r_point <= r_th``) keeps V_a against its *solid*
+            returns (:func:`solid_returns`) instead of dropping it (item 6 of the module docstring;
+            False is Algorithm 1 as printed). The fallback's turn in place is then checked against
+            them too.
+        solid_neighbours: Returns on each side along the ring that a solid return's neighbourhood
+            holds (3).
+        solid_spacing_deg: Azimuth between those neighbours [deg] (0.6, as r_point's smoothness).
+        solid_max_incidence_deg: Steepest surface, to the beam, a solid neighbourhood may have [deg].
+        solid_range_noise_m: Range noise the solid test allows for [m] (0.03, the VLP-16's
+            accuracy): steps up to ``3 sqrt(2)`` times it always pass.
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
         blocked_creep_mps: Creep speed for a cycle in which the LiDAR admits no velocity but GrASPE
             passes some [m/s]: at or below it, V_a and ``dist`` are dropped for the cycle and only
@@ -159,6 +177,11 @@ class DWAConfig:
     reaction_time_s: float = 0.1
     max_sensor_age_s: float = 0.5
     r_th: float = ReliabilityParams().r_th
+    solid_va: bool = True
+    solid_neighbours: int = 3
+    solid_spacing_deg: float = 0.6
+    solid_max_incidence_deg: float = 80.0
+    solid_range_noise_m: float = 0.03
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
     recovery_w_radps: float = 0.5
@@ -170,14 +193,14 @@ class DWAConfig:
             "v_max_mps", "w_max_radps", "a_v_mps2", "a_w_radps2", "window_dt_s", "period_s",
             "step_dt_s", "trajectory_dt_s", "path_step_m", "turn_step_rad", "grid_cell_m",
             "footprint_length_m", "footprint_width_m", "obstacle_max_height_m", "distance_cap_m",
-            "max_sensor_age_s", "recovery_w_radps",
+            "max_sensor_age_s", "recovery_w_radps", "solid_spacing_deg",
         ):
             require_positive(name, f, getattr(self, f))
         for f in ("j_v_mps3", "j_w_radps3"):  # inf: instant braking
             value = getattr(self, f)
             if not (isinstance(value, int | float) and value > 0.0 and not math.isnan(value)):
                 raise ParameterError(name, f, value, "expected a number > 0 (inf for instant braking)")
-        for f in ("n_v", "n_w", "horizon_steps", "fallback_max_cycles"):
+        for f in ("n_v", "n_w", "horizon_steps", "fallback_max_cycles", "solid_neighbours"):
             require_positive_int(name, f, getattr(self, f))
         require_range(name, "v_min_mps", self.v_min_mps, 0.0, self.v_max_mps)
         if self.v_min_mps >= self.v_max_mps:
@@ -197,6 +220,8 @@ class DWAConfig:
                 f"expected < obstacle_max_height_m = {self.obstacle_max_height_m}",
             )
         require_range(name, "r_th", self.r_th, 0.0, 1.0)
+        require_range(name, "solid_max_incidence_deg", self.solid_max_incidence_deg, 0.0, 89.9)
+        require_range(name, "solid_range_noise_m", self.solid_range_noise_m, 0.0, 1.0)
         if self.recovery_w_radps > self.w_max_radps:
             raise ParameterError(
                 name, "recovery_w_radps", self.recovery_w_radps,
@@ -294,14 +319,22 @@ def obstacle_points(scan: LidarScan | None, config: DWAConfig) -> np.ndarray:
     A return is an obstacle when its footprint-frame height lies in
     ``(obstacle_min_height_m, obstacle_max_height_m]`` (above the ground, below the robot's top) and it
     lies within reach of any candidate trajectory. Non-finite points are dropped.
+    See :func:`obstacle_returns` for the arithmetic.
+    """
+    return obstacle_returns(scan, config)[0]
 
-    Only the returns that can pass both tests are turned into points, in the arithmetic of
-    :meth:`~graspe.interfaces.LidarScan.points_footprint`: a point of range r lies at least
-    ``r - |t|`` from the footprint origin (t the mount's offset), so with a height of at most
+
+def obstacle_returns(scan: LidarScan | None, config: DWAConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(points, solid)``: the obstacle returns' ``(N, 2)`` xy [m] (:func:`obstacle_points`) and
+    ``(N,)`` bool, whether each lies on a locally consistent surface (:func:`solid_returns`).
+
+    Only the returns that can pass both of :func:`obstacle_points`' tests are turned into points, in
+    the arithmetic of :meth:`~graspe.interfaces.LidarScan.points_footprint`: a point of range r lies at
+    least ``r - |t|`` from the footprint origin (t the mount's offset), so with a height of at most
     ``z_max`` in magnitude its horizontal distance is at least ``sqrt((r - |t|)^2 - z_max^2)``.
     """
     if scan is None:
-        return np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros(0, dtype=bool)
     reach = config.v_max_mps * config.horizon_s + math.hypot(*config.half_extent_m) + 0.1  # [m]
     z_abs = max(abs(config.obstacle_min_height_m), abs(config.obstacle_max_height_m))
     t = scan.mount.translation()
@@ -315,11 +348,73 @@ def obstacle_points(scan: LidarScan | None, config: DWAConfig) -> np.ndarray:
     sensor = np.stack([r * ce * ca, r * ce * sa, r * se], axis=-1)
     sensor = sensor.astype(np.float32).astype(np.float64)  # as LidarScan.points_sensor rounds them
     pts = (sensor @ scan.mount.rotation().T + t).astype(np.float32).astype(np.float64)
-    pts = pts[np.isfinite(pts).all(axis=1)]
     z = pts[:, 2]
-    pts = pts[(z > config.obstacle_min_height_m) & (z <= config.obstacle_max_height_m)]
-    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= reach]
-    return np.ascontiguousarray(pts[:, :2])
+    with np.errstate(invalid="ignore"):
+        keep = np.isfinite(pts).all(axis=1)
+        keep &= (z > config.obstacle_min_height_m) & (z <= config.obstacle_max_height_m)
+        keep &= np.hypot(pts[:, 0], pts[:, 1]) <= reach
+    solid = solid_returns(scan, rows[keep], cols[keep], config)
+    return np.ascontiguousarray(pts[keep, :2]), solid
+
+
+def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: DWAConfig) -> np.ndarray:
+    """Whether the returns at ``(rows, cols)`` of an organised scan lie on locally consistent surfaces.
+
+    A return is *solid* when of the ``solid_neighbours`` returns on each side of it along its ring,
+    spaced ``solid_spacing_deg`` apart, all but at most one exist (a VLP-16 loses many returns within
+    a metre) and no range step between consecutive ones exceeds what a surface at
+    ``solid_max_incidence_deg`` to the beam gives, nor ``3 sqrt(2)`` times the range noise
+    (``solid_range_noise_m``), and the returns in the next column on both sides are solid too (a
+    consistent neighbourhood among scattered returns is chance, three side by side are not).
+    Trunks, rocks, bushes, walls and stems are solid; the returns scattered through tall grass (a
+    random depth inside the patch at every ray) are not, nor are the returns at an occlusion
+    boundary. This is the neighbourhood test of LOAM's feature selection (and of r_point's), with a
+    noise floor, so that a surface a metre away keeps its returns.
+    """
+    ranges = np.asarray(scan.ranges_m, dtype=np.float64)
+    n_cols = ranges.shape[1]
+    if rows.size == 0:
+        return np.zeros(0, dtype=bool)
+    az = np.asarray(scan.azimuth_rad, dtype=np.float64)
+    d = np.abs(np.diff(az))
+    step = float(np.median(d)) if d.size else 2 * math.pi
+    circular = abs(step * n_cols - 2 * math.pi) < step / 2
+    q = max(1, round(math.radians(config.solid_spacing_deg) / step))
+    s = config.solid_neighbours
+    r0 = ranges[rows, cols]
+    limit = np.maximum(
+        math.tan(math.radians(config.solid_max_incidence_deg)) * step * q * r0,
+        3.0 * math.sqrt(2.0) * config.solid_range_noise_m,
+    )
+    solid = np.ones(rows.size, dtype=bool)
+    for sign in (-1, 1):
+        prev, found = r0, np.zeros(rows.size, dtype=np.int64)
+        for o in range(1, s + 1):
+            c = cols + sign * o * q
+            if circular:
+                c = c % n_cols
+                r = ranges[rows, c]
+            else:
+                inside = (c >= 0) & (c < n_cols)
+                r = np.full(rows.size, np.nan)
+                r[inside] = ranges[rows[inside], c[inside]]
+            with np.errstate(invalid="ignore"):
+                there = np.isfinite(r) & (r > 0)
+                solid &= ~there | (np.abs(r - prev) <= limit)
+            prev = np.where(there, r, prev)
+            found += there
+        solid &= found >= max(1, s - 1)  # a lost return (near-range dropout) is passed over
+    # A solid return inside scattering is chance: keep those with solid columns on both sides.
+    grid = np.zeros(ranges.shape, dtype=bool)
+    grid[rows[solid], cols[solid]] = True
+    left, right = cols - 1, cols + 1
+    if circular:
+        beside = grid[rows, left % n_cols] & grid[rows, right % n_cols]
+    else:
+        beside = (grid[rows, np.maximum(left, 0)] & (left >= 0)) & (
+            grid[rows, np.minimum(right, n_cols - 1)] & (right < n_cols)
+        )
+    return solid & beside
 
 
 def footprint_samples(config: DWAConfig) -> np.ndarray:
@@ -590,7 +685,8 @@ class CandidateScore:
         q: Q(v, w) as used for the ranking.
         free_distance_m: Free path on the arc before the footprint meets an obstacle [m] (``inf``:
             free over the horizon).
-        admissible: Whether it is in V_a.
+        admissible: Whether it is in V_a (against the solid returns alone when an unreliable scan
+            keeps V_a, ``DWAConfig.solid_va``).
         in_search_space: Whether it is in V_r (the set the choice is made from).
         e_min: min over T of its E_hat (``None`` without a predictor).
         passes_e_th: ``e_min >= e_th`` (``None`` without a predictor).
@@ -696,6 +792,15 @@ def _finite_or(value: float, default: float) -> float:
     return float(value) if isinstance(value, int | float) and math.isfinite(value) else default
 
 
+class _LidarHalf(NamedTuple):
+    points: np.ndarray  # (N, 2) obstacle returns, footprint frame [m]
+    free_d: np.ndarray  # (K,) free path against all of them [m]
+    admissible: np.ndarray  # (K,) V_a against all of them
+    solid_points: np.ndarray  # (M, 2) the solid ones (empty unless GrASPE with solid_va)
+    solid_admissible: np.ndarray  # (K,) V_a against the solid ones
+    ms: float
+
+
 class DWAPlanner:
     """Algorithm 1 with batched GrASPE scoring and a documented fallback.
 
@@ -738,22 +843,31 @@ class DWAPlanner:
         self._times_s = np.linspace(0.0, c.horizon_s, n + 1)
         self._times_s.setflags(write=False)
 
-    def _geometry(
-        self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        """``(points, free_d, admissible, ms)``: the LiDAR half of a cycle (lines 10-12)."""
+    def _geometry(self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool) -> _LidarHalf:
+        """The LiDAR half of a cycle (lines 10-12): V_a on every obstacle return and, for GrASPE with
+        ``solid_va``, on the solid ones (the V_a an unreliable scan keeps)."""
         t = time.perf_counter()
         c = self.config
-        points = obstacle_points(lidar, c)
+        points, solid = obstacle_returns(lidar, c)
+        free_d, admissible = self._admissible(cand, points)
+        if lidar is None and not has_predictor:
+            admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
+        solid_points, solid_admissible = points[:0], admissible
+        if has_predictor and c.solid_va:
+            solid_points = points[solid]
+            solid_admissible = admissible if solid.all() else self._admissible(cand, solid_points)[1]
+        return _LidarHalf(points, free_d, admissible, solid_points, solid_admissible,
+                          (time.perf_counter() - t) * 1e3)
+
+    def _admissible(self, cand: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(free_d, admissible)`` of the candidates against ``points``."""
+        c = self.config
         free_d = obstacle_distance(cand, points, c)
         free_a = np.full(cand.shape[0], np.inf)
         turning = cand[:, 0] <= 0
         if turning.any():
             free_a[turning] = turn_clearance(cand[turning, 1], points, c)
-        admissible = admissible_velocities(cand, free_d, free_a, c)
-        if lidar is None and not has_predictor:
-            admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
-        return points, free_d, admissible, (time.perf_counter() - t) * 1e3
+        return free_d, admissible_velocities(cand, free_d, free_a, c)
 
     @property
     def fallback_cycles(self) -> int:
@@ -865,17 +979,21 @@ class DWAPlanner:
         # V_a and the terms of Q.
         if geometry is not None:
             t = time.perf_counter()
-            points, free_d, admissible, timings["obstacles"] = geometry.result()
+            half = geometry.result()
             timings["obstacles_wait"] = (time.perf_counter() - t) * 1e3
         else:
-            has_predictor = predictor is not None
-            points, free_d, admissible, timings["obstacles"] = self._geometry(cand, lidar, has_predictor)
+            half = self._geometry(cand, lidar, predictor is not None)
+        timings["obstacles"] = half.ms
+        points, free_d, admissible = half.points, half.free_d, half.admissible
+        solid_va = c.solid_va and not lidar_trusted and lidar is not None
+        if solid_va:  # an unreliable scan keeps V_a against its solid returns (item 6)
+            points, admissible = half.solid_points, half.solid_admissible
         heading = heading_term(traj, goal_fp, c.weights.d_th)
         velocity = velocity_term(cand, c.v_max_mps)
         distance = distance_term(free_d, c.distance_cap_m)
         q = objective(heading, velocity, distance if lidar_trusted else None, c.weights)
         progress = cand[:, 0] >= c.min_speed_mps - 1e-12
-        in_vr = progress & (admissible if lidar_trusted else True)
+        in_vr = progress & (admissible if lidar_trusted or solid_va else True)
         chosen, rejected = select_candidate(q, in_vr, e_min, c.weights.e_th)
         blocked = False
         if (
@@ -913,7 +1031,7 @@ class DWAPlanner:
             if self._fallback_cycles <= c.fallback_max_cycles:
                 sign = self._fallback_direction(cand, traj, e_min, free_d, heading, goal_fp)
                 blind = predictor is None and lidar is None  # no scan: even a turn is unchecked
-                turn = 0.0 if blind else self._safe_turn(sign, points, lidar_trusted)
+                turn = 0.0 if blind else self._safe_turn(sign, points, lidar_trusted or solid_va)
                 if turn != 0.0:
                     self._fallback_sign = turn
                     mode = "fallback_turn"
@@ -1029,11 +1147,13 @@ __all__ = [
     "objective",
     "obstacle_distance",
     "obstacle_points",
+    "obstacle_returns",
     "predict_path",
     "predict_trajectory",
     "rank_candidates",
     "sample_window",
     "select_candidate",
+    "solid_returns",
     "turn_clearance",
     "velocity_space",
     "velocity_term",

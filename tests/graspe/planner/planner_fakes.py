@@ -1,7 +1,8 @@
 """Small implementations of graspe's protocols for the planner tests.
 
 ``ray_cast_scan`` casts a VLP-16-like ring pattern against analytic geometry (ground plane, vertical
-cylinders, axis-aligned boxes), so the planner sees a real organised scan with ground returns.
+cylinders, axis-aligned boxes, and boxes of scattering "grass" in which each ray returns at a random
+depth), so the planner sees a real organised scan with ground returns.
 """
 
 from __future__ import annotations
@@ -53,8 +54,15 @@ def ray_cast_scan(
     columns: int = 720,
     max_range_m: float = 30.0,
     ground: bool = True,
+    grass: Sequence[Box] = (),
+    free_path_m: float = 0.5,
+    seed: int = 0,
 ) -> LidarScan:
-    """An organised scan of ``shapes`` (and the ground plane) from :data:`LIDAR_MOUNT`."""
+    """An organised scan of ``shapes`` (and the ground plane) from :data:`LIDAR_MOUNT`.
+
+    A ray that enters a ``grass`` box returns after an exponential free path of mean ``free_path_m``
+    inside it (seeded), or passes it to what lies behind.
+    """
     el = VLP16_ELEVATIONS_RAD
     az = np.linspace(-math.pi, math.pi, columns, endpoint=False)
     d = np.stack(
@@ -88,6 +96,16 @@ def ray_cast_scan(
             tmax = np.nanmin(np.maximum(t1, t2), axis=1)
             ok = (tmax >= tmin) & (tmin > 0)
             best = np.where(ok, np.minimum(best, tmin), best)
+    rng = np.random.default_rng(seed)
+    for patch in grass:
+        lo, hi = np.asarray(patch.lo), np.asarray(patch.hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (lo - o) / d
+            t2 = (hi - o) / d
+        tmin = np.maximum(np.nanmax(np.minimum(t1, t2), axis=1), 0.0)
+        tmax = np.nanmin(np.maximum(t1, t2), axis=1)
+        t = tmin + rng.exponential(free_path_m, d.shape[0])
+        best = np.where((tmax >= tmin) & (t <= tmax), np.minimum(best, t), best)
     ranges = np.where(best <= max_range_m, best, np.nan).reshape(el.size, az.size)
     return LidarScan(stamp_s, ranges.astype(np.float32), el, az, LIDAR_MOUNT)
 

@@ -19,7 +19,16 @@ from planner_fakes import (
 )
 
 from graspe.errors import InvalidSensorDataError, ParameterError
-from graspe.interfaces import CameraFrame, CameraIntrinsics, MountPose, Observation, Odometry, Pose, Twist
+from graspe.interfaces import (
+    CameraFrame,
+    CameraIntrinsics,
+    LidarScan,
+    MountPose,
+    Observation,
+    Odometry,
+    Pose,
+    Twist,
+)
 from graspe.params import PlannerParams
 from graspe.planner.dwa import (
     DWAConfig,
@@ -31,6 +40,7 @@ from graspe.planner.dwa import (
     heading_term,
     obstacle_distance,
     obstacle_points,
+    obstacle_returns,
     predict_trajectory,
     sample_window,
     select_candidate,
@@ -203,8 +213,8 @@ def test_turn_clearance_sees_swept_corners() -> None:
 
 
 # -- reliability gate (Algorithm 1, line 8) --------------------------------------------------------
-def _grass_wall() -> object:
-    return ray_cast_scan([Box((0.9, -3.0, 0.0), (3.0, 3.0, 0.9))])
+def _grass_wall() -> LidarScan:
+    return ray_cast_scan(grass=[Box((0.9, -3.0, 0.0), (3.0, 3.0, 0.9))], columns=1800)
 
 
 def test_low_r_point_drops_va_and_distance_and_goes_straight() -> None:
@@ -213,7 +223,7 @@ def test_low_r_point_drops_va_and_distance_and_goes_straight() -> None:
     d = DWAPlanner().plan(observation(v=0.5, lidar=_grass_wall()), GOAL_AHEAD, predictor)
     assert not d.lidar_trusted and d.r_point == pytest.approx(0.2)
     assert all(c.in_search_space for c in d.candidates if c.v_mps >= CFG.min_speed_mps)
-    assert any(not c.admissible for c in d.candidates)  # V_a would have removed some
+    assert all(c.admissible for c in d.candidates)  # grass has no solid return: the kept V_a is all
     for c in d.candidates:  # Q without the dist term
         assert c.q == pytest.approx(CFG.weights.gamma_1 * c.heading + CFG.weights.gamma_2 * c.velocity)
     assert (d.v_mps, d.w_radps) == (0.8, 0.0)
@@ -232,6 +242,48 @@ def test_reliable_point_cloud_keeps_va_before_grass_wall() -> None:
             CFG.weights.gamma_1 * c.heading + CFG.weights.gamma_2 * c.velocity
             + CFG.weights.gamma_3 * c.distance
         )
+
+
+def test_solid_returns_keep_surfaces_and_drop_scattering() -> None:
+    """Returns on a trunk or a wall are solid, even with the range noise of a VLP-16 at a metre; the
+    returns scattered through a grass patch are not, nor is any return when the scan is all grass."""
+    rng = np.random.default_rng(3)
+    cases = [  # (shape, least solid share): a thin trunk at 2.5 m keeps only its middle
+        (Cylinder(1.2, 0.0, 0.2, 1.0), 0.6), (Cylinder(2.5, 0.5, 0.1, 1.0), 0.05),
+        (Box((1.0, -2, 0), (1.2, 2, 1)), 0.6),
+    ]
+    for shape, share in cases:
+        scan = ray_cast_scan([shape], columns=1800)
+        noisy = dataclasses.replace(scan, ranges_m=scan.ranges_m + rng.normal(0, 0.02, scan.ranges_m.shape))
+        for s in (scan, noisy):
+            points, solid = obstacle_returns(s, CFG)
+            assert points.shape[0] == solid.shape[0] > 0
+            assert solid.mean() > share
+    for seed in range(4):
+        grass = ray_cast_scan(grass=[Box((0.9, -3.0, 0.0), (3.0, 3.0, 0.9))], columns=1800, seed=seed)
+        points, solid = obstacle_returns(grass, CFG)
+        assert points.shape[0] > 1000 and not solid.any()
+    wall = _grass_wall()
+    np.testing.assert_array_equal(obstacle_returns(wall, CFG)[0], obstacle_points(wall, CFG))
+    assert obstacle_returns(None, CFG)[1].shape == (0,)
+
+
+def test_unreliable_scan_keeps_va_against_a_trunk() -> None:
+    """r_point <= r_th drops the distance term, but with ``solid_va`` a trunk ahead still removes the
+    velocities that cannot stop before it; Algorithm 1 as printed (``solid_va=False``) drives on."""
+    scan = ray_cast_scan([Cylinder(1.6, 0.0, 0.2, 1.0)], columns=1800)
+    predictor = FakePredictor(constant_e(0.9), r_point=0.2)
+    d = DWAPlanner().plan(observation(v=0.8, lidar=scan), GOAL_AHEAD, predictor)
+    assert not d.lidar_trusted
+    v_top = max(c.v_mps for c in d.candidates)
+    fastest = [c for c in d.candidates if c.v_mps == v_top]  # 1.0 m/s: 0.7 m free, no stopping there
+    assert fastest and all(not c.admissible and not c.in_search_space for c in fastest)
+    assert d.v_mps < v_top
+    for c in d.candidates:  # still no dist term
+        assert c.q == pytest.approx(CFG.weights.gamma_1 * c.heading + CFG.weights.gamma_2 * c.velocity)
+    printed = DWAPlanner(DWAConfig(solid_va=False)).plan(
+        observation(v=0.8, lidar=scan), GOAL_AHEAD, predictor)
+    assert printed.w_radps == 0.0 and printed.v_mps == v_top
 
 
 def test_r_point_equal_to_r_th_is_unreliable() -> None:
@@ -374,12 +426,20 @@ def test_fallback_does_not_turn_into_an_obstacle() -> None:
     assert d.mode == "fallback_stop" and (d.v_mps, d.w_radps) == (0.0, 0.0)
 
 
-def test_untrusted_lidar_fallback_turn_is_not_vetoed_by_points() -> None:
-    """When the point cloud is unreliable its points cannot veto the fallback turn either."""
+def test_untrusted_lidar_fallback_turn_is_checked_against_solid_returns() -> None:
+    """When the point cloud is unreliable, solid returns (posts at the corners) still veto the
+    fallback turn, scattered ones (grass all round) do not; with Algorithm 1 as printed
+    (``solid_va=False``) no return vetoes it."""
     hx, hy = CFG.half_extent_m
-    posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.12), 0.04, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
-    obs = observation(v=0.0, lidar=ray_cast_scan(posts, columns=1440))
-    d = DWAPlanner().plan(obs, GOAL_AHEAD, FakePredictor(constant_e(0.1), r_point=0.1))
+    posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.22), 0.12, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
+    obs = observation(v=0.0, lidar=ray_cast_scan(posts, columns=1800))
+    failing = FakePredictor(constant_e(0.1), r_point=0.1)
+    d = DWAPlanner().plan(obs, GOAL_AHEAD, failing)
+    assert d.mode == "fallback_stop" and (d.v_mps, d.w_radps) == (0.0, 0.0)
+    d = DWAPlanner(DWAConfig(solid_va=False)).plan(obs, GOAL_AHEAD, failing)
+    assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
+    grass = ray_cast_scan(grass=[Box((-3.0, -3.0, 0.0), (3.0, 3.0, 0.9))], columns=1800)
+    d = DWAPlanner().plan(observation(v=0.0, lidar=grass), GOAL_AHEAD, failing)
     assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
 
 
