@@ -39,7 +39,9 @@ One planning cycle, in the paper's steps:
    reliability switch of line 8 never fires, since a few near returns do not lower r_point. Once the
    robot is down to a creep, V_a and ``dist`` are dropped for that cycle, as line 8 does for an
    unreliable scan, and GrASPE's gate chooses among the velocities no faster than the creep speed
-   (mode ``lidar_blocked``). At speed an empty V_a still means braking: the robot first stops.
+   (mode ``lidar_blocked``). At speed an empty V_a still means braking: the robot first stops. With
+   ``solid_va`` the creep velocities must still be admissible against the solid returns (item 6):
+   stems and leaves, whose returns jitter, do not stop the creep, a rock or a trunk does.
 10. No candidate passes (DESIGN item 9, :class:`DWAPlanner`): turn in place towards the heading with
    the best success probability (LiDAR-only DWA: the most open heading) for at most
    ``fallback_max_cycles`` cycles, then stop.
@@ -129,13 +131,24 @@ class DWAConfig:
         solid_va: Whether an unreliable scan (``r_point <= r_th``) keeps V_a against its *solid*
             returns (:func:`solid_returns`) instead of dropping it (item 6 of the module docstring;
             False is Algorithm 1 as printed). The fallback's turn in place is then checked against
-            them too.
+            them too, and so is the creep of item 9.
         solid_neighbours: Returns on each side along the ring that a solid return's neighbourhood
             holds (3).
         solid_spacing_deg: Azimuth between those neighbours [deg] (0.6, as r_point's smoothness).
-        solid_max_incidence_deg: Steepest surface, to the beam, a solid neighbourhood may have [deg].
-        solid_range_noise_m: Range noise the solid test allows for [m] (0.03, the VLP-16's
-            accuracy): steps up to ``3 sqrt(2)`` times it always pass.
+        solid_run: Columns on each side whose returns must pass the neighbourhood test too (2).
+        solid_max_incidence_deg: Steepest surface, to the beam, a solid neighbourhood may have [deg]
+            (70).
+        solid_range_noise_m: Range noise of a hard surface the solid test allows for [m] (0.02, a
+            VLP-16's). Foliage, whose returns jitter by several centimetres more, mostly fails it.
+        solid_noise_steps: Range steps up to ``solid_noise_steps sqrt(2) solid_range_noise_m`` (the
+            difference of two noisy returns) always pass the solid test (2.5).
+        memory_s: How long the solid returns of earlier scans are remembered [s] (0: no memory).
+            The LiDAR on Spot's back does not see a low rock once it is within about 1.5 m (the
+            lowest ring passes over it), so the check forgets it just before the robot reaches it;
+            the remembered returns (kept in the odometry frame, :class:`ObstacleMemory`) that the
+            current scan cannot see join its obstacles. Only solid returns are kept, so that
+            scattering (tall grass) does not pile up into a wall.
+        memory_radius_m: Remembered returns farther than this from the robot are dropped [m].
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
         blocked_creep_mps: Creep speed for a cycle in which the LiDAR admits no velocity but GrASPE
             passes some [m/s]: at or below it, V_a and ``dist`` are dropped for the cycle and only
@@ -180,8 +193,12 @@ class DWAConfig:
     solid_va: bool = True
     solid_neighbours: int = 3
     solid_spacing_deg: float = 0.6
-    solid_max_incidence_deg: float = 80.0
-    solid_range_noise_m: float = 0.03
+    solid_run: int = 2
+    solid_max_incidence_deg: float = 70.0
+    solid_range_noise_m: float = 0.02
+    solid_noise_steps: float = 2.5
+    memory_s: float = 5.0
+    memory_radius_m: float = 2.5
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
     recovery_w_radps: float = 0.5
@@ -193,7 +210,8 @@ class DWAConfig:
             "v_max_mps", "w_max_radps", "a_v_mps2", "a_w_radps2", "window_dt_s", "period_s",
             "step_dt_s", "trajectory_dt_s", "path_step_m", "turn_step_rad", "grid_cell_m",
             "footprint_length_m", "footprint_width_m", "obstacle_max_height_m", "distance_cap_m",
-            "max_sensor_age_s", "recovery_w_radps", "solid_spacing_deg",
+            "max_sensor_age_s", "recovery_w_radps", "solid_spacing_deg", "memory_radius_m",
+            "solid_noise_steps",
         ):
             require_positive(name, f, getattr(self, f))
         for f in ("j_v_mps3", "j_w_radps3"):  # inf: instant braking
@@ -202,6 +220,7 @@ class DWAConfig:
                 raise ParameterError(name, f, value, "expected a number > 0 (inf for instant braking)")
         for f in ("n_v", "n_w", "horizon_steps", "fallback_max_cycles", "solid_neighbours"):
             require_positive_int(name, f, getattr(self, f))
+        require_range(name, "solid_run", self.solid_run, 0, 100)
         require_range(name, "v_min_mps", self.v_min_mps, 0.0, self.v_max_mps)
         if self.v_min_mps >= self.v_max_mps:
             raise ParameterError(
@@ -222,6 +241,7 @@ class DWAConfig:
         require_range(name, "r_th", self.r_th, 0.0, 1.0)
         require_range(name, "solid_max_incidence_deg", self.solid_max_incidence_deg, 0.0, 89.9)
         require_range(name, "solid_range_noise_m", self.solid_range_noise_m, 0.0, 1.0)
+        require_range(name, "memory_s", self.memory_s, 0.0, 600.0)
         if self.recovery_w_radps > self.w_max_radps:
             raise ParameterError(
                 name, "recovery_w_radps", self.recovery_w_radps,
@@ -324,9 +344,12 @@ def obstacle_points(scan: LidarScan | None, config: DWAConfig) -> np.ndarray:
     return obstacle_returns(scan, config)[0]
 
 
-def obstacle_returns(scan: LidarScan | None, config: DWAConfig) -> tuple[np.ndarray, np.ndarray]:
-    """``(points, solid)``: the obstacle returns' ``(N, 2)`` xy [m] (:func:`obstacle_points`) and
-    ``(N,)`` bool, whether each lies on a locally consistent surface (:func:`solid_returns`).
+def obstacle_returns(
+    scan: LidarScan | None, config: DWAConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(points, solid, height)``: the obstacle returns' ``(N, 2)`` xy [m] (:func:`obstacle_points`),
+    ``(N,)`` bool, whether each lies on a locally consistent surface (:func:`solid_returns`), and
+    ``(N,)`` their heights z [m], all in the footprint frame.
 
     Only the returns that can pass both of :func:`obstacle_points`' tests are turned into points, in
     the arithmetic of :meth:`~graspe.interfaces.LidarScan.points_footprint`: a point of range r lies at
@@ -334,7 +357,7 @@ def obstacle_returns(scan: LidarScan | None, config: DWAConfig) -> tuple[np.ndar
     ``z_max`` in magnitude its horizontal distance is at least ``sqrt((r - |t|)^2 - z_max^2)``.
     """
     if scan is None:
-        return np.zeros((0, 2)), np.zeros(0, dtype=bool)
+        return np.zeros((0, 2)), np.zeros(0, dtype=bool), np.zeros(0)
     reach = config.v_max_mps * config.horizon_s + math.hypot(*config.half_extent_m) + 0.1  # [m]
     z_abs = max(abs(config.obstacle_min_height_m), abs(config.obstacle_max_height_m))
     t = scan.mount.translation()
@@ -354,7 +377,7 @@ def obstacle_returns(scan: LidarScan | None, config: DWAConfig) -> tuple[np.ndar
         keep &= (z > config.obstacle_min_height_m) & (z <= config.obstacle_max_height_m)
         keep &= np.hypot(pts[:, 0], pts[:, 1]) <= reach
     solid = solid_returns(scan, rows[keep], cols[keep], config)
-    return np.ascontiguousarray(pts[keep, :2]), solid
+    return np.ascontiguousarray(pts[keep, :2]), solid, np.ascontiguousarray(pts[keep, 2])
 
 
 def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: DWAConfig) -> np.ndarray:
@@ -362,13 +385,14 @@ def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: D
 
     A return is *solid* when of the ``solid_neighbours`` returns on each side of it along its ring,
     spaced ``solid_spacing_deg`` apart, all but at most one exist (a VLP-16 loses many returns within
-    a metre) and no range step between consecutive ones exceeds what a surface at
-    ``solid_max_incidence_deg`` to the beam gives, nor ``3 sqrt(2)`` times the range noise
-    (``solid_range_noise_m``), and the returns in the next column on both sides are solid too (a
-    consistent neighbourhood among scattered returns is chance, three side by side are not).
-    Trunks, rocks, bushes, walls and stems are solid; the returns scattered through tall grass (a
-    random depth inside the patch at every ray) are not, nor are the returns at an occlusion
-    boundary. This is the neighbourhood test of LOAM's feature selection (and of r_point's), with a
+    a metre) and no range step between consecutive ones exceeds both what a surface at
+    ``solid_max_incidence_deg`` to the beam gives and ``solid_noise_steps`` standard deviations of
+    the difference of two returns with the range noise ``solid_range_noise_m``; and the returns of
+    the ``solid_run`` next columns on both sides pass too (a consistent neighbourhood among
+    scattered or jittering returns is chance, five side by side are not). Trunks, rocks, bushes and
+    walls are solid; the returns scattered through tall grass (a random depth inside the patch at
+    every ray) are not, nor, mostly, the jittering returns of foliage, nor the returns at an
+    occlusion boundary. This is the neighbourhood test of LOAM's feature selection (and of r_point's), with a
     noise floor, so that a surface a metre away keeps its returns.
     """
     ranges = np.asarray(scan.ranges_m, dtype=np.float64)
@@ -384,7 +408,7 @@ def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: D
     r0 = ranges[rows, cols]
     limit = np.maximum(
         math.tan(math.radians(config.solid_max_incidence_deg)) * step * q * r0,
-        3.0 * math.sqrt(2.0) * config.solid_range_noise_m,
+        config.solid_noise_steps * math.sqrt(2.0) * config.solid_range_noise_m,
     )
     solid = np.ones(rows.size, dtype=bool)
     for sign in (-1, 1):
@@ -404,17 +428,18 @@ def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: D
             prev = np.where(there, r, prev)
             found += there
         solid &= found >= max(1, s - 1)  # a lost return (near-range dropout) is passed over
-    # A solid return inside scattering is chance: keep those with solid columns on both sides.
+    # A consistent neighbourhood inside scattering or foliage is chance; a run of them is not: keep
+    # the returns whose ``solid_run`` columns on each side pass too.
     grid = np.zeros(ranges.shape, dtype=bool)
     grid[rows[solid], cols[solid]] = True
-    left, right = cols - 1, cols + 1
-    if circular:
-        beside = grid[rows, left % n_cols] & grid[rows, right % n_cols]
-    else:
-        beside = (grid[rows, np.maximum(left, 0)] & (left >= 0)) & (
-            grid[rows, np.minimum(right, n_cols - 1)] & (right < n_cols)
-        )
-    return solid & beside
+    run = solid.copy()
+    for o in range(1, config.solid_run + 1):
+        for c in (cols - o, cols + o):
+            if circular:
+                run &= grid[rows, c % n_cols]
+            else:
+                run &= grid[rows, np.clip(c, 0, n_cols - 1)] & (c >= 0) & (c < n_cols)
+    return run
 
 
 def footprint_samples(config: DWAConfig) -> np.ndarray:
@@ -792,6 +817,83 @@ def _finite_or(value: float, default: float) -> float:
     return float(value) if isinstance(value, int | float) and math.isfinite(value) else default
 
 
+class ObstacleMemory:
+    """The solid obstacle returns of recent scans, kept in the odometry frame (``DWAConfig.memory_s``),
+    to fill the LiDAR's blind zone.
+
+    Only the remembered returns that the current scan cannot see join its obstacles: those below the
+    lowest ring (less half a ring spacing) as seen from the sensor now, or nearer than
+    ``min_range_m``. What the scan can see, it reports itself; so the memory never piles returns up
+    in view, and only holds what passed out of view, such as a low rock that the lowest ring passes
+    over once the robot is within about 1.5 m of it. One entry per grid cell (``grid_cell_m``), the
+    newest kept; entries older than ``memory_s`` or farther than ``memory_radius_m`` from the robot
+    are dropped at each update.
+    """
+
+    def __init__(self, config: DWAConfig, min_range_m: float = 0.4) -> None:
+        self.config = config
+        self.min_range_m = min_range_m
+        self._xyz = np.zeros((0, 3))
+        self._stamp = np.zeros(0)
+        self._last_scan_s = math.nan
+
+    def __len__(self) -> int:
+        return int(self._xyz.shape[0])
+
+    def clear(self) -> None:
+        """Forget every remembered return."""
+        self._xyz, self._stamp, self._last_scan_s = np.zeros((0, 3)), np.zeros(0), math.nan
+
+    def update(
+        self, now_s: float, pose: tuple[float, float, float], scan: LidarScan | None,
+        points: np.ndarray, solid: np.ndarray, height: np.ndarray,
+    ) -> np.ndarray:
+        """Remember this scan's solid returns; return the earlier ones it cannot see.
+
+        Args:
+            now_s: The observation's stamp [s].
+            pose: The robot's odometry pose ``(x, y, yaw)`` at the observation.
+            scan: The scan (``None``: no scan, every remembered return is out of view; a scan whose
+                stamp was seen before adds nothing).
+            points: ``(N, 2)`` this scan's obstacle returns, footprint frame [m].
+            solid: ``(N,)`` which of them are solid.
+            height: ``(N,)`` their heights [m].
+
+        Returns:
+            ``(M, 2)`` remembered returns of earlier scans out of the scan's view, footprint frame [m].
+        """
+        c = self.config
+        x, y, yaw = pose
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        d = self._xyz[:, :2] - (x, y)
+        local = np.stack(
+            [cos * d[:, 0] + sin * d[:, 1], -sin * d[:, 0] + cos * d[:, 1], self._xyz[:, 2]], axis=1
+        )
+        keep = (now_s - self._stamp <= c.memory_s) & (np.hypot(local[:, 0], local[:, 1]) <= c.memory_radius_m)
+        self._xyz, self._stamp, local = self._xyz[keep], self._stamp[keep], local[keep]
+        out_of_view = np.ones(local.shape[0], dtype=bool)
+        if scan is not None and local.shape[0]:
+            sensor = (local - scan.mount.translation()) @ scan.mount.rotation()  # into the sensor frame
+            dist = np.hypot(sensor[:, 0], sensor[:, 1])
+            el = np.sort(np.asarray(scan.elevation_rad, dtype=np.float64))
+            half_gap = 0.5 * float(np.median(np.diff(el))) if el.size > 1 else 0.0
+            below = np.arctan2(sensor[:, 2], dist) < el[0] - half_gap
+            out_of_view = below | (np.linalg.norm(sensor, axis=1) < self.min_range_m)
+        if scan is not None and scan.stamp_s != self._last_scan_s:
+            self._last_scan_s = scan.stamp_s
+            near = solid & (np.hypot(points[:, 0], points[:, 1]) <= c.memory_radius_m)
+            new, z = points[near], height[near]
+            world = np.stack(
+                [x + cos * new[:, 0] - sin * new[:, 1], y + sin * new[:, 0] + cos * new[:, 1], z], axis=1
+            )
+            xyz = np.concatenate([world, self._xyz])
+            stamp = np.concatenate([np.full(world.shape[0], scan.stamp_s), self._stamp])
+            cells = np.floor(xyz / c.grid_cell_m).astype(np.int64)
+            _, first = np.unique(cells, axis=0, return_index=True)  # the newest entry of each cell
+            self._xyz, self._stamp = xyz[first], stamp[first]
+        return np.ascontiguousarray(local[out_of_view, :2])
+
+
 class _LidarHalf(NamedTuple):
     points: np.ndarray  # (N, 2) obstacle returns, footprint frame [m]
     free_d: np.ndarray  # (K,) free path against all of them [m]
@@ -836,6 +938,7 @@ class DWAPlanner:
         self.config = config if config is not None else DWAConfig()
         self.overlap = overlap
         self._side = SideThread("dwa-geometry")  # copies and forked children start their own
+        self._memory = ObstacleMemory(self.config)
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
         c = self.config
@@ -843,12 +946,19 @@ class DWAPlanner:
         self._times_s = np.linspace(0.0, c.horizon_s, n + 1)
         self._times_s.setflags(write=False)
 
-    def _geometry(self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool) -> _LidarHalf:
-        """The LiDAR half of a cycle (lines 10-12): V_a on every obstacle return and, for GrASPE with
-        ``solid_va``, on the solid ones (the V_a an unreliable scan keeps)."""
+    def _geometry(
+        self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool, now_s: float,
+        pose: tuple[float, float, float],
+    ) -> _LidarHalf:
+        """The LiDAR half of a cycle (lines 10-12): V_a on every obstacle return (with the remembered
+        ones) and, for GrASPE with ``solid_va``, on the solid ones (the V_a an unreliable scan keeps)."""
         t = time.perf_counter()
         c = self.config
-        points, solid = obstacle_returns(lidar, c)
+        points, solid, height = obstacle_returns(lidar, c)
+        if c.memory_s > 0.0:
+            earlier = self._memory.update(now_s, pose, lidar, points, solid, height)
+            points = np.concatenate([points, earlier])
+            solid = np.concatenate([solid, np.ones(earlier.shape[0], dtype=bool)])
         free_d, admissible = self._admissible(cand, points)
         if lidar is None and not has_predictor:
             admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
@@ -880,9 +990,10 @@ class DWAPlanner:
         return self._fallback_cycles > self.config.fallback_max_cycles
 
     def reset(self) -> None:
-        """Forget the fallback state (call at the start of an episode)."""
+        """Forget the fallback state and the remembered returns (call at the start of an episode)."""
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
+        self._memory.clear()
 
     def candidates(self, v_mps: float, w_radps: float) -> np.ndarray:
         """The K candidates of ``V_s ∩ V_d`` around the current ``(v, w)``."""
@@ -957,7 +1068,7 @@ class DWAPlanner:
         if predictor is not None and self.overlap:
             side = getattr(predictor, "side_thread", None)  # GraspePredictor's: one thread, not two
             pool = side() if callable(side) else self._side.executor()
-            geometry = pool.submit(self._geometry, cand, lidar, True)
+            geometry = pool.submit(self._geometry, cand, lidar, True, now, (pose.x, pose.y, pose.yaw))
 
         # GrASPE: every candidate in one batch (DESIGN item 8).
         e_hat: np.ndarray | None = None
@@ -982,7 +1093,7 @@ class DWAPlanner:
             half = geometry.result()
             timings["obstacles_wait"] = (time.perf_counter() - t) * 1e3
         else:
-            half = self._geometry(cand, lidar, predictor is not None)
+            half = self._geometry(cand, lidar, predictor is not None, now, (pose.x, pose.y, pose.yaw))
         timings["obstacles"] = half.ms
         points, free_d, admissible = half.points, half.free_d, half.admissible
         solid_va = c.solid_va and not lidar_trusted and lidar is not None
@@ -1002,6 +1113,8 @@ class DWAPlanner:
             and abs(odom.twist.v_x) <= c.blocked_creep_mps + 1e-9  # odometry checked finite above
         ):
             creep = progress & (cand[:, 0] <= c.blocked_creep_mps + 1e-12)
+            if c.solid_va:  # hard surfaces still stop the creep; foliage does not
+                creep &= half.solid_admissible
             q_creep = objective(heading, velocity, None, c.weights)
             chosen, rejected = select_candidate(q_creep, creep, e_min, c.weights.e_th)
             if chosen is not None:
@@ -1136,6 +1249,7 @@ __all__ = [
     "DWAPlanner",
     "Decision",
     "DecisionMode",
+    "ObstacleMemory",
     "Window",
     "admissible_velocities",
     "braking_distance",

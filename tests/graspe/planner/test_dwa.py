@@ -33,6 +33,7 @@ from graspe.params import PlannerParams
 from graspe.planner.dwa import (
     DWAConfig,
     DWAPlanner,
+    ObstacleMemory,
     admissible_velocities,
     braking_distance,
     collision_index,
@@ -249,19 +250,19 @@ def test_solid_returns_keep_surfaces_and_drop_scattering() -> None:
     returns scattered through a grass patch are not, nor is any return when the scan is all grass."""
     rng = np.random.default_rng(3)
     cases = [  # (shape, least solid share): a thin trunk at 2.5 m keeps only its middle
-        (Cylinder(1.2, 0.0, 0.2, 1.0), 0.6), (Cylinder(2.5, 0.5, 0.1, 1.0), 0.05),
-        (Box((1.0, -2, 0), (1.2, 2, 1)), 0.6),
+        (Cylinder(1.2, 0.0, 0.2, 1.0), 0.4), (Cylinder(2.5, 0.5, 0.1, 1.0), 0.03),
+        (Box((1.0, -2, 0), (1.2, 2, 1)), 0.4),
     ]
     for shape, share in cases:
         scan = ray_cast_scan([shape], columns=1800)
         noisy = dataclasses.replace(scan, ranges_m=scan.ranges_m + rng.normal(0, 0.02, scan.ranges_m.shape))
         for s in (scan, noisy):
-            points, solid = obstacle_returns(s, CFG)
+            points, solid, _ = obstacle_returns(s, CFG)
             assert points.shape[0] == solid.shape[0] > 0
             assert solid.mean() > share
     for seed in range(4):
         grass = ray_cast_scan(grass=[Box((0.9, -3.0, 0.0), (3.0, 3.0, 0.9))], columns=1800, seed=seed)
-        points, solid = obstacle_returns(grass, CFG)
+        points, solid, _ = obstacle_returns(grass, CFG)
         assert points.shape[0] > 1000 and not solid.any()
     wall = _grass_wall()
     np.testing.assert_array_equal(obstacle_returns(wall, CFG)[0], obstacle_points(wall, CFG))
@@ -284,6 +285,53 @@ def test_unreliable_scan_keeps_va_against_a_trunk() -> None:
     printed = DWAPlanner(DWAConfig(solid_va=False)).plan(
         observation(v=0.8, lidar=scan), GOAL_AHEAD, predictor)
     assert printed.w_radps == 0.0 and printed.v_mps == v_top
+
+
+def _rock_ahead(x_robot: float, stamp_s: float, rock_x: float = 2.2) -> Observation:
+    """A low rock (0.3 m, a box 0.3 m deep) ``rock_x`` m down the x axis, seen from ``x_robot``."""
+    rel = rock_x - x_robot
+    scan = ray_cast_scan([Box((rel, -0.4, 0.0), (rel + 0.3, 0.4, 0.3))], columns=1800, stamp_s=stamp_s)
+    return observation(v=0.3, pose=Pose(x=x_robot), lidar=scan, stamp_s=stamp_s)
+
+
+def test_memory_keeps_a_low_rock_the_lidar_no_longer_sees() -> None:
+    """At 2 m the rings below the horizon hit the rock; at 1 m the lowest ring passes over it, and
+    only the remembered returns keep the straight candidates from driving into it."""
+    far, near = _rock_ahead(0.0, 0.0), _rock_ahead(1.35, 1.0)
+    assert obstacle_points(near.lidar, CFG).shape[0] == 0  # out of the scan's view
+    assert obstacle_points(far.lidar, CFG).shape[0] > 0
+    for predictor in (None, FakePredictor(constant_e(0.9), r_point=0.8),
+                      FakePredictor(constant_e(0.9), r_point=0.2)):
+        planner = DWAPlanner()
+        planner.plan(far, GOAL_AHEAD, predictor)
+        d = planner.plan(near, GOAL_AHEAD, predictor)
+        straight = [c for c in d.candidates if c.w_radps == 0.0 and c.v_mps > 0]
+        assert straight and not any(c.admissible for c in straight)
+        assert d.w_radps != 0.0 or d.v_mps == 0.0
+        forgetful = DWAPlanner(DWAConfig(memory_s=0.0))
+        forgetful.plan(far, GOAL_AHEAD, predictor)
+        d = forgetful.plan(near, GOAL_AHEAD, predictor)
+        assert all(c.admissible for c in d.candidates)
+    planner = DWAPlanner()  # too old to remember, and forgotten at a reset
+    planner.plan(far, GOAL_AHEAD)
+    assert all(c.admissible for c in planner.plan(_rock_ahead(1.35, 9.0), GOAL_AHEAD).candidates)
+    planner.plan(far, GOAL_AHEAD)
+    planner.reset()
+    assert all(c.admissible for c in planner.plan(near, GOAL_AHEAD).candidates)
+
+
+def test_memory_defers_to_the_scan_where_the_scan_can_see() -> None:
+    """A remembered trunk that the current scan sees is gone (the scan shows free space there) does
+    not block: the memory fills the blind zone only, and holds solid returns only (no grass)."""
+    trunk = observation(v=0.8, lidar=ray_cast_scan([Cylinder(1.6, 0.0, 0.2, 1.0)], columns=1800), stamp_s=0.0)
+    gone = observation(v=0.8, lidar=ray_cast_scan([], columns=1800, stamp_s=0.1), stamp_s=0.1)
+    planner = DWAPlanner()
+    assert not all(c.admissible for c in planner.plan(trunk, GOAL_AHEAD).candidates)
+    assert all(c.admissible for c in planner.plan(gone, GOAL_AHEAD).candidates)
+    memory = ObstacleMemory(CFG)
+    points, solid, height = obstacle_returns(_grass_wall(), CFG)
+    memory.update(0.0, (0.0, 0.0, 0.0), _grass_wall(), points, solid, height)
+    assert len(memory) == 0 and points.shape[0] > 0
 
 
 def test_r_point_equal_to_r_th_is_unreliable() -> None:
@@ -444,12 +492,15 @@ def test_untrusted_lidar_fallback_turn_is_checked_against_solid_returns() -> Non
 
 
 def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
-    """A trusted scan that admits nothing (a wall of returns just ahead, as pliable plants give):
-    at rest, GrASPE's gate picks a creep velocity without V_a; at speed, the robot brakes first;
-    a gate that passes nothing still ends in the fallback; the LiDAR-only DWA never creeps."""
+    """A trusted scan that admits nothing (a wall of returns just ahead, jittering as pliable plants'
+    do): at rest, GrASPE's gate picks a creep velocity without V_a; at speed, the robot brakes first;
+    a gate that passes nothing still ends in the fallback; the LiDAR-only DWA never creeps; a hard
+    wall (solid returns) stops the creep too."""
     hx, _ = CFG.half_extent_m
     wall = [Box((hx + 0.05, -3.0, 0.0), (hx + 0.1, 3.0, 1.0))]
-    scan = ray_cast_scan(wall, columns=1440)
+    hard = ray_cast_scan(wall, columns=1800)
+    jitter = np.random.default_rng(0).normal(0.0, 0.054, hard.ranges_m.shape)  # foliage: 5 cm + 2 cm
+    scan = dataclasses.replace(hard, ranges_m=hard.ranges_m + jitter)
     passing = FakePredictor(constant_e(0.9), r_point=0.8)
     d = DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
     assert d.mode == "lidar_blocked" and d.lidar_trusted
@@ -464,6 +515,9 @@ def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
         observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
     assert off.mode.startswith("fallback")
     assert DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD).mode.startswith("fallback")
+    assert DWAPlanner().plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing).mode.startswith("fallback")
+    printed = DWAPlanner(DWAConfig(solid_va=False)).plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing)
+    assert printed.mode == "lidar_blocked"
 
 
 # -- goal -------------------------------------------------------------------------------------------
