@@ -9,9 +9,11 @@ One planning cycle, in the paper's steps:
    trajectory the heading is judged on and GrASPE scores.
 4. ``V_a`` (line 12, :func:`admissible_velocities`): velocities from which the robot can stop before the
    nearest obstacle on its curve (Fox et al., 1997), with the obstacles the LiDAR returns above the
-   ground (:func:`obstacle_points`). The free path is measured along the curve of curvature ``w / v``
-   for a fixed length (:func:`predict_path`, :func:`obstacle_distance`), as Fox et al. do, so slowing
-   down never pushes an obstacle past the time horizon and out of sight.
+   ground (:func:`obstacle_points`) and the remembered solid returns that the scan can no longer see
+   (:class:`ObstacleMemory`: a low rock under the lowest ring, within 1.5 m; not in the paper). The
+   free path is measured along the curve of curvature ``w / v`` for a fixed length
+   (:func:`predict_path`, :func:`obstacle_distance`), as Fox et al. do, so slowing down never pushes
+   an obstacle past the time horizon and out of sight.
 5. ``Q = γ1 heading + γ2 vel + γ3 dist`` (lines 10, 14, :func:`objective`) with every term normalised to
    [0, 1] (:func:`heading_term`, :func:`velocity_term`, :func:`distance_term`). The weights follow the
    parameter table (γ2 velocity = 0.5, γ3 obstacle distance = 3.2), not Algorithm 1's printed order
@@ -149,6 +151,8 @@ class DWAConfig:
             current scan cannot see join its obstacles. Only solid returns are kept, so that
             scattering (tall grass) does not pile up into a wall.
         memory_radius_m: Remembered returns farther than this from the robot are dropped [m].
+        memory_confirm_scans: Scans that must have seen a solid return in a grid cell before the
+            memory uses it (2).
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
         blocked_creep_mps: Creep speed for a cycle in which the LiDAR admits no velocity but GrASPE
             passes some [m/s]: at or below it, V_a and ``dist`` are dropped for the cycle and only
@@ -199,6 +203,7 @@ class DWAConfig:
     solid_noise_steps: float = 2.5
     memory_s: float = 5.0
     memory_radius_m: float = 2.5
+    memory_confirm_scans: int = 2
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
     recovery_w_radps: float = 0.5
@@ -218,7 +223,8 @@ class DWAConfig:
             value = getattr(self, f)
             if not (isinstance(value, int | float) and value > 0.0 and not math.isnan(value)):
                 raise ParameterError(name, f, value, "expected a number > 0 (inf for instant braking)")
-        for f in ("n_v", "n_w", "horizon_steps", "fallback_max_cycles", "solid_neighbours"):
+        for f in ("n_v", "n_w", "horizon_steps", "fallback_max_cycles", "solid_neighbours",
+                  "memory_confirm_scans"):
             require_positive_int(name, f, getattr(self, f))
         require_range(name, "solid_run", self.solid_run, 0, 100)
         require_range(name, "v_min_mps", self.v_min_mps, 0.0, self.v_max_mps)
@@ -337,8 +343,10 @@ def obstacle_points(scan: LidarScan | None, config: DWAConfig) -> np.ndarray:
     """``(N, 2)`` xy [m] of the LiDAR returns that are obstacles to the footprint.
 
     A return is an obstacle when its footprint-frame height lies in
-    ``(obstacle_min_height_m, obstacle_max_height_m]`` (above the ground, below the robot's top) and it
-    lies within reach of any candidate trajectory. Non-finite points are dropped.
+    ``(obstacle_min_height_m, obstacle_max_height_m]`` (above the ground, below the robot's top), it
+    lies within reach of any candidate trajectory, and outside the body's outline (the footprint
+    without its margin: what lies inside it is what the robot stands in, pliable vegetation or its
+    own legs, since a hard object there would have been a collision). Non-finite points are dropped.
     See :func:`obstacle_returns` for the arithmetic.
     """
     return obstacle_returns(scan, config)[0]
@@ -376,6 +384,11 @@ def obstacle_returns(
         keep = np.isfinite(pts).all(axis=1)
         keep &= (z > config.obstacle_min_height_m) & (z <= config.obstacle_max_height_m)
         keep &= np.hypot(pts[:, 0], pts[:, 1]) <= reach
+        # inside the body's own outline only what the robot stands in can be: pliable stems or leaves
+        # (a hard object there would have been a collision already), or its own legs
+        keep &= (np.abs(pts[:, 0]) > 0.5 * config.footprint_length_m) | (
+            np.abs(pts[:, 1]) > 0.5 * config.footprint_width_m
+        )
     solid = solid_returns(scan, rows[keep], cols[keep], config)
     return np.ascontiguousarray(pts[keep, :2]), solid, np.ascontiguousarray(pts[keep, 2])
 
@@ -825,30 +838,32 @@ class ObstacleMemory:
     lowest ring (less half a ring spacing) as seen from the sensor now, or nearer than
     ``min_range_m``. What the scan can see, it reports itself; so the memory never piles returns up
     in view, and only holds what passed out of view, such as a low rock that the lowest ring passes
-    over once the robot is within about 1.5 m of it. One entry per grid cell (``grid_cell_m``), the
-    newest kept; entries older than ``memory_s`` or farther than ``memory_radius_m`` from the robot
-    are dropped at each update.
+    over once the robot is within about 1.5 m of it. The memory is a set of grid cells
+    (``grid_cell_m``) with the newest return of each and the number of scans that saw one there; only
+    cells seen solid in ``memory_confirm_scans`` scans count, so that the rare chance-solid return of
+    foliage does not pile up, while a rock's cells are seen by scan after scan. Cells older than
+    ``memory_s`` or farther than ``memory_radius_m`` from the robot are dropped at each update, and
+    none inside the body's outline is used (see :func:`obstacle_points`).
     """
 
     def __init__(self, config: DWAConfig, min_range_m: float = 0.4) -> None:
         self.config = config
         self.min_range_m = min_range_m
-        self._xyz = np.zeros((0, 3))
-        self._stamp = np.zeros(0)
-        self._last_scan_s = math.nan
+        self.clear()
 
     def __len__(self) -> int:
         return int(self._xyz.shape[0])
 
     def clear(self) -> None:
         """Forget every remembered return."""
-        self._xyz, self._stamp, self._last_scan_s = np.zeros((0, 3)), np.zeros(0), math.nan
+        self._xyz, self._stamp, self._seen = np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
+        self._last_scan_s = math.nan
 
     def update(
         self, now_s: float, pose: tuple[float, float, float], scan: LidarScan | None,
         points: np.ndarray, solid: np.ndarray, height: np.ndarray,
     ) -> np.ndarray:
-        """Remember this scan's solid returns; return the earlier ones it cannot see.
+        """Remember this scan's solid returns; return the confirmed earlier ones it cannot see.
 
         Args:
             now_s: The observation's stamp [s].
@@ -860,7 +875,7 @@ class ObstacleMemory:
             height: ``(N,)`` their heights [m].
 
         Returns:
-            ``(M, 2)`` remembered returns of earlier scans out of the scan's view, footprint frame [m].
+            ``(M, 2)`` remembered returns out of the scan's view, footprint frame [m].
         """
         c = self.config
         x, y, yaw = pose
@@ -870,15 +885,20 @@ class ObstacleMemory:
             [cos * d[:, 0] + sin * d[:, 1], -sin * d[:, 0] + cos * d[:, 1], self._xyz[:, 2]], axis=1
         )
         keep = (now_s - self._stamp <= c.memory_s) & (np.hypot(local[:, 0], local[:, 1]) <= c.memory_radius_m)
-        self._xyz, self._stamp, local = self._xyz[keep], self._stamp[keep], local[keep]
-        out_of_view = np.ones(local.shape[0], dtype=bool)
+        self._xyz, self._stamp, self._seen = self._xyz[keep], self._stamp[keep], self._seen[keep]
+        local = local[keep]
+        outside = (np.abs(local[:, 0]) > 0.5 * c.footprint_length_m) | (
+            np.abs(local[:, 1]) > 0.5 * c.footprint_width_m
+        )
+        use = (self._seen >= c.memory_confirm_scans) & outside
         if scan is not None and local.shape[0]:
             sensor = (local - scan.mount.translation()) @ scan.mount.rotation()  # into the sensor frame
             dist = np.hypot(sensor[:, 0], sensor[:, 1])
             el = np.sort(np.asarray(scan.elevation_rad, dtype=np.float64))
             half_gap = 0.5 * float(np.median(np.diff(el))) if el.size > 1 else 0.0
             below = np.arctan2(sensor[:, 2], dist) < el[0] - half_gap
-            out_of_view = below | (np.linalg.norm(sensor, axis=1) < self.min_range_m)
+            use &= below | (np.linalg.norm(sensor, axis=1) < self.min_range_m)
+        earlier = np.ascontiguousarray(local[use, :2])
         if scan is not None and scan.stamp_s != self._last_scan_s:
             self._last_scan_s = scan.stamp_s
             near = solid & (np.hypot(points[:, 0], points[:, 1]) <= c.memory_radius_m)
@@ -886,12 +906,16 @@ class ObstacleMemory:
             world = np.stack(
                 [x + cos * new[:, 0] - sin * new[:, 1], y + sin * new[:, 0] + cos * new[:, 1], z], axis=1
             )
+            _, one = np.unique(np.floor(world / c.grid_cell_m).astype(np.int64), axis=0, return_index=True)
+            world = world[one]  # one return per cell and scan
             xyz = np.concatenate([world, self._xyz])
             stamp = np.concatenate([np.full(world.shape[0], scan.stamp_s), self._stamp])
+            seen = np.concatenate([np.ones(world.shape[0], dtype=np.int64), self._seen])
             cells = np.floor(xyz / c.grid_cell_m).astype(np.int64)
-            _, first = np.unique(cells, axis=0, return_index=True)  # the newest entry of each cell
-            self._xyz, self._stamp = xyz[first], stamp[first]
-        return np.ascontiguousarray(local[out_of_view, :2])
+            _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+            self._seen = np.bincount(inverse.reshape(-1), weights=seen).astype(np.int64)  # scans per cell
+            self._xyz, self._stamp = xyz[first], stamp[first]  # the newest return of each cell
+        return earlier
 
 
 class _LidarHalf(NamedTuple):

@@ -297,25 +297,32 @@ def _rock_ahead(x_robot: float, stamp_s: float, rock_x: float = 2.2) -> Observat
 def test_memory_keeps_a_low_rock_the_lidar_no_longer_sees() -> None:
     """At 2 m the rings below the horizon hit the rock; at 1 m the lowest ring passes over it, and
     only the remembered returns keep the straight candidates from driving into it."""
-    far, near = _rock_ahead(0.0, 0.0), _rock_ahead(1.35, 1.0)
+    far, farther, near = _rock_ahead(0.05, 0.0), _rock_ahead(0.0, 0.1), _rock_ahead(1.35, 1.0)
     assert obstacle_points(near.lidar, CFG).shape[0] == 0  # out of the scan's view
     assert obstacle_points(far.lidar, CFG).shape[0] > 0
     for predictor in (None, FakePredictor(constant_e(0.9), r_point=0.8),
                       FakePredictor(constant_e(0.9), r_point=0.2)):
         planner = DWAPlanner()
-        planner.plan(far, GOAL_AHEAD, predictor)
+        for obs in (far, farther):  # two scans confirm the rock's cells
+            planner.plan(obs, GOAL_AHEAD, predictor)
         d = planner.plan(near, GOAL_AHEAD, predictor)
         straight = [c for c in d.candidates if c.w_radps == 0.0 and c.v_mps > 0]
         assert straight and not any(c.admissible for c in straight)
         assert d.w_radps != 0.0 or d.v_mps == 0.0
         forgetful = DWAPlanner(DWAConfig(memory_s=0.0))
-        forgetful.plan(far, GOAL_AHEAD, predictor)
+        for obs in (far, farther):
+            forgetful.plan(obs, GOAL_AHEAD, predictor)
         d = forgetful.plan(near, GOAL_AHEAD, predictor)
         assert all(c.admissible for c in d.candidates)
+    once = DWAPlanner()  # seen by one scan only: not confirmed
+    once.plan(far, GOAL_AHEAD)
+    assert all(c.admissible for c in once.plan(near, GOAL_AHEAD).candidates)
     planner = DWAPlanner()  # too old to remember, and forgotten at a reset
-    planner.plan(far, GOAL_AHEAD)
+    for obs in (far, farther):
+        planner.plan(obs, GOAL_AHEAD)
     assert all(c.admissible for c in planner.plan(_rock_ahead(1.35, 9.0), GOAL_AHEAD).candidates)
-    planner.plan(far, GOAL_AHEAD)
+    for obs in (far, farther):
+        planner.plan(obs, GOAL_AHEAD)
     planner.reset()
     assert all(c.admissible for c in planner.plan(near, GOAL_AHEAD).candidates)
 
@@ -332,6 +339,20 @@ def test_memory_defers_to_the_scan_where_the_scan_can_see() -> None:
     points, solid, height = obstacle_returns(_grass_wall(), CFG)
     memory.update(0.0, (0.0, 0.0, 0.0), _grass_wall(), points, solid, height)
     assert len(memory) == 0 and points.shape[0] > 0
+
+
+def test_returns_inside_the_body_are_not_obstacles() -> None:
+    """A stem inside the body's outline is something the robot stands in (a hard object there would
+    have been a collision): it blocks nothing; the same stem just ahead of the body does."""
+    inside = ray_cast_scan([Cylinder(0.3, 0.0, 0.05, 1.0)], columns=1800)
+    ahead = ray_cast_scan([Cylinder(CFG.footprint_length_m / 2 + 0.15, 0.0, 0.05, 1.0)], columns=1800)
+    pts = obstacle_points(inside, CFG)
+    assert not np.any((np.abs(pts[:, 0]) <= CFG.footprint_length_m / 2)
+                      & (np.abs(pts[:, 1]) <= CFG.footprint_width_m / 2))
+    d = DWAPlanner().plan(observation(v=0.3, lidar=inside), GOAL_AHEAD)
+    assert all(c.admissible for c in d.candidates)
+    d = DWAPlanner().plan(observation(v=0.3, lidar=ahead), GOAL_AHEAD)
+    assert not any(c.admissible for c in d.candidates if c.w_radps == 0.0 and c.v_mps > 0)
 
 
 def test_r_point_equal_to_r_th_is_unreliable() -> None:
