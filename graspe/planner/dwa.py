@@ -60,6 +60,7 @@ the observation's odometry pose.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -115,8 +116,12 @@ class DWAConfig:
         turn_step_rad: Angle step of the in-place turn checked for obstacles [rad].
         grid_cell_m: Cell of the occupancy grid the obstacle check rasterises the points into [m].
         footprint_length_m: Robot footprint length along x [m] (Spot: 1.1).
-        footprint_width_m: Robot footprint width along y [m] (Spot: 0.5).
+        footprint_width_m: Robot footprint width along y [m] (Spot: 0.5 for the body, 0.6 with the
+            legs out to the side in a trot, as the failure detector's footprint).
         safety_margin_m: Margin added on every side of the footprint [m].
+        contact_margin_m: The smaller margin a return already inside ``safety_margin_m`` is
+            checked with [m] (0.05, the failure detector's): such a return blocks a motion only if
+            the footprint with this margin would sweep into it.
         obstacle_min_height_m: LiDAR returns at or below this height above the ground (footprint z)
             are ground [m].
         obstacle_max_height_m: Returns above this height pass over the robot (Spot stands 0.84 m) [m].
@@ -185,8 +190,9 @@ class DWAConfig:
     turn_step_rad: float = 0.1
     grid_cell_m: float = 0.05
     footprint_length_m: float = 1.1
-    footprint_width_m: float = 0.5
+    footprint_width_m: float = 0.6
     safety_margin_m: float = 0.1
+    contact_margin_m: float = 0.05
     obstacle_min_height_m: float = 0.15
     obstacle_max_height_m: float = 1.0
     distance_cap_m: float = 3.0
@@ -233,6 +239,7 @@ class DWAConfig:
                 name, "v_min_mps", self.v_min_mps, f"expected < v_max_mps = {self.v_max_mps}"
             )
         require_range(name, "safety_margin_m", self.safety_margin_m, 0.0, 10.0)
+        require_range(name, "contact_margin_m", self.contact_margin_m, 0.0, self.safety_margin_m)
         require_range(name, "min_speed_mps", self.min_speed_mps, 0.0, self.v_max_mps)
         require_range(name, "blocked_creep_mps", self.blocked_creep_mps, 0.0, self.v_max_mps)
         require_range(name, "reaction_time_s", self.reaction_time_s, 0.0, 10.0)
@@ -562,29 +569,57 @@ def obstacle_distance(candidates: np.ndarray, points_xy: np.ndarray, config: DWA
     """
     n = max(1, math.ceil(config.distance_cap_m / config.path_step_m - 1e-9))
     lengths = np.linspace(0.0, config.distance_cap_m, n + 1)
-    first = collision_index(predict_path(candidates, lengths), points_xy, config)
+    path = predict_path(candidates, lengths)
+    clear, band = _contact_split(points_xy, config)
+    contact = _contact_config(config)
+    hx, hy = (h + config.grid_cell_m for h in contact.half_extent_m)  # the grid's rounding included
+    touching = (np.abs(band[:, 0]) <= hx) & (np.abs(band[:, 1]) <= hy)
+    first = np.full(candidates.shape[0], n + 1, dtype=np.int64)
+    if clear.shape[0]:
+        first = np.minimum(first, collision_index(path, clear, config))
+    if np.any(~touching):
+        first = np.minimum(first, collision_index(path, band[~touching], contact))
+    if np.any(touching):  # within the contact margin now: only a motion towards them is refused
+        first = np.minimum(first, collision_index(path[:, 1:], band[touching], contact) + 1)
     free = np.where(first > n, np.inf, lengths[np.maximum(first - 1, 0)])
     free = np.where(first == 0, 0.0, free)
     return np.where(candidates[:, 0] > 0, free, 0.0)
+
+
+def _contact_split(points_xy: np.ndarray, config: DWAConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(clear, band)``: the points outside the footprint with its margin, and those already inside
+    the margin (checked with ``contact_margin_m`` only, so that a return beside or behind the robot
+    that is already within the margin does not block every motion, while the body still may not
+    touch it)."""
+    hx, hy = config.half_extent_m
+    band = (np.abs(points_xy[:, 0]) <= hx) & (np.abs(points_xy[:, 1]) <= hy)
+    return points_xy[~band], points_xy[band]
+
+
+@functools.lru_cache(maxsize=8)
+def _contact_config(config: DWAConfig) -> DWAConfig:
+    return dataclasses.replace(config, safety_margin_m=config.contact_margin_m)
 
 
 def turn_clearance(w_radps: np.ndarray, points_xy: np.ndarray, config: DWAConfig) -> np.ndarray:
     """The free angle of an in-place turn in the direction of each ``w`` before the footprint sweeps
     into an obstacle [rad] (``inf`` when a half turn is free, 0 when in contact now).
 
-    Points already inside the footprint are left out: they are in contact whatever the robot does,
-    and only new contacts are a reason not to turn.
+    Points already inside the footprint's margin are checked with ``contact_margin_m`` only (see
+    :func:`obstacle_distance`); points inside that too are in contact whatever the robot does, and
+    only new contacts are a reason not to turn.
     """
     w = np.asarray(w_radps, dtype=np.float64).reshape(-1)
-    if points_xy.shape[0]:
-        hx, hy = config.half_extent_m
-        inside = (np.abs(points_xy[:, 0]) <= hx) & (np.abs(points_xy[:, 1]) <= hy)
-        points_xy = points_xy[~inside]
     n = max(1, math.ceil(math.pi / config.turn_step_rad - 1e-9))
     angles = np.linspace(0.0, math.pi, n + 1)
     poses = np.zeros((w.size, n + 1, 3))
     poses[..., 2] = np.sign(w)[:, None] * angles[None, :]
-    first = collision_index(poses, points_xy, config)
+    first = np.full(w.size, n + 1, dtype=np.int64)
+    for pts, cfg in zip(_contact_split(points_xy, config), (config, _contact_config(config)), strict=True):
+        hx, hy = cfg.half_extent_m
+        pts = pts[(np.abs(pts[:, 0]) > hx) | (np.abs(pts[:, 1]) > hy)]
+        if pts.shape[0]:
+            first = np.minimum(first, collision_index(poses, pts, cfg))
     free = np.where(first > n, np.inf, angles[np.maximum(first - 1, 0)])
     return np.where(first == 0, 0.0, free)
 
@@ -923,7 +958,7 @@ class _LidarHalf(NamedTuple):
     free_d: np.ndarray  # (K,) free path against all of them [m]
     admissible: np.ndarray  # (K,) V_a against all of them
     solid_points: np.ndarray  # (M, 2) the solid ones (empty unless GrASPE with solid_va)
-    solid_admissible: np.ndarray  # (K,) V_a against the solid ones
+    all_solid: bool  # every obstacle return is solid (then V_a against them is ``admissible``)
     ms: float
 
 
@@ -986,12 +1021,18 @@ class DWAPlanner:
         free_d, admissible = self._admissible(cand, points)
         if lidar is None and not has_predictor:
             admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
-        solid_points, solid_admissible = points[:0], admissible
-        if has_predictor and c.solid_va:
-            solid_points = points[solid]
-            solid_admissible = admissible if solid.all() else self._admissible(cand, solid_points)[1]
-        return _LidarHalf(points, free_d, admissible, solid_points, solid_admissible,
-                          (time.perf_counter() - t) * 1e3)
+        solid_points = points[solid] if has_predictor and c.solid_va else points[:0]
+        ms = (time.perf_counter() - t) * 1e3
+        return _LidarHalf(points, free_d, admissible, solid_points, bool(solid.all()), ms)
+
+    def _solid_admissible(self, cand: np.ndarray, half: _LidarHalf, timings: dict[str, float]) -> np.ndarray:
+        """V_a against the solid returns alone, computed only in the cycles that use it."""
+        if half.all_solid:
+            return half.admissible
+        t = time.perf_counter()
+        admissible = self._admissible(cand, half.solid_points)[1]
+        timings["obstacles_solid"] = (time.perf_counter() - t) * 1e3
+        return admissible
 
     def _admissible(self, cand: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(free_d, admissible)`` of the candidates against ``points``."""
@@ -1122,7 +1163,7 @@ class DWAPlanner:
         points, free_d, admissible = half.points, half.free_d, half.admissible
         solid_va = c.solid_va and not lidar_trusted and lidar is not None
         if solid_va:  # an unreliable scan keeps V_a against its solid returns (item 6)
-            points, admissible = half.solid_points, half.solid_admissible
+            points, admissible = half.solid_points, self._solid_admissible(cand, half, timings)
         heading = heading_term(traj, goal_fp, c.weights.d_th)
         velocity = velocity_term(cand, c.v_max_mps)
         distance = distance_term(free_d, c.distance_cap_m)
@@ -1138,7 +1179,7 @@ class DWAPlanner:
         ):
             creep = progress & (cand[:, 0] <= c.blocked_creep_mps + 1e-12)
             if c.solid_va:  # hard surfaces still stop the creep; foliage does not
-                creep &= half.solid_admissible
+                creep &= self._solid_admissible(cand, half, timings)
             q_creep = objective(heading, velocity, None, c.weights)
             chosen, rejected = select_candidate(q_creep, creep, e_min, c.weights.e_th)
             if chosen is not None:

@@ -125,7 +125,7 @@ def test_ground_returns_are_not_obstacles() -> None:
 
 def test_obstacle_ahead_removes_straight_candidate_and_planner_turns() -> None:
     """A post ahead (a little right) drops the straight candidate from V_a; the LiDAR-only DWA turns left."""
-    scan = ray_cast_scan([Cylinder(1.3, -0.3, 0.1, 1.0)])
+    scan = ray_cast_scan([Cylinder(1.3, -0.4, 0.1, 1.0)])
     d = DWAPlanner().plan(observation(v=1.0, lidar=scan), GOAL_AHEAD)
     straight = next(c for c in d.candidates if c.v_mps == 1.0 and c.w_radps == 0.0)
     assert not straight.admissible and not straight.in_search_space
@@ -211,6 +211,22 @@ def test_turn_clearance_sees_swept_corners() -> None:
     pts = np.array([[hx - 0.05, hy + 0.1]])  # just left of the front-left corner
     left, right = turn_clearance(np.array([0.5, -0.5]), pts, CFG)
     assert left <= CFG.turn_step_rad and right > 1.5
+
+
+def test_returns_inside_the_margin_block_only_motions_towards_them() -> None:
+    """A return already inside the safety margin is checked with the contact margin: behind the
+    robot it does not stop a forward motion, ahead of it it does, and a turn that would sweep the
+    corner into it is refused (it used to be left out of the turn's check altogether)."""
+    hx = CFG.half_extent_m[0]
+    cx = hx - CFG.safety_margin_m + CFG.contact_margin_m
+    straight = np.array([[0.5, 0.0]])
+    behind = np.array([[-0.5 * (hx + cx), 0.0], [-(cx - 0.01), 0.0]])
+    ahead = np.array([[0.5 * (hx + cx), 0.0]])
+    assert obstacle_distance(straight, behind, CFG)[0] == math.inf
+    assert obstacle_distance(straight, ahead, CFG)[0] == 0.0
+    front = np.array([[hx - 0.03, 0.2]])  # in the margin, ahead of the front edge's left half
+    left, right = turn_clearance(np.array([0.5, -0.5]), front, CFG)
+    assert right < left < math.pi  # the front-left corner sweeps into it first turning right
 
 
 # -- reliability gate (Algorithm 1, line 8) --------------------------------------------------------
