@@ -116,12 +116,16 @@ class DWAConfig:
         turn_step_rad: Angle step of the in-place turn checked for obstacles [rad].
         grid_cell_m: Cell of the occupancy grid the obstacle check rasterises the points into [m].
         footprint_length_m: Robot footprint length along x [m] (Spot: 1.1).
-        footprint_width_m: Robot footprint width along y [m] (Spot: 0.5 for the body, 0.6 with the
-            legs out to the side in a trot, as the failure detector's footprint).
+        footprint_width_m: Robot footprint width along y [m] (Spot's body: 0.5; 0.6 with the legs
+            out to the side in a trot, as the failure detector's footprint).
         safety_margin_m: Margin added on every side of the footprint [m].
-        contact_margin_m: The smaller margin a return already inside ``safety_margin_m`` is
-            checked with [m] (0.05, the failure detector's): such a return blocks a motion only if
-            the footprint with this margin would sweep into it.
+        contact_margin_m: ``None`` (the default): a return already inside the margin blocks every
+            motion and is left out of the turn's check. A number [m] (0.05, the failure detector's
+            margin): such a return is checked with this smaller margin, so it blocks the motions
+            that sweep towards it, turns included, and not the others.
+        ignore_inside_body: Whether returns inside the body's own outline (the footprint without
+            its margin) are left out: only what the robot stands in (pliable stems, leaves) or its
+            own legs can be there, since a hard object there would be a collision already.
         obstacle_min_height_m: LiDAR returns at or below this height above the ground (footprint z)
             are ground [m].
         obstacle_max_height_m: Returns above this height pass over the robot (Spot stands 0.84 m) [m].
@@ -137,8 +141,8 @@ class DWAConfig:
         r_th: Point cloud reliability threshold r_th (0.4); ``r_point <= r_th`` drops V_a and dist.
         solid_va: Whether an unreliable scan (``r_point <= r_th``) keeps V_a against its *solid*
             returns (:func:`solid_returns`) instead of dropping it (item 6 of the module docstring;
-            False is Algorithm 1 as printed). The fallback's turn in place is then checked against
-            them too, and so is the creep of item 9.
+            False, the default, is Algorithm 1 as printed). The fallback's turn in place is then
+            checked against them too, and so is the creep of item 9.
         solid_neighbours: Returns on each side along the ring that a solid return's neighbourhood
             holds (3).
         solid_spacing_deg: Azimuth between those neighbours [deg] (0.6, as r_point's smoothness).
@@ -149,7 +153,8 @@ class DWAConfig:
             VLP-16's). Foliage, whose returns jitter by several centimetres more, mostly fails it.
         solid_noise_steps: Range steps up to ``solid_noise_steps sqrt(2) solid_range_noise_m`` (the
             difference of two noisy returns) always pass the solid test (2.5).
-        memory_s: How long the solid returns of earlier scans are remembered [s] (0: no memory).
+        memory_s: How long the solid returns of earlier scans are remembered [s] (0, the default:
+            no memory; 5 in :meth:`DWAConfig.cautious`).
             The LiDAR on Spot's back does not see a low rock once it is within about 1.5 m (the
             lowest ring passes over it), so the check forgets it just before the robot reaches it;
             the remembered returns (kept in the odometry frame, :class:`ObstacleMemory`) that the
@@ -190,9 +195,10 @@ class DWAConfig:
     turn_step_rad: float = 0.1
     grid_cell_m: float = 0.05
     footprint_length_m: float = 1.1
-    footprint_width_m: float = 0.6
+    footprint_width_m: float = 0.5
     safety_margin_m: float = 0.1
-    contact_margin_m: float = 0.05
+    contact_margin_m: float | None = None
+    ignore_inside_body: bool = False
     obstacle_min_height_m: float = 0.15
     obstacle_max_height_m: float = 1.0
     distance_cap_m: float = 3.0
@@ -200,14 +206,14 @@ class DWAConfig:
     reaction_time_s: float = 0.1
     max_sensor_age_s: float = 0.5
     r_th: float = ReliabilityParams().r_th
-    solid_va: bool = True
+    solid_va: bool = False
     solid_neighbours: int = 3
     solid_spacing_deg: float = 0.6
     solid_run: int = 2
     solid_max_incidence_deg: float = 70.0
     solid_range_noise_m: float = 0.02
     solid_noise_steps: float = 2.5
-    memory_s: float = 5.0
+    memory_s: float = 0.0
     memory_radius_m: float = 2.5
     memory_confirm_scans: int = 2
     weights: PlannerParams = field(default_factory=PlannerParams)
@@ -239,7 +245,8 @@ class DWAConfig:
                 name, "v_min_mps", self.v_min_mps, f"expected < v_max_mps = {self.v_max_mps}"
             )
         require_range(name, "safety_margin_m", self.safety_margin_m, 0.0, 10.0)
-        require_range(name, "contact_margin_m", self.contact_margin_m, 0.0, self.safety_margin_m)
+        if self.contact_margin_m is not None:
+            require_range(name, "contact_margin_m", self.contact_margin_m, 0.0, self.safety_margin_m)
         require_range(name, "min_speed_mps", self.min_speed_mps, 0.0, self.v_max_mps)
         require_range(name, "blocked_creep_mps", self.blocked_creep_mps, 0.0, self.v_max_mps)
         require_range(name, "reaction_time_s", self.reaction_time_s, 0.0, 10.0)
@@ -262,6 +269,20 @@ class DWAConfig:
             )
         if not isinstance(self.weights, PlannerParams):
             raise ParameterError(name, "weights", self.weights, "expected a PlannerParams")
+
+    @classmethod
+    def cautious(cls, **overrides: Any) -> DWAConfig:
+        """The safety options (not in the paper, off by default): V_a against the solid returns of an
+        unreliable scan (``solid_va``), the obstacle memory of the LiDAR's blind zone
+        (``memory_s = 5``), the legs in the footprint (0.6 m wide), the contact margin for returns
+        already inside the safety margin and returns inside the body left out. See the README's
+        "Safety options" for what they change in the scenarios."""
+        fields: dict[str, Any] = dict(
+            solid_va=True, memory_s=5.0, footprint_width_m=0.6, contact_margin_m=0.05,
+            ignore_inside_body=True,
+        )
+        fields.update(overrides)
+        return cls(**fields)
 
     @property
     def k(self) -> int:
@@ -350,21 +371,20 @@ def obstacle_points(scan: LidarScan | None, config: DWAConfig) -> np.ndarray:
     """``(N, 2)`` xy [m] of the LiDAR returns that are obstacles to the footprint.
 
     A return is an obstacle when its footprint-frame height lies in
-    ``(obstacle_min_height_m, obstacle_max_height_m]`` (above the ground, below the robot's top), it
-    lies within reach of any candidate trajectory, and outside the body's outline (the footprint
-    without its margin: what lies inside it is what the robot stands in, pliable vegetation or its
-    own legs, since a hard object there would have been a collision). Non-finite points are dropped.
+    ``(obstacle_min_height_m, obstacle_max_height_m]`` (above the ground, below the robot's top) and it
+    lies within reach of any candidate trajectory (and, with ``ignore_inside_body``, outside the
+    body's outline). Non-finite points are dropped.
     See :func:`obstacle_returns` for the arithmetic.
     """
-    return obstacle_returns(scan, config)[0]
+    return obstacle_returns(scan, config, with_solid=False)[0]
 
 
 def obstacle_returns(
-    scan: LidarScan | None, config: DWAConfig
+    scan: LidarScan | None, config: DWAConfig, with_solid: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(points, solid, height)``: the obstacle returns' ``(N, 2)`` xy [m] (:func:`obstacle_points`),
-    ``(N,)`` bool, whether each lies on a locally consistent surface (:func:`solid_returns`), and
-    ``(N,)`` their heights z [m], all in the footprint frame.
+    ``(N,)`` bool, whether each lies on a locally consistent surface (:func:`solid_returns`; all
+    False without ``with_solid``), and ``(N,)`` their heights z [m], all in the footprint frame.
 
     Only the returns that can pass both of :func:`obstacle_points`' tests are turned into points, in
     the arithmetic of :meth:`~graspe.interfaces.LidarScan.points_footprint`: a point of range r lies at
@@ -391,12 +411,14 @@ def obstacle_returns(
         keep = np.isfinite(pts).all(axis=1)
         keep &= (z > config.obstacle_min_height_m) & (z <= config.obstacle_max_height_m)
         keep &= np.hypot(pts[:, 0], pts[:, 1]) <= reach
-        # inside the body's own outline only what the robot stands in can be: pliable stems or leaves
-        # (a hard object there would have been a collision already), or its own legs
-        keep &= (np.abs(pts[:, 0]) > 0.5 * config.footprint_length_m) | (
-            np.abs(pts[:, 1]) > 0.5 * config.footprint_width_m
-        )
-    solid = solid_returns(scan, rows[keep], cols[keep], config)
+        if config.ignore_inside_body:  # only what the robot stands in, or its legs, can be there
+            keep &= (np.abs(pts[:, 0]) > 0.5 * config.footprint_length_m) | (
+                np.abs(pts[:, 1]) > 0.5 * config.footprint_width_m
+            )
+    if with_solid:
+        solid = solid_returns(scan, rows[keep], cols[keep], config)
+    else:
+        solid = np.zeros(int(keep.sum()), dtype=bool)
     return np.ascontiguousarray(pts[keep, :2]), solid, np.ascontiguousarray(pts[keep, 2])
 
 
@@ -570,6 +592,11 @@ def obstacle_distance(candidates: np.ndarray, points_xy: np.ndarray, config: DWA
     n = max(1, math.ceil(config.distance_cap_m / config.path_step_m - 1e-9))
     lengths = np.linspace(0.0, config.distance_cap_m, n + 1)
     path = predict_path(candidates, lengths)
+    if config.contact_margin_m is None:
+        first = collision_index(path, points_xy, config)
+        free = np.where(first > n, np.inf, lengths[np.maximum(first - 1, 0)])
+        free = np.where(first == 0, 0.0, free)
+        return np.where(candidates[:, 0] > 0, free, 0.0)
     clear, band = _contact_split(points_xy, config)
     contact = _contact_config(config)
     hx, hy = (h + config.grid_cell_m for h in contact.half_extent_m)  # the grid's rounding included
@@ -598,16 +625,17 @@ def _contact_split(points_xy: np.ndarray, config: DWAConfig) -> tuple[np.ndarray
 
 @functools.lru_cache(maxsize=8)
 def _contact_config(config: DWAConfig) -> DWAConfig:
-    return dataclasses.replace(config, safety_margin_m=config.contact_margin_m)
+    return dataclasses.replace(config, safety_margin_m=config.contact_margin_m or 0.0)
 
 
 def turn_clearance(w_radps: np.ndarray, points_xy: np.ndarray, config: DWAConfig) -> np.ndarray:
     """The free angle of an in-place turn in the direction of each ``w`` before the footprint sweeps
     into an obstacle [rad] (``inf`` when a half turn is free, 0 when in contact now).
 
-    Points already inside the footprint's margin are checked with ``contact_margin_m`` only (see
-    :func:`obstacle_distance`); points inside that too are in contact whatever the robot does, and
-    only new contacts are a reason not to turn.
+    Points already inside the footprint (with its margin) are left out: they are in contact
+    whatever the robot does, and only new contacts are a reason not to turn. With
+    ``contact_margin_m`` they are checked with that smaller margin instead, and only the points
+    inside that are left out.
     """
     w = np.asarray(w_radps, dtype=np.float64).reshape(-1)
     n = max(1, math.ceil(math.pi / config.turn_step_rad - 1e-9))
@@ -615,7 +643,10 @@ def turn_clearance(w_radps: np.ndarray, points_xy: np.ndarray, config: DWAConfig
     poses = np.zeros((w.size, n + 1, 3))
     poses[..., 2] = np.sign(w)[:, None] * angles[None, :]
     first = np.full(w.size, n + 1, dtype=np.int64)
-    for pts, cfg in zip(_contact_split(points_xy, config), (config, _contact_config(config)), strict=True):
+    groups = [(points_xy, config)]  # points inside the margin: left out
+    if config.contact_margin_m is not None:
+        groups = list(zip(_contact_split(points_xy, config), (config, _contact_config(config)), strict=True))
+    for pts, cfg in groups:
         hx, hy = cfg.half_extent_m
         pts = pts[(np.abs(pts[:, 0]) > hx) | (np.abs(pts[:, 1]) > hy)]
         if pts.shape[0]:
@@ -1013,7 +1044,7 @@ class DWAPlanner:
         ones) and, for GrASPE with ``solid_va``, on the solid ones (the V_a an unreliable scan keeps)."""
         t = time.perf_counter()
         c = self.config
-        points, solid, height = obstacle_returns(lidar, c)
+        points, solid, height = obstacle_returns(lidar, c, with_solid=c.solid_va or c.memory_s > 0.0)
         if c.memory_s > 0.0:
             earlier = self._memory.update(now_s, pose, lidar, points, solid, height)
             points = np.concatenate([points, earlier])

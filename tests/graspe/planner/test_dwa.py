@@ -50,6 +50,7 @@ from graspe.planner.dwa import (
 )
 
 CFG = DWAConfig()
+SAFE = DWAConfig.cautious()  # the safety options (not in the paper)
 GOAL_AHEAD = (10.0, 0.0)
 
 
@@ -125,7 +126,7 @@ def test_ground_returns_are_not_obstacles() -> None:
 
 def test_obstacle_ahead_removes_straight_candidate_and_planner_turns() -> None:
     """A post ahead (a little right) drops the straight candidate from V_a; the LiDAR-only DWA turns left."""
-    scan = ray_cast_scan([Cylinder(1.3, -0.4, 0.1, 1.0)])
+    scan = ray_cast_scan([Cylinder(1.3, -0.3, 0.1, 1.0)])
     d = DWAPlanner().plan(observation(v=1.0, lidar=scan), GOAL_AHEAD)
     straight = next(c for c in d.candidates if c.v_mps == 1.0 and c.w_radps == 0.0)
     assert not straight.admissible and not straight.in_search_space
@@ -217,15 +218,15 @@ def test_returns_inside_the_margin_block_only_motions_towards_them() -> None:
     """A return already inside the safety margin is checked with the contact margin: behind the
     robot it does not stop a forward motion, ahead of it it does, and a turn that would sweep the
     corner into it is refused (it used to be left out of the turn's check altogether)."""
-    hx = CFG.half_extent_m[0]
-    cx = hx - CFG.safety_margin_m + CFG.contact_margin_m
+    hx = SAFE.half_extent_m[0]
+    cx = hx - SAFE.safety_margin_m + SAFE.contact_margin_m
     straight = np.array([[0.5, 0.0]])
     behind = np.array([[-0.5 * (hx + cx), 0.0], [-(cx - 0.01), 0.0]])
     ahead = np.array([[0.5 * (hx + cx), 0.0]])
-    assert obstacle_distance(straight, behind, CFG)[0] == math.inf
-    assert obstacle_distance(straight, ahead, CFG)[0] == 0.0
+    assert obstacle_distance(straight, behind, SAFE)[0] == math.inf
+    assert obstacle_distance(straight, ahead, SAFE)[0] == 0.0
     front = np.array([[hx - 0.03, 0.2]])  # in the margin, ahead of the front edge's left half
-    left, right = turn_clearance(np.array([0.5, -0.5]), front, CFG)
+    left, right = turn_clearance(np.array([0.5, -0.5]), front, SAFE)
     assert right < left < math.pi  # the front-left corner sweeps into it first turning right
 
 
@@ -240,10 +241,13 @@ def test_low_r_point_drops_va_and_distance_and_goes_straight() -> None:
     d = DWAPlanner().plan(observation(v=0.5, lidar=_grass_wall()), GOAL_AHEAD, predictor)
     assert not d.lidar_trusted and d.r_point == pytest.approx(0.2)
     assert all(c.in_search_space for c in d.candidates if c.v_mps >= CFG.min_speed_mps)
-    assert all(c.admissible for c in d.candidates)  # grass has no solid return: the kept V_a is all
+    assert any(not c.admissible for c in d.candidates)  # V_a would have removed some
     for c in d.candidates:  # Q without the dist term
         assert c.q == pytest.approx(CFG.weights.gamma_1 * c.heading + CFG.weights.gamma_2 * c.velocity)
     assert (d.v_mps, d.w_radps) == (0.8, 0.0)
+    safe = DWAPlanner(SAFE).plan(observation(v=0.5, lidar=_grass_wall()), GOAL_AHEAD, predictor)
+    assert all(c.admissible for c in safe.candidates)  # grass has no solid return to keep V_a on
+    assert (safe.v_mps, safe.w_radps) == (0.8, 0.0)
 
 
 def test_reliable_point_cloud_keeps_va_before_grass_wall() -> None:
@@ -286,11 +290,12 @@ def test_solid_returns_keep_surfaces_and_drop_scattering() -> None:
 
 
 def test_unreliable_scan_keeps_va_against_a_trunk() -> None:
-    """r_point <= r_th drops the distance term, but with ``solid_va`` a trunk ahead still removes the
-    velocities that cannot stop before it; Algorithm 1 as printed (``solid_va=False``) drives on."""
+    """r_point <= r_th drops the distance term, but with ``solid_va`` (``DWAConfig.cautious``) a
+    trunk ahead still removes the velocities that cannot stop before it; Algorithm 1 as printed (the
+    default) drives on."""
     scan = ray_cast_scan([Cylinder(1.6, 0.0, 0.2, 1.0)], columns=1800)
     predictor = FakePredictor(constant_e(0.9), r_point=0.2)
-    d = DWAPlanner().plan(observation(v=0.8, lidar=scan), GOAL_AHEAD, predictor)
+    d = DWAPlanner(SAFE).plan(observation(v=0.8, lidar=scan), GOAL_AHEAD, predictor)
     assert not d.lidar_trusted
     v_top = max(c.v_mps for c in d.candidates)
     fastest = [c for c in d.candidates if c.v_mps == v_top]  # 1.0 m/s: 0.7 m free, no stopping there
@@ -298,7 +303,7 @@ def test_unreliable_scan_keeps_va_against_a_trunk() -> None:
     assert d.v_mps < v_top
     for c in d.candidates:  # still no dist term
         assert c.q == pytest.approx(CFG.weights.gamma_1 * c.heading + CFG.weights.gamma_2 * c.velocity)
-    printed = DWAPlanner(DWAConfig(solid_va=False)).plan(
+    printed = DWAPlanner(DWAConfig()).plan(
         observation(v=0.8, lidar=scan), GOAL_AHEAD, predictor)
     assert printed.w_radps == 0.0 and printed.v_mps == v_top
 
@@ -318,22 +323,22 @@ def test_memory_keeps_a_low_rock_the_lidar_no_longer_sees() -> None:
     assert obstacle_points(far.lidar, CFG).shape[0] > 0
     for predictor in (None, FakePredictor(constant_e(0.9), r_point=0.8),
                       FakePredictor(constant_e(0.9), r_point=0.2)):
-        planner = DWAPlanner()
+        planner = DWAPlanner(SAFE)
         for obs in (far, farther):  # two scans confirm the rock's cells
             planner.plan(obs, GOAL_AHEAD, predictor)
         d = planner.plan(near, GOAL_AHEAD, predictor)
         straight = [c for c in d.candidates if c.w_radps == 0.0 and c.v_mps > 0]
         assert straight and not any(c.admissible for c in straight)
         assert d.w_radps != 0.0 or d.v_mps == 0.0
-        forgetful = DWAPlanner(DWAConfig(memory_s=0.0))
+        forgetful = DWAPlanner(DWAConfig.cautious(memory_s=0.0))
         for obs in (far, farther):
             forgetful.plan(obs, GOAL_AHEAD, predictor)
         d = forgetful.plan(near, GOAL_AHEAD, predictor)
         assert all(c.admissible for c in d.candidates)
-    once = DWAPlanner()  # seen by one scan only: not confirmed
+    once = DWAPlanner(SAFE)  # seen by one scan only: not confirmed
     once.plan(far, GOAL_AHEAD)
     assert all(c.admissible for c in once.plan(near, GOAL_AHEAD).candidates)
-    planner = DWAPlanner()  # too old to remember, and forgotten at a reset
+    planner = DWAPlanner(SAFE)  # too old to remember, and forgotten at a reset
     for obs in (far, farther):
         planner.plan(obs, GOAL_AHEAD)
     assert all(c.admissible for c in planner.plan(_rock_ahead(1.35, 9.0), GOAL_AHEAD).candidates)
@@ -348,7 +353,7 @@ def test_memory_defers_to_the_scan_where_the_scan_can_see() -> None:
     not block: the memory fills the blind zone only, and holds solid returns only (no grass)."""
     trunk = observation(v=0.8, lidar=ray_cast_scan([Cylinder(1.6, 0.0, 0.2, 1.0)], columns=1800), stamp_s=0.0)
     gone = observation(v=0.8, lidar=ray_cast_scan([], columns=1800, stamp_s=0.1), stamp_s=0.1)
-    planner = DWAPlanner()
+    planner = DWAPlanner(SAFE)
     assert not all(c.admissible for c in planner.plan(trunk, GOAL_AHEAD).candidates)
     assert all(c.admissible for c in planner.plan(gone, GOAL_AHEAD).candidates)
     memory = ObstacleMemory(CFG)
@@ -361,13 +366,13 @@ def test_returns_inside_the_body_are_not_obstacles() -> None:
     """A stem inside the body's outline is something the robot stands in (a hard object there would
     have been a collision): it blocks nothing; the same stem just ahead of the body does."""
     inside = ray_cast_scan([Cylinder(0.3, 0.0, 0.05, 1.0)], columns=1800)
-    ahead = ray_cast_scan([Cylinder(CFG.footprint_length_m / 2 + 0.15, 0.0, 0.05, 1.0)], columns=1800)
-    pts = obstacle_points(inside, CFG)
-    assert not np.any((np.abs(pts[:, 0]) <= CFG.footprint_length_m / 2)
-                      & (np.abs(pts[:, 1]) <= CFG.footprint_width_m / 2))
-    d = DWAPlanner().plan(observation(v=0.3, lidar=inside), GOAL_AHEAD)
+    ahead = ray_cast_scan([Cylinder(SAFE.footprint_length_m / 2 + 0.15, 0.0, 0.05, 1.0)], columns=1800)
+    pts = obstacle_points(inside, SAFE)
+    assert not np.any((np.abs(pts[:, 0]) <= SAFE.footprint_length_m / 2)
+                      & (np.abs(pts[:, 1]) <= SAFE.footprint_width_m / 2))
+    d = DWAPlanner(SAFE).plan(observation(v=0.3, lidar=inside), GOAL_AHEAD)
     assert all(c.admissible for c in d.candidates)
-    d = DWAPlanner().plan(observation(v=0.3, lidar=ahead), GOAL_AHEAD)
+    d = DWAPlanner(SAFE).plan(observation(v=0.3, lidar=ahead), GOAL_AHEAD)
     assert not any(c.admissible for c in d.candidates if c.w_radps == 0.0 and c.v_mps > 0)
 
 
@@ -513,26 +518,26 @@ def test_fallback_does_not_turn_into_an_obstacle() -> None:
 
 def test_untrusted_lidar_fallback_turn_is_checked_against_solid_returns() -> None:
     """When the point cloud is unreliable, solid returns (posts at the corners) still veto the
-    fallback turn, scattered ones (grass all round) do not; with Algorithm 1 as printed
-    (``solid_va=False``) no return vetoes it."""
-    hx, hy = CFG.half_extent_m
+    fallback turn, scattered ones (grass all round) do not (``DWAConfig.cautious``); with
+    Algorithm 1 as printed (the default) no return vetoes it."""
+    hx, hy = SAFE.half_extent_m
     posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.22), 0.12, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
     obs = observation(v=0.0, lidar=ray_cast_scan(posts, columns=1800))
     failing = FakePredictor(constant_e(0.1), r_point=0.1)
-    d = DWAPlanner().plan(obs, GOAL_AHEAD, failing)
+    d = DWAPlanner(SAFE).plan(obs, GOAL_AHEAD, failing)
     assert d.mode == "fallback_stop" and (d.v_mps, d.w_radps) == (0.0, 0.0)
-    d = DWAPlanner(DWAConfig(solid_va=False)).plan(obs, GOAL_AHEAD, failing)
+    d = DWAPlanner(DWAConfig()).plan(obs, GOAL_AHEAD, failing)
     assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
     grass = ray_cast_scan(grass=[Box((-3.0, -3.0, 0.0), (3.0, 3.0, 0.9))], columns=1800)
-    d = DWAPlanner().plan(observation(v=0.0, lidar=grass), GOAL_AHEAD, failing)
+    d = DWAPlanner(SAFE).plan(observation(v=0.0, lidar=grass), GOAL_AHEAD, failing)
     assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
 
 
 def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
     """A trusted scan that admits nothing (a wall of returns just ahead, jittering as pliable plants'
     do): at rest, GrASPE's gate picks a creep velocity without V_a; at speed, the robot brakes first;
-    a gate that passes nothing still ends in the fallback; the LiDAR-only DWA never creeps; a hard
-    wall (solid returns) stops the creep too."""
+    a gate that passes nothing still ends in the fallback; the LiDAR-only DWA never creeps; with the
+    safety options a hard wall (solid returns) stops the creep, the jittering one does not."""
     hx, _ = CFG.half_extent_m
     wall = [Box((hx + 0.05, -3.0, 0.0), (hx + 0.1, 3.0, 1.0))]
     hard = ray_cast_scan(wall, columns=1800)
@@ -552,9 +557,11 @@ def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
         observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
     assert off.mode.startswith("fallback")
     assert DWAPlanner().plan(observation(v=0.0, lidar=scan), GOAL_AHEAD).mode.startswith("fallback")
-    assert DWAPlanner().plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing).mode.startswith("fallback")
-    printed = DWAPlanner(DWAConfig(solid_va=False)).plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing)
-    assert printed.mode == "lidar_blocked"
+    safe = DWAPlanner(SAFE).plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, passing)
+    assert safe.mode == "lidar_blocked"  # the jittering wall does not stop the creep
+    hard_safe = DWAPlanner(SAFE).plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing)
+    assert hard_safe.mode.startswith("fallback")
+    assert DWAPlanner().plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing).mode == "lidar_blocked"
 
 
 # -- goal -------------------------------------------------------------------------------------------
