@@ -9,8 +9,9 @@ One planning cycle, in the paper's steps:
    trajectory the heading is judged on and GrASPE scores.
 4. ``V_a`` (line 12, :func:`admissible_velocities`): velocities from which the robot can stop before the
    nearest obstacle on its curve (Fox et al., 1997), with the obstacles the LiDAR returns above the
-   ground (:func:`obstacle_points`) and the remembered solid returns that the scan can no longer see
-   (:class:`ObstacleMemory`: a low rock under the lowest ring, within 1.5 m; not in the paper). The
+   ground (:func:`obstacle_points`) and, with ``memory_s`` (off by default; not in the paper), the
+   remembered solid returns that the scan can no longer see (:class:`ObstacleMemory`: a low rock
+   under the lowest ring, within 1.5 m). The
    free path is measured along the curve of curvature ``w / v`` for a fixed length
    (:func:`predict_path`, :func:`obstacle_distance`), as Fox et al. do, so slowing down never pushes
    an obstacle past the time horizon and out of sight.
@@ -20,15 +21,15 @@ One planning cycle, in the paper's steps:
    (DESIGN item 7). Algorithm 1 wraps Q in a smoothing σ; a monotone σ does not change the argmax, so it
    is left out and Q is reported as the plain weighted sum.
 6. When ``r_point <= r_th`` (line 8) the point cloud is unreliable: ``V_a`` and the ``dist`` term are
-   dropped and ``V_r = V_s ∩ V_d``; otherwise ``V_r = V_s ∩ V_d ∩ V_a``. With ``solid_va`` (the
-   default; not in the paper) an unreliable scan keeps a V_a against its *solid* returns only
-   (:func:`solid_returns`: returns whose neighbours along the ring form a consistent surface), and
-   the fallback's turn is checked against them. What makes a scan unreliable is scattering (tall
-   grass puts each return at a random depth inside the patch), and scattered returns are what
-   :func:`solid_returns` leaves out; but r_point also falls when the robot is close to any solid
-   object, whose returns then fill the front half-plane while the range noise hides their planarity
-   from the smoothness at that range. Dropping V_a there left only the gate between the robot and a
-   trunk a metre away.
+   dropped and ``V_r = V_s ∩ V_d``; otherwise ``V_r = V_s ∩ V_d ∩ V_a``. With ``solid_va`` (off by
+   default, :meth:`DWAConfig.cautious`; not in the paper) an unreliable scan keeps a V_a against
+   its *solid* returns only (:func:`solid_returns`: returns whose neighbours along the ring form a
+   consistent surface), and the fallback's turn is checked against them. What makes a scan
+   unreliable is scattering (tall grass puts each return at a random depth inside the patch), and
+   scattered returns are what :func:`solid_returns` leaves out; but r_point also falls when the robot
+   is close to any solid object, whose returns then fill the front half-plane while the range noise
+   hides their planarity from the smoothness at that range. Dropping V_a there leaves only the gate
+   between the robot and a trunk a metre away.
 7. Lines 16-24 take the best-Q velocity, ask GrASPE for its ``E_hat`` and, while ``min(E_hat) < e_th``,
    remove it and take the next. Here all K candidates are scored in **one** predictor call and the
    first candidate of ``V_r`` in descending-Q order that passes the gate is chosen
