@@ -259,6 +259,13 @@ class LidarScan:
         object.__setattr__(self, "elevation_rad", _readonly(el))
         object.__setattr__(self, "azimuth_rad", _readonly(az))
 
+    def azimuth_step(self) -> tuple[float, bool]:
+        """``(step, circular)``: the median azimuth step between columns [rad], and whether the
+        columns make a full revolution (so that neighbourhoods along a ring wrap around)."""
+        d = np.abs(np.diff(self.azimuth_rad))
+        step = float(np.median(d)) if d.size else 2 * math.pi
+        return step, abs(step * self.azimuth_rad.size - 2 * math.pi) < step / 2
+
     def points_sensor(self) -> np.ndarray:
         """``(rings, columns, 3)`` float32 points in the sensor frame; NaN rows where no return."""
         ce, se = np.cos(self.elevation_rad)[:, None], np.sin(self.elevation_rad)[:, None]

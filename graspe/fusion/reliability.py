@@ -281,13 +281,6 @@ def ring_smoothness(
     return np.where(ok, c, np.float32(np.nan)).astype(np.float32, copy=False), ok
 
 
-def _azimuth_step(azimuth: np.ndarray) -> tuple[float, bool]:
-    d = np.abs(np.diff(azimuth))
-    step = float(np.median(d)) if d.size else 2 * math.pi
-    circular = abs(step * azimuth.size - 2 * math.pi) < step / 2
-    return step, circular
-
-
 def covering_arc(need: np.ndarray) -> tuple[int, int] | None:
     """``(start, length)`` of the shortest circular run of columns that holds every True of ``need``.
 
@@ -353,7 +346,7 @@ def feature_masks(
     valid = np.isfinite(ranges)
     if front_only:
         valid &= front_mask(points, scan.mount)
-    step, circular = _azimuth_step(np.asarray(scan.azimuth_rad, np.float64))
+    step, circular = scan.azimuth_step()
     cols = ranges.shape[1]
     arc = covering_arc(np.asarray(valid.any(axis=0))) if front_only and circular else None
     margin = 2 * norm.neighbours * neighbour_stride(step, norm)  # a window, then the end test

@@ -442,10 +442,7 @@ def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: D
     n_cols = ranges.shape[1]
     if rows.size == 0:
         return np.zeros(0, dtype=bool)
-    az = np.asarray(scan.azimuth_rad, dtype=np.float64)
-    d = np.abs(np.diff(az))
-    step = float(np.median(d)) if d.size else 2 * math.pi
-    circular = abs(step * n_cols - 2 * math.pi) < step / 2
+    step, circular = scan.azimuth_step()
     q = max(1, round(math.radians(config.solid_spacing_deg) / step))
     s = config.solid_neighbours
     r0 = ranges[rows, cols]
@@ -595,23 +592,27 @@ def obstacle_distance(candidates: np.ndarray, points_xy: np.ndarray, config: DWA
     path = predict_path(candidates, lengths)
     if config.contact_margin_m is None:
         first = collision_index(path, points_xy, config)
-        free = np.where(first > n, np.inf, lengths[np.maximum(first - 1, 0)])
-        free = np.where(first == 0, 0.0, free)
-        return np.where(candidates[:, 0] > 0, free, 0.0)
+    else:
+        first = _first_contact(path, points_xy, config)
+    free = np.where(first > n, np.inf, lengths[np.maximum(first - 1, 0)])
+    free = np.where(first == 0, 0.0, free)
+    return np.where(candidates[:, 0] > 0, free, 0.0)
+
+
+def _first_contact(path: np.ndarray, points_xy: np.ndarray, config: DWAConfig) -> np.ndarray:
+    """:func:`collision_index` with ``contact_margin_m`` for the points already inside the margin."""
     clear, band = _contact_split(points_xy, config)
     contact = _contact_config(config)
     hx, hy = (h + config.grid_cell_m for h in contact.half_extent_m)  # the grid's rounding included
     touching = (np.abs(band[:, 0]) <= hx) & (np.abs(band[:, 1]) <= hy)
-    first = np.full(candidates.shape[0], n + 1, dtype=np.int64)
+    first = np.full(path.shape[0], path.shape[1], dtype=np.int64)
     if clear.shape[0]:
         first = np.minimum(first, collision_index(path, clear, config))
     if np.any(~touching):
         first = np.minimum(first, collision_index(path, band[~touching], contact))
     if np.any(touching):  # within the contact margin now: only a motion towards them is refused
         first = np.minimum(first, collision_index(path[:, 1:], band[touching], contact) + 1)
-    free = np.where(first > n, np.inf, lengths[np.maximum(first - 1, 0)])
-    free = np.where(first == 0, 0.0, free)
-    return np.where(candidates[:, 0] > 0, free, 0.0)
+    return first
 
 
 def _contact_split(points_xy: np.ndarray, config: DWAConfig) -> tuple[np.ndarray, np.ndarray]:

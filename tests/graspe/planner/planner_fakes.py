@@ -88,26 +88,26 @@ def ray_cast_scan(
             ok = (disc >= 0) & (t > 0) & (z >= 0) & (z <= shape.height)
             best = np.where(ok, np.minimum(best, t), best)
         else:
-            lo, hi = np.asarray(shape.lo), np.asarray(shape.hi)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t1 = (lo - o) / d
-                t2 = (hi - o) / d
-            tmin = np.nanmax(np.minimum(t1, t2), axis=1)
-            tmax = np.nanmin(np.maximum(t1, t2), axis=1)
+            tmin, tmax = _slab(o, d, shape)
             ok = (tmax >= tmin) & (tmin > 0)
             best = np.where(ok, np.minimum(best, tmin), best)
     rng = np.random.default_rng(seed)
     for patch in grass:
-        lo, hi = np.asarray(patch.lo), np.asarray(patch.hi)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t1 = (lo - o) / d
-            t2 = (hi - o) / d
-        tmin = np.maximum(np.nanmax(np.minimum(t1, t2), axis=1), 0.0)
-        tmax = np.nanmin(np.maximum(t1, t2), axis=1)
+        tmin, tmax = _slab(o, d, patch)
+        tmin = np.maximum(tmin, 0.0)
         t = tmin + rng.exponential(free_path_m, d.shape[0])
         best = np.where((tmax >= tmin) & (t <= tmax), np.minimum(best, t), best)
     ranges = np.where(best <= max_range_m, best, np.nan).reshape(el.size, az.size)
     return LidarScan(stamp_s, ranges.astype(np.float32), el, az, LIDAR_MOUNT)
+
+
+def _slab(o: np.ndarray, d: np.ndarray, box: Box) -> tuple[np.ndarray, np.ndarray]:
+    """Entry and exit distances of the rays ``o + t d`` through an axis-aligned box."""
+    lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - o) / d
+        t2 = (hi - o) / d
+    return np.nanmax(np.minimum(t1, t2), axis=1), np.nanmin(np.maximum(t1, t2), axis=1)
 
 
 def posts_scan(posts_world: Sequence[Cylinder], odom: Odometry) -> LidarScan:
