@@ -54,6 +54,14 @@ from harness.worlds.world import Lighting
 __all__ = ["CameraCapture", "CameraConfig", "CameraModel", "CleanImage"]
 
 _SKY = -1
+# One RGB pixel as a single 3-byte item: gathering and scattering whole pixels by index this way is
+# several times faster than numpy's fancy indexing over ``(N, 3)`` rows.
+_PIXEL = np.dtype((np.void, 3))
+
+
+def _pixels(rgb: np.ndarray) -> np.ndarray:
+    """A contiguous ``(N, 3)`` uint8 array viewed as ``(N,)`` whole pixels."""
+    return rgb.view(_PIXEL).reshape(-1)
 
 
 @dataclass(frozen=True)
@@ -193,7 +201,8 @@ class _GroundPyramid:
         else:
             ix %= size
             iy %= size
-        return np.take(self.flat, self.offsets[level] + iy * size + ix, axis=0).astype(np.float32)
+        texels = _pixels(self.flat)[self.offsets[level] + iy * size + ix]
+        return texels.view(np.uint8).reshape(-1, 3).astype(np.float32)
 
 
 def _light(lighting: Lighting) -> tuple[list[float], float, float, float]:
@@ -304,7 +313,9 @@ class CameraModel:
         finally:
             for body, link, saved in self._hidden:
                 c.changeVisualShape(body, link, rgbaColor=saved)
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(-1, 4)[:, :3]
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)
+        out = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB).reshape(-1, 3)  # a contiguous copy, drops alpha
+        pixels = _pixels(out)
         seg = np.asarray(seg, dtype=np.int32).reshape(-1)
         d = np.asarray(depth_buf, dtype=np.float32).reshape(-1)
         n, f = cfg.near_m, cfg.far_m
@@ -325,7 +336,6 @@ class CameraModel:
             below = dz < 0.0
             t_ground[below] = np.float32(-height) / dz[below]
         ground = np.flatnonzero(t_ground < depth)
-        out = np.ascontiguousarray(rgb)
         sky_h = np.asarray(cfg.sky_horizon_rgb, dtype=np.float32) * np.float32(255.0)
         if len(ground):
             tg = t_ground[ground]
@@ -340,7 +350,8 @@ class CameraModel:
             footprint = dist / np.float32(k.fx) / np.sqrt(sin_graze)
             colour = self._ground.lookup(x, y, footprint) * np.float32(ground_shade)
             haze = (np.float32(1.0) - np.exp(-dist / np.float32(cfg.visibility_m)))[:, None]
-            out[ground] = colour + (sky_h - colour) * haze
+            # the float -> uint8 cast truncates, as an assignment into the uint8 image would
+            pixels[ground] = _pixels((colour + (sky_h - colour) * haze).astype(np.uint8))
             tags[ground] = int(Tag.GROUND)
             depth[ground] = tg
         sky = np.flatnonzero(~drawn & ~np.isfinite(t_ground))
@@ -348,7 +359,7 @@ class CameraModel:
             el = np.arcsin(np.clip(dz[sky] / self._ray_norm[sky], 0.0, 1.0))
             w = np.sqrt(el * np.float32(2.0 / math.pi))[:, None]
             sky_z = np.asarray(cfg.sky_zenith_rgb, dtype=np.float32) * np.float32(255.0)
-            out[sky] = sky_h + (sky_z - sky_h) * w
+            pixels[sky] = _pixels((sky_h + (sky_z - sky_h) * w).astype(np.uint8))
         image = out.reshape(k.height, k.width, 3)
         tags2 = tags.reshape(k.height, k.width)
         depth2 = depth.reshape(k.height, k.width)
