@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.plots import save_figure_atomic
+from scenarios.sweep import record_label
 
 METHOD_COLOURS = {"dwa": "tab:orange", "graspe-no-agnn": "tab:purple",
                   "graspe-no-reliability": "tab:cyan", "graspe": "tab:red"}
@@ -32,9 +33,11 @@ def plot_trajectories(scenario_id: str, records: Sequence[dict[str, Any]], out: 
             continue
         xs, ys = zip(*traj, strict=True)
         colour = METHOD_COLOURS.get(r["method"], "black")
-        label = None if r["method"] in seen else r["method"]
-        seen.add(r["method"])
-        ax.plot(xs, ys, color=colour, lw=1.4, alpha=0.8, label=label)
+        name = record_label(r)  # another planner: the method's colour, dashed
+        style = "-" if name == r["method"] else "--"
+        label = None if name in seen else name
+        seen.add(name)
+        ax.plot(xs, ys, color=colour, ls=style, lw=1.4, alpha=0.8, label=label)
         if not r["success"]:
             ax.plot(xs[-1], ys[-1], "x", color=colour, ms=8, mew=2)
     ax.set_title(f"{scenario.id}: {scenario.title} (x: failed episode end)")

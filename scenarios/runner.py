@@ -2,7 +2,7 @@
 
 The episode record (one JSON line of ``graspe run`` / ``graspe reproduce``) holds:
 
-- the task (scenario, method, trial, seed, mode, realtime) and ``key``;
+- the task (scenario, method, trial, seed, mode, realtime, planner) and ``key``;
 - ``success`` (goal within d_th, no collision, fall or stuck), ``failure`` (``None``, ``collision:<tag>``,
   ``fall``, ``stuck``, ``timeout``, ``planner stalled: ...`` or ``planner error: ...``), ``time_s``;
 - ``path_length_m`` (of the true trajectory), ``straight_line_m``, ``norm_length`` (their ratio);
@@ -161,7 +161,7 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
             if trace is not None:
                 trace(cycle_trace(rec.time_s, pose, d, labels, world))
 
-        planner = DWAPlanner(DWAConfig())
+        planner = DWAPlanner(DWAConfig.preset(task.planner))
         if task.realtime:
             from harness.realtime import RealTimeRunner
 

@@ -32,8 +32,10 @@ class _LockedSensors:
 
 def drive_scenario_over_sdk(scenario_id: str, method: str, cert_dir: str | os.PathLike[str],
                             timeout_s: float = 90.0, mode: str = "ideal", seed: int = 0,
-                            models_dir: str | None = None) -> dict[str, Any]:
+                            models_dir: str | None = None, planner: str = "default") -> dict[str, Any]:
     """Drive ``scenario_id`` with ``method`` through the Spot SDK in real time; returns a summary.
+
+    ``planner`` names the planner's configuration (:meth:`~graspe.planner.dwa.DWAConfig.preset`).
 
     Returns:
         ``reached``, ``failure``, ``time_s`` (wall), ``cycles``, ``final_xy``, ``goal``, ``distance_m``
@@ -52,6 +54,7 @@ def drive_scenario_over_sdk(scenario_id: str, method: str, cert_dir: str | os.Pa
 
     scenario = get_scenario(scenario_id)
     world = scenario.build_world()
+    config = DWAConfig.preset(planner)
     predictor = load_predictor(method, models_dir)
     holder: dict[str, Any] = {}
 
@@ -66,7 +69,7 @@ def drive_scenario_over_sdk(scenario_id: str, method: str, cert_dir: str | os.Pa
     with simulated_spot(cert_dir, body_factory=factory, mode=mode) as (server, spot_config):
         with SpotBase(spot_config) as spot:  # connects: auth, time sync, e-stop, lease, power, stand
             sensors = _LockedSensors(holder["sim"], server)
-            nav = Navigator(spot, sensors, DWAPlanner(DWAConfig()), predictor, mode="realtime",
+            nav = Navigator(spot, sensors, DWAPlanner(config), predictor, mode="realtime",
                             keep_records=False)
             result = nav.run_episode(scenario.goal, timeout_s)
             assert server.runner is not None  # running inside the context
@@ -74,7 +77,8 @@ def drive_scenario_over_sdk(scenario_id: str, method: str, cert_dir: str | os.Pa
                 p = holder["sim"].true_pose()
     final = (float(p.x), float(p.y))
     return {
-        "scenario": scenario_id, "method": method, "mode": mode, "reached": bool(result.reached),
+        "scenario": scenario_id, "method": method, "planner": planner, "mode": mode,
+        "reached": bool(result.reached),
         "failure": result.failure, "time_s": round(result.time_s, 2), "cycles": result.cycles,
         "final_xy": [round(final[0], 3), round(final[1], 3)], "goal": list(scenario.goal),
         "distance_m": round(math.dist(final, scenario.goal), 3),

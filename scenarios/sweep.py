@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -33,6 +33,7 @@ class EpisodeTask:
         mode: Base mode, ``ideal`` or ``legged``.
         timeout_s: Simulated time limit of the episode [s].
         realtime: Whether the episode runs in real-time mode instead of lockstep.
+        planner: The planner's configuration, a :data:`~graspe.planner.dwa.PLANNER_PRESETS` name.
     """
 
     scenario: str
@@ -42,11 +43,32 @@ class EpisodeTask:
     mode: str = "ideal"
     timeout_s: float = 90.0
     realtime: bool = False
+    planner: str = "default"
+
+    @property
+    def label(self) -> str:
+        """The method as the tables name it: ``method``, or ``method+planner`` for another planner."""
+        return method_label(self.method, self.planner)
 
     @property
     def key(self) -> str:
         """Unique key of the episode in a sweep."""
-        return f"{self.scenario}/{self.method}/{self.trial}"
+        return f"{self.scenario}/{self.label}/{self.trial}"
+
+
+def method_label(method: str, planner: str | None = "default") -> str:
+    """``method``, or ``method+planner`` when the planner is not the default one."""
+    return method if planner in (None, "default") else f"{method}+{planner}"
+
+
+def record_label(record: Mapping[str, Any]) -> str:
+    """The method label of an episode record (records written before ``planner`` existed are
+    ``default``)."""
+    return method_label(str(record["method"]), record.get("planner"))
+
+
+# The task fields that change what an episode does; a record under the same key must agree on them.
+_SETTINGS = ("seed", "mode", "timeout_s", "realtime")
 
 
 def make_tasks(scenarios: Sequence[str], methods: Sequence[str], trials: int, seed: int,
@@ -112,6 +134,27 @@ def pending(tasks: Iterable[EpisodeTask], done: Iterable[dict[str, Any]]) -> lis
     return [t for t in tasks if t.key not in keys]
 
 
+def check_settings(tasks: Iterable[EpisodeTask], done: Iterable[dict[str, Any]], where: str) -> None:
+    """Refuse to resume into results run with other settings (the records would count as done).
+
+    Raises:
+        HarnessError: Naming the first episode, the setting and both values.
+    """
+    from harness.errors import HarnessError
+
+    by_key = {t.key: t for t in tasks}
+    for rec in done:
+        task = by_key.get(rec["key"])
+        if task is None:
+            continue
+        for name in _SETTINGS:
+            if name in rec and rec[name] != getattr(task, name):
+                raise HarnessError(
+                    f"{where} holds episode {rec['key']} run with {name}={rec[name]!r}, and this sweep "
+                    f"asks for {name}={getattr(task, name)!r}; use another output folder or the same "
+                    "options")
+
+
 def _run_local(fn: Callable[[EpisodeTask], dict[str, Any]], tasks: Sequence[EpisodeTask],
                workers: int) -> Iterator[dict[str, Any]]:
     if workers <= 1:
@@ -171,9 +214,13 @@ def run_sweep(
         backend: ``local`` or ``ray``.
         ray_address: Address of a Ray cluster (``None``: a local instance).
         on_record: Called with each new record (progress).
+
+    Raises:
+        HarnessError: If ``out_dir`` holds records of these episodes run with other settings.
     """
     path = Path(out_dir) / RESULTS_FILE
     done, _ = read_results(path)
+    check_settings(tasks, done, str(path))
     todo = pending(tasks, done)
     log = ResultLog(path)
     try:

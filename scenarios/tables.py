@@ -14,6 +14,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from scenarios.sweep import record_label
+
 # Table I of the paper (success rate in %, normalised trajectory length, FPR, FNR) per scenario 1-4.
 PAPER_TABLE1: dict[str, dict[str, tuple[float | None, ...]]] = {
     "dwa": {"success": (0, 20, 0, 70), "norm_length": (0.38, 0.56, 0.33, 1.32),
@@ -113,7 +115,7 @@ def table1(records: Iterable[Mapping[str, Any]]) -> list[Table1Row]:
     """
     groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
     for r in records:
-        groups.setdefault((str(r["scenario"]), str(r["method"])), []).append(r)
+        groups.setdefault((str(r["scenario"]), record_label(r)), []).append(r)
     rows = []
     for (scenario, method), rs in sorted(groups.items()):
         k = sum(1 for r in rs if r["success"])
@@ -130,7 +132,7 @@ def table2(records: Iterable[Mapping[str, Any]]) -> dict[str, float]:
     """Inference rate per method: 1000 / median cycle latency over all its cycles [Hz]."""
     lat: dict[str, list[float]] = {}
     for r in records:
-        lat.setdefault(str(r["method"]), []).extend(float(x) for x in r.get("cycle_ms", []))
+        lat.setdefault(record_label(r), []).extend(float(x) for x in r.get("cycle_ms", []))
     out = {}
     for method, values in sorted(lat.items()):
         med = _median(values)
@@ -153,6 +155,11 @@ def _fmt(v: float | None, pct: bool = False) -> str:
     return f"{100 * v:.0f}" if pct else f"{v:.2f}"
 
 
+def _base_method(label: str) -> str:
+    """The method of a table label (``graspe+cautious`` -> ``graspe``): the paper's row to show beside it."""
+    return label.split("+", 1)[0]
+
+
 def table1_markdown(rows: Sequence[Table1Row]) -> str:
     """Table I as Markdown, ours beside the paper's (success %, 95 % Wilson interval, n)."""
     lines = [
@@ -162,7 +169,7 @@ def table1_markdown(rows: Sequence[Table1Row]) -> str:
     ]
     for r in rows:
         i = _scenario_index(r.scenario)
-        paper = PAPER_TABLE1.get(r.method)
+        paper = PAPER_TABLE1.get(_base_method(r.method))
 
         def p(key: str, pct: bool = False, paper: Any = paper, i: int | None = i) -> str:
             if paper is None or i is None:
@@ -183,7 +190,7 @@ def table2_markdown(rates: Mapping[str, float]) -> str:
     """Table II as Markdown, ours beside the paper's."""
     lines = ["| method | rate [Hz] | paper [Hz] |", "|---|---:|---:|"]
     for method, hz in rates.items():
-        paper = PAPER_TABLE2_HZ.get(method)
+        paper = PAPER_TABLE2_HZ.get(_base_method(method))
         lines.append(f"| {method} | {hz:.1f} | {'-' if paper is None else f'{paper:.2f}'} |")
     return "\n".join(lines) + "\n"
 

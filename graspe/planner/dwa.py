@@ -87,6 +87,10 @@ DecisionMode = Literal[
 
 
 # -- configuration --------------------------------------------------------------------------------
+PLANNER_PRESETS = ("default", "cautious")
+"""Names of :meth:`DWAConfig.preset` (``graspe run/reproduce/trace --planner``)."""
+
+
 @dataclass(frozen=True)
 class DWAConfig:
     """Settings of the reliability-aware DWA.
@@ -284,6 +288,20 @@ class DWAConfig:
         )
         fields.update(overrides)
         return cls(**fields)
+
+    @classmethod
+    def preset(cls, name: str) -> DWAConfig:
+        """A named configuration: ``default`` (Algorithm 1 with the parameter table) or ``cautious``
+        (:meth:`cautious`).
+
+        Raises:
+            ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
+        """
+        if name == "default":
+            return cls()
+        if name == "cautious":
+            return cls.cautious()
+        raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
     def k(self) -> int:
@@ -1342,6 +1360,7 @@ class DWAPlanner:
 
 
 __all__ = [
+    "PLANNER_PRESETS",
     "CandidateScore",
     "DWAConfig",
     "DWAPlanner",

@@ -34,12 +34,12 @@ def _scenarios_arg(value: str) -> list[str]:
 def _sweep(args: argparse.Namespace, scenarios: list[str], methods: list[str], trials: int,
            out: Path) -> list[dict[str, Any]]:
     from scenarios.runner import episode_worker
-    from scenarios.sweep import make_tasks, run_sweep
+    from scenarios.sweep import make_tasks, record_label, run_sweep
 
     if args.models:
         os.environ["GRASPE_MODELS_DIR"] = str(Path(args.models).resolve())
     tasks = make_tasks(scenarios, methods, trials, args.seed, mode=args.mode, timeout_s=args.timeout,
-                       realtime=args.realtime)
+                       realtime=args.realtime, planner=args.planner)
     with progress(len(tasks), f"episodes -> {out}", not args.quiet, unit="episode") as bar:
         from scenarios.sweep import RESULTS_FILE, pending, read_results
 
@@ -51,7 +51,7 @@ def _sweep(args: argparse.Namespace, scenarios: list[str], methods: list[str], t
         def on_record(rec: dict[str, Any]) -> None:
             bar.update(1)
             status = "ok" if rec["success"] else rec["failure"]
-            bar.set_postfix_str(f"{rec['scenario']} {rec['method']} {status}")
+            bar.set_postfix_str(f"{rec['scenario']} {record_label(rec)} {status}")
 
         return run_sweep(episode_worker, tasks, out, workers=args.workers, backend=args.backend,
                          ray_address=args.ray_address, on_record=on_record)
@@ -112,6 +112,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def planner_arg(p: argparse.ArgumentParser) -> None:
+    """``--planner``: the planner's configuration (:meth:`graspe.planner.dwa.DWAConfig.preset`)."""
+    from graspe.planner.dwa import PLANNER_PRESETS
+
+    p.add_argument("--planner", choices=PLANNER_PRESETS, default="default",
+                   help="planner configuration: default (Algorithm 1 with the parameter table) or cautious "
+                        "(the safety options of the README, not in the paper; the tables name the "
+                        "methods METHOD+cautious)")
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="base seed; trial i uses seed + i (default 0)")
     p.add_argument("--mode", choices=("ideal", "legged"), default="ideal",
@@ -119,6 +129,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true",
                    help="real-time mode: the simulation keeps the wall clock while the planner computes")
     p.add_argument("--timeout", type=float, default=80.0, help="simulated time limit per episode [s]")
+    planner_arg(p)
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: a local instance)")

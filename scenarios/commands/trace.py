@@ -60,14 +60,14 @@ def _cmd_trace(args: argparse.Namespace) -> int:
 
         raise HarnessError(f"--trial must be >= 0 (got {args.trial})")
     task = EpisodeTask(scenario, method, args.trial, args.seed + args.trial, mode=args.mode,
-                       timeout_s=args.timeout)
+                       timeout_s=args.timeout, planner=args.planner)
     cycles: list[dict[str, Any]] = []
     record = run_episode(task, models_dir=args.models, trace=cycles.append)
     lines = [json.dumps(c, allow_nan=False) for c in cycles]
     lines.append(json.dumps({"episode": record}, allow_nan=False))
     out = write_bytes_atomic(Path(args.out), ("\n".join(lines) + "\n").encode())
     outcome = "goal reached" if record["success"] else f"failed: {record['failure']}"
-    print(f"{scenario} {method} trial {args.trial} (seed {task.seed}): {outcome} after "
+    print(f"{scenario} {task.label} trial {args.trial} (seed {task.seed}): {outcome} after "
           f"{record['time_s']:.1f} s, {len(cycles)} cycles -> {out}")
     if args.last > 0:
         print("\n".join(summary_rows(cycles[-args.last:])))
@@ -76,6 +76,8 @@ def _cmd_trace(args: argparse.Namespace) -> int:
 
 def register(sub: Any, bench: Any) -> None:
     """Add ``trace``."""
+    from scenarios.commands.run import planner_arg
+
     p = sub.add_parser("trace", help="one episode with every planner cycle in full (JSON lines), to read a "
                                      "failure cycle by cycle")
     p.add_argument("--scenario", required=True, help="scenario id (graspe scenario list)")
@@ -86,6 +88,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--mode", choices=("ideal", "legged"), default="ideal",
                    help="simulated base (default ideal)")
     p.add_argument("--timeout", type=float, default=80.0, help="simulated time limit [s] (default 80)")
+    planner_arg(p)
     p.add_argument("--models", default=None, help="folder of <method>.pt checkpoints (default: shipped)")
     p.add_argument("--out", required=True, help="JSON lines file to write")
     p.add_argument("--last", type=int, default=20, help="cycles to show at the end (default 20; 0: none)")

@@ -35,6 +35,22 @@ def test_run_command_writes_results_and_tables(tmp_path: Path) -> None:
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 1
 
 
+def test_run_command_with_the_cautious_planner(tmp_path: Path) -> None:
+    """``--planner cautious`` runs beside the default planner's episodes in one folder: its own key, its
+    own row of Table I (the tables hold the command's episodes); resuming the same folder with another
+    mode is refused with the setting named."""
+    base = ["run", "--scenario", "s1-trees-v1", "--method", "dwa", "--trials", "1", "--timeout", "2",
+            "--workers", "1", "--out", str(tmp_path), "--json", "--quiet"]
+    assert main(base) == 0
+    assert main([*base, "--planner", "cautious"]) == 0
+    records = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert [(r["key"], r["planner"]) for r in records] == [("s1-trees-v1/dwa/0", "default"),
+                                                           ("s1-trees-v1/dwa+cautious/0", "cautious")]
+    rows = (tmp_path / "table1.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[1] for r in rows] == ["dwa+cautious"]
+    assert main([*base, "--mode", "legged"]) == 2
+
+
 def test_unknown_method_is_a_clear_error(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     """An unknown method name exits 2 and lists the known methods."""
     code = main(["run", "--scenario", "s1-trees-v1", "--method", "nope", "--out", str(tmp_path)])

@@ -6,6 +6,9 @@ import json
 from pathlib import Path
 from typing import Any
 
+import pytest
+
+from harness.errors import HarnessError
 from scenarios.sweep import RESULTS_FILE, EpisodeTask, make_tasks, read_results, run_sweep, task_fields
 
 
@@ -56,3 +59,28 @@ def test_parallel_local_backend_gives_the_same_records(tmp_path: Path) -> None:
     seq = run_sweep(_episode, tasks, tmp_path / "s", workers=1)
     assert sorted(json.dumps(r, sort_keys=True) for r in par) == sorted(
         json.dumps(r, sort_keys=True) for r in seq)
+
+
+def test_another_planner_has_its_own_keys(tmp_path: Path) -> None:
+    """The default planner keeps the plain key (older sweeps resume); another planner's episodes have
+    their own keys, so they run beside the default's in one folder."""
+    plain = make_tasks(["s1"], ["a"], 2, seed=0)
+    cautious = make_tasks(["s1"], ["a"], 2, seed=0, planner="cautious")
+    assert plain[1].key == "s1/a/1" and cautious[1].key == "s1/a+cautious/1"
+    run_sweep(_episode, plain, tmp_path, workers=1)
+    records = run_sweep(_episode, cautious, tmp_path, workers=1)
+    assert [r["planner"] for r in records] == ["cautious", "cautious"]
+    assert len(read_results(tmp_path / RESULTS_FILE)[0]) == 4
+
+
+def test_resuming_with_other_settings_is_refused(tmp_path: Path) -> None:
+    """Records under the same keys run with another mode, seed or timeout are not taken as done: the
+    sweep stops with an error naming the episode, the setting and both values, and writes nothing."""
+    run_sweep(_episode, make_tasks(["s1"], ["a"], 2, seed=0, mode="ideal"), tmp_path, workers=1)
+    before = (tmp_path / RESULTS_FILE).read_bytes()
+    for kwargs, named in (({"mode": "legged"}, "mode='ideal'"), ({"timeout_s": 30.0}, "timeout_s=90.0")):
+        with pytest.raises(HarnessError, match=f"s1/a/0 run with {named}"):
+            run_sweep(_episode, make_tasks(["s1"], ["a"], 2, seed=0, **kwargs), tmp_path, workers=1)
+    with pytest.raises(HarnessError, match="seed=0, and this sweep asks for seed=5"):
+        run_sweep(_episode, make_tasks(["s1"], ["a"], 2, seed=5), tmp_path, workers=1)
+    assert (tmp_path / RESULTS_FILE).read_bytes() == before

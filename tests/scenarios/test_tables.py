@@ -65,3 +65,17 @@ def test_table2_rate_is_inverse_median_latency() -> None:
     rates = table2([_rec("s1", "graspe", True, None, 1.0)])
     assert rates["graspe"] == pytest.approx(50.0)
     assert "graspe,50.0" in table2_csv(rates)
+
+
+def test_another_planner_is_its_own_row_beside_the_papers_method() -> None:
+    """Records of the cautious planner form a ``METHOD+cautious`` row apart from the default planner's
+    (records without a ``planner`` field are the default's), with the paper's row of the method beside it."""
+    recs = [_rec("s3-grass", "graspe", True, 0.1, 1.0), {**_rec("s3-grass", "graspe", False, 0.2, 2.0),
+                                                       "planner": "cautious"},
+            {**_rec("s3-grass", "graspe", True, 0.1, 1.0), "planner": "default"}]
+    rows = {r.method: r for r in table1(recs)}
+    assert set(rows) == {"graspe", "graspe+cautious"}
+    assert rows["graspe"].trials == 2 and rows["graspe+cautious"].trials == 1
+    md = table1_markdown(list(rows.values()))
+    assert "| s3-grass | graspe+cautious | 1 | 0 [0, 79] | 80 |" in md
+    assert set(table2(recs)) == {"graspe", "graspe+cautious"}

@@ -717,3 +717,15 @@ def test_planning_bench_reports_the_cycle_and_its_stages() -> None:
         assert bool(r["prediction_stages_ms"]) == (predictor is not None)
     with pytest.raises(ValueError, match="repeats"):
         bench_planning(DWAPlanner(), None, repeats=0)
+
+
+def test_presets_name_the_default_and_the_cautious_configuration() -> None:
+    """``DWAConfig.preset`` gives the default and the cautious configurations by name; an unknown name is
+    refused with the known ones listed."""
+    from graspe.planner.dwa import PLANNER_PRESETS
+
+    assert PLANNER_PRESETS == ("default", "cautious")
+    assert DWAConfig.preset("default") == DWAConfig()
+    assert DWAConfig.preset("cautious") == DWAConfig.cautious()
+    with pytest.raises(ParameterError, match="expected one of default, cautious"):
+        DWAConfig.preset("bold")
