@@ -141,6 +141,12 @@ class DWAConfig:
             they are scored and reported but never chosen: turning in place is the fallback's.
         reaction_time_s: Time a chosen velocity is held before braking can begin [s] (one planner
             period), added to the stopping distance in V_a.
+        brake_from_current: Whether V_a brakes a candidate slower than the robot from the robot's
+            current forward speed (odometry) rather than from the candidate's: V_d lets a candidate be
+            up to ``a_v window_dt_s`` = 0.3 m/s slower than the robot, a speed the robot reaches only
+            after 0.3 s, so Fox et al.'s check on the candidate's own speed admits, at 1 m/s, candidates
+            whose true stopping distance is 0.3 m longer than the check's. False is the check on the
+            candidate's speed.
         max_sensor_age_s: A camera frame, scan or odometry older than this (against the
             observation's stamp) is treated as missing: reliability 0, never fresh [s].
         r_th: Point cloud reliability threshold r_th (0.4); ``r_point <= r_th`` drops V_a and dist.
@@ -209,6 +215,7 @@ class DWAConfig:
     distance_cap_m: float = 3.0
     min_speed_mps: float = 0.1
     reaction_time_s: float = 0.1
+    brake_from_current: bool = False
     max_sensor_age_s: float = 0.5
     r_th: float = ReliabilityParams().r_th
     solid_va: bool = False
@@ -676,25 +683,31 @@ def turn_clearance(w_radps: np.ndarray, points_xy: np.ndarray, config: DWAConfig
 
 
 def admissible_velocities(
-    candidates: np.ndarray, free_distance_m: np.ndarray, free_angle_rad: np.ndarray, config: DWAConfig
+    candidates: np.ndarray, free_distance_m: np.ndarray, free_angle_rad: np.ndarray, config: DWAConfig,
+    current_v_mps: float = 0.0,
 ) -> np.ndarray:
     """V_a (line 12): velocities from which the robot stops before the nearest obstacle on its curve.
 
     Fox et al.'s ``v <= sqrt(2 dist v̇_b)``, with the path covered during one reaction time added and
     the braking jerk-limited as the shaper brakes (:func:`braking_distance`): ``v t_r + b(v) <= dist``,
-    which is ``v t_r + v^2 / (2 v̇) <= dist`` at infinite jerk. An in-place turn (``v = 0``) must stop
-    within its free angle: ``|w| t_r + b(|w|) <= angle``.
+    which is ``v t_r + v^2 / (2 v̇) <= dist`` at infinite jerk. With ``config.brake_from_current`` the
+    speed braked from is ``max(v, current_v_mps)``: a candidate slower than the robot is a speed the
+    robot has not reached yet. An in-place turn (``v = 0``) must stop within its free angle:
+    ``|w| t_r + b(|w|) <= angle``.
 
     Args:
         candidates: ``(K, 2)`` velocities.
         free_distance_m: ``(K,)`` from :func:`obstacle_distance`.
         free_angle_rad: ``(K,)`` from :func:`turn_clearance` (used where ``v <= 0``).
         config: Accelerations and reaction time.
+        current_v_mps: The robot's forward speed now (odometry) [m/s].
 
     Returns:
         ``(K,)`` bool.
     """
     v, w = candidates[:, 0], np.abs(candidates[:, 1])
+    if config.brake_from_current:
+        v = np.maximum(v, current_v_mps)
     tr = config.reaction_time_s
     stop_d = v * tr + braking_distance(v, config.a_v_mps2, config.j_v_mps3)  # [m]
     stop_a = w * tr + braking_distance(w, config.a_w_radps2, config.j_w_radps3)  # [rad]
@@ -1011,6 +1024,7 @@ class _LidarHalf(NamedTuple):
     solid_points: np.ndarray  # (M, 2) the solid ones (empty unless GrASPE with solid_va)
     all_solid: bool  # every obstacle return is solid (then V_a against them is ``admissible``)
     ms: float
+    speed: float  # the robot's forward speed V_a was computed at [m/s]
 
 
 class DWAPlanner:
@@ -1058,7 +1072,7 @@ class DWAPlanner:
 
     def _geometry(
         self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool, now_s: float,
-        pose: tuple[float, float, float],
+        pose: tuple[float, float, float], speed: float,
     ) -> _LidarHalf:
         """The LiDAR half of a cycle (lines 10-12): V_a on every obstacle return (with the remembered
         ones) and, for GrASPE with ``solid_va``, on the solid ones (the V_a an unreliable scan keeps)."""
@@ -1069,31 +1083,32 @@ class DWAPlanner:
             earlier = self._memory.update(now_s, pose, lidar, points, solid, height)
             points = np.concatenate([points, earlier])
             solid = np.concatenate([solid, np.ones(earlier.shape[0], dtype=bool)])
-        free_d, admissible = self._admissible(cand, points)
+        free_d, admissible = self._admissible(cand, points, speed)
         if lidar is None and not has_predictor:
             admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
         solid_points = points[solid] if has_predictor and c.solid_va else points[:0]
         ms = (time.perf_counter() - t) * 1e3
-        return _LidarHalf(points, free_d, admissible, solid_points, bool(solid.all()), ms)
+        return _LidarHalf(points, free_d, admissible, solid_points, bool(solid.all()), ms, speed)
 
     def _solid_admissible(self, cand: np.ndarray, half: _LidarHalf, timings: dict[str, float]) -> np.ndarray:
         """V_a against the solid returns alone, computed only in the cycles that use it."""
         if half.all_solid:
             return half.admissible
         t = time.perf_counter()
-        admissible = self._admissible(cand, half.solid_points)[1]
+        admissible = self._admissible(cand, half.solid_points, half.speed)[1]
         timings["obstacles_solid"] = (time.perf_counter() - t) * 1e3
         return admissible
 
-    def _admissible(self, cand: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(free_d, admissible)`` of the candidates against ``points``."""
+    def _admissible(self, cand: np.ndarray, points: np.ndarray,
+                    speed: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(free_d, admissible)`` of the candidates against ``points``, the robot at ``speed``."""
         c = self.config
         free_d = obstacle_distance(cand, points, c)
         free_a = np.full(cand.shape[0], np.inf)
         turning = cand[:, 0] <= 0
         if turning.any():
             free_a[turning] = turn_clearance(cand[turning, 1], points, c)
-        return free_d, admissible_velocities(cand, free_d, free_a, c)
+        return free_d, admissible_velocities(cand, free_d, free_a, c, speed)
 
     @property
     def fallback_cycles(self) -> int:
@@ -1184,7 +1199,8 @@ class DWAPlanner:
         if predictor is not None and self.overlap:
             side = getattr(predictor, "side_thread", None)  # GraspePredictor's: one thread, not two
             pool = side() if callable(side) else self._side.executor()
-            geometry = pool.submit(self._geometry, cand, lidar, True, now, (pose.x, pose.y, pose.yaw))
+            geometry = pool.submit(self._geometry, cand, lidar, True, now, (pose.x, pose.y, pose.yaw),
+                                   odom.twist.v_x)
 
         # GrASPE: every candidate in one batch (DESIGN item 8).
         e_hat: np.ndarray | None = None
@@ -1209,7 +1225,8 @@ class DWAPlanner:
             half = geometry.result()
             timings["obstacles_wait"] = (time.perf_counter() - t) * 1e3
         else:
-            half = self._geometry(cand, lidar, predictor is not None, now, (pose.x, pose.y, pose.yaw))
+            half = self._geometry(cand, lidar, predictor is not None, now, (pose.x, pose.y, pose.yaw),
+                                  odom.twist.v_x)
         timings["obstacles"] = half.ms
         points, free_d, admissible = half.points, half.free_d, half.admissible
         solid_va = c.solid_va and not lidar_trusted and lidar is not None

@@ -729,3 +729,19 @@ def test_presets_name_the_default_and_the_cautious_configuration() -> None:
     assert DWAConfig.preset("cautious") == DWAConfig.cautious()
     with pytest.raises(ParameterError, match="expected one of default, cautious"):
         DWAConfig.preset("bold")
+
+
+def test_va_brakes_from_the_current_speed_when_faster() -> None:
+    """With ``brake_from_current`` a candidate slower than the robot is checked with the robot's own
+    stopping distance (it has not slowed down yet); candidates faster than the robot are checked as
+    before, and so is everything when the option is off."""
+    off, on = DWAConfig(), DWAConfig(brake_from_current=True)
+    cand = np.array([[0.7, 0.0], [1.0, 0.0]])
+    free = np.array([0.45, 0.45])
+    no_turn = np.full(2, np.inf)
+    # 0.7 m/s stops in 0.07 + 0.36 m, 1.0 m/s in 0.1 + 0.67 m (a_v 1, jerk 3, reaction 0.1 s)
+    assert admissible_velocities(cand, free, no_turn, off, current_v_mps=1.0).tolist() == [True, False]
+    assert admissible_velocities(cand, free, no_turn, on, current_v_mps=1.0).tolist() == [False, False]
+    assert admissible_velocities(cand, free, no_turn, on, current_v_mps=0.5).tolist() == [True, False]
+    roomy = np.array([0.8, 0.8])
+    assert admissible_velocities(cand, roomy, no_turn, on, current_v_mps=1.0).tolist() == [True, True]
