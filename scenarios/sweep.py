@@ -80,11 +80,11 @@ def make_tasks(scenarios: Sequence[str], methods: Sequence[str], trials: int, se
             for i in range(trials) for s in scenarios for m in methods]
 
 
-def read_results(path: Path) -> tuple[list[dict[str, Any]], int]:
+def read_results(path: Path, repair: bool = True) -> tuple[list[dict[str, Any]], int]:
     """Complete records of a results file and the number of cut-off lines dropped from it.
 
-    A line that does not parse as a JSON object with a ``key`` is cut off; if any is found the file is
-    rewritten (atomically) with the complete lines only.
+    A line that does not parse as a JSON object with a ``key`` is cut off; if any is found and
+    ``repair`` is true, the file is rewritten (atomically) with the complete lines only.
     """
     if not path.exists():
         return [], 0
@@ -103,7 +103,7 @@ def read_results(path: Path) -> tuple[list[dict[str, Any]], int]:
             records.append(rec)
         else:
             bad += 1
-    if bad or (raw and not raw.endswith(b"\n")):
+    if repair and (bad or (raw and not raw.endswith(b"\n"))):
         text = "".join(json.dumps(r) + "\n" for r in records)
         write_bytes_atomic(path, text.encode())
     return records, bad
