@@ -14,7 +14,9 @@ One planning cycle, in the paper's steps:
    under the lowest ring, within 1.5 m). The
    free path is measured along the curve of curvature ``w / v`` for a fixed length
    (:func:`predict_path`, :func:`obstacle_distance`), as Fox et al. do, so slowing down never pushes
-   an obstacle past the time horizon and out of sight.
+   an obstacle past the time horizon and out of sight. The stopping distance is the candidate's own, as Fox
+   et al. have it; with ``brake_from_current`` (off by default; not in the paper) a candidate slower
+   than the robot is braked from the robot's speed, which V_d lets it be 0.3 m/s above.
 5. ``Q = γ1 heading + γ2 vel + γ3 dist`` (lines 10, 14, :func:`objective`) with every term normalised to
    [0, 1] (:func:`heading_term`, :func:`velocity_term`, :func:`distance_term`). The weights follow the
    parameter table (γ2 velocity = 0.5, γ3 obstacle distance = 3.2), not Algorithm 1's printed order
