@@ -298,7 +298,10 @@ class LidarModel:
         f = self._fraction
         rel = _axis_angle(start.rotation.T @ end.rotation)
         rots = np.einsum("ij,mjk->mik", start.rotation, _rodrigues(f[:, None] * rel[None]))
-        dirs = np.einsum("mab,rmb->rma", rots, local).reshape(-1, 3)
+        # dirs[r, m] = rots[m] @ local[r, m], written out: twice as fast as its einsum, and summed in
+        # the order that einsum sums it, (b0 + b2) + b1, so the scans are the same to the bit
+        p = [rots[None, :, :, b] * local[:, :, None, b] for b in range(3)]
+        dirs = ((p[0] + p[2]) + p[1]).reshape(-1, 3)
         pos = start.position[None] + f[:, None] * (end.position - start.position)[None]
         origins = np.broadcast_to(pos[None], (cfg.rings, cfg.columns, 3)).reshape(-1, 3)
         return np.ascontiguousarray(origins), dirs
