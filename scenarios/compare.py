@@ -25,12 +25,10 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.sweep import RESULTS_FILE, read_results
+from scenarios.tables import FAILURE_KINDS, failure_kind
 
 __all__ = ["CellComparison", "compare_records", "comparison_markdown", "comparison_total", "holm",
            "load_sweep", "mcnemar_exact"]
-
-FAILURE_KINDS = ("collision", "stalled", "timeout", "out_of_bounds", "other")
-
 
 def mcnemar_exact(b: int, c: int) -> float:
     """Two-sided exact McNemar p-value for ``b`` pairs that went one way and ``c`` the other."""
@@ -41,22 +39,6 @@ def mcnemar_exact(b: int, c: int) -> float:
         return 1.0
     tail = sum(math.comb(n, i) for i in range(min(b, c) + 1)) / 2.0**n
     return min(1.0, 2.0 * tail)
-
-
-def failure_kind(record: Mapping[str, Any]) -> str | None:
-    """``None`` for a success, else one of :data:`FAILURE_KINDS`."""
-    if record.get("success"):
-        return None
-    failure = str(record.get("failure") or "")
-    if failure.startswith("collision"):
-        return "collision"
-    if failure.startswith("planner stalled"):
-        return "stalled"
-    if failure == "timeout":
-        return "timeout"
-    if failure == "out of bounds":
-        return "out_of_bounds"
-    return "other"
 
 
 @dataclass(frozen=True)

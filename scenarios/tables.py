@@ -39,6 +39,53 @@ TABLE1_COLUMNS = ("scenario", "method", "trials", "success_rate", "success_ci_lo
 TABLE2_COLUMNS = ("method", "rate_hz")
 
 
+FAILURE_KINDS = ("collision", "stalled", "timeout", "out_of_bounds", "other")
+"""How an episode failed, coarsely: :func:`failure_kind`."""
+
+
+def failure_kind(record: Mapping[str, Any]) -> str | None:
+    """``None`` for a success, else one of :data:`FAILURE_KINDS` (``stalled``: no candidate passed for
+    the fallback's whole turn; ``other``: a fall, stuck, not reached, a planner error)."""
+    if record.get("success"):
+        return None
+    failure = str(record.get("failure") or "")
+    if failure.startswith("collision"):
+        return "collision"
+    if failure.startswith("planner stalled"):
+        return "stalled"
+    if failure == "timeout":
+        return "timeout"
+    if failure == "out of bounds":
+        return "out_of_bounds"
+    return "other"
+
+
+def failure_counts(records: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Failures by kind per scenario and method label, one row each, ordered by scenario then method:
+    ``scenario``, ``method``, ``trials`` and a count per :data:`FAILURE_KINDS` (what Table I's success
+    rate leaves out)."""
+    counts: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in records:
+        key = (str(r["scenario"]), record_label(r))
+        empty = {"scenario": key[0], "method": key[1], "trials": 0, **dict.fromkeys(FAILURE_KINDS, 0)}
+        cell = counts.setdefault(key, empty)
+        cell["trials"] += 1
+        kind = failure_kind(r)
+        if kind is not None:
+            cell[kind] += 1
+    return [counts[k] for k in sorted(counts)]
+
+
+def failures_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """:func:`failure_counts` as a Markdown table."""
+    head = " | ".join(k.replace("_", " ") for k in FAILURE_KINDS)
+    lines = [f"| scenario | method | trials | {head} |", "|---|---|---:|" + "---:|" * len(FAILURE_KINDS)]
+    for c in rows:
+        kinds = " | ".join(str(c[k]) for k in FAILURE_KINDS)
+        lines.append(f"| {c['scenario']} | {c['method']} | {c['trials']} | {kinds} |")
+    return "\n".join(lines) + "\n"
+
+
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
     """The Wilson score interval of a binomial proportion (95 % by default).
 

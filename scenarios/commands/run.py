@@ -58,17 +58,28 @@ def _sweep(args: argparse.Namespace, scenarios: list[str], methods: list[str], t
 
 
 def _write_tables(records: list[dict[str, Any]], out: Path) -> dict[str, Any]:
-    from scenarios.tables import table1, table1_csv, table1_markdown, table2, table2_csv, table2_markdown
+    from scenarios.tables import (
+        failure_counts,
+        failures_markdown,
+        table1,
+        table1_csv,
+        table1_markdown,
+        table2,
+        table2_csv,
+        table2_markdown,
+    )
 
     rows = table1(records)
+    failures = failure_counts(records)
     rates = table2(r for r in records if r.get("cycle_ms"))
     write_bytes_atomic(out / "table1.csv", table1_csv(rows).encode())
     write_bytes_atomic(out / "table2.csv", table2_csv(rates).encode())
     md = ("## Table I (ours beside the paper's)\n\n" + table1_markdown(rows)
+          + "\n## How the episodes failed\n\n" + failures_markdown(failures)
           + "\n## Table II: inference rate, sensor data in to velocity out\n\n" + table2_markdown(rates))
     write_bytes_atomic(out / "tables.md", md.encode())
     summary = {"table1": [r.as_csv_row() for r in rows], "table2": {k: round(v, 2) for k, v in rates.items()},
-               "episodes": len(records)}
+               "failures": failures, "episodes": len(records)}
     write_json_atomic(out / "summary.json", summary)
     return {"markdown": md, **summary}
 

@@ -31,6 +31,9 @@ def test_run_command_writes_results_and_tables(tmp_path: Path) -> None:
     lines = (tmp_path / "episodes.jsonl").read_text().splitlines()
     assert len(lines) == 1 and json.loads(lines[0])["method"] == "dwa"
     assert (tmp_path / "table1.csv").read_text().startswith("scenario,method,trials,success_rate")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["failures"][0]["method"] == "dwa" and summary["failures"][0]["trials"] == 1
+    assert "## How the episodes failed" in (tmp_path / "tables.md").read_text()
     assert main(args) == 0
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 1
 

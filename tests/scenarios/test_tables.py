@@ -8,7 +8,10 @@ import io
 import pytest
 
 from scenarios.tables import (
+    FAILURE_KINDS,
     TABLE1_COLUMNS,
+    failure_counts,
+    failures_markdown,
     table1,
     table1_csv,
     table1_markdown,
@@ -79,3 +82,20 @@ def test_another_planner_is_its_own_row_beside_the_papers_method() -> None:
     md = table1_markdown(list(rows.values()))
     assert "| s3-grass | graspe+cautious | 1 | 0 [0, 79] | 80 |" in md
     assert set(table2(recs)) == {"graspe", "graspe+cautious"}
+
+
+def test_failure_counts_sort_every_failure_into_one_kind() -> None:
+    """Each failed episode counts once, under its kind; successes count as trials only; the Markdown
+    lists one row per scenario and method label."""
+    base = _rec("s1", "graspe", True, None, 1.0)
+    recs = [base] + [{**base, "success": False, "failure": f} for f in (
+        "collision:tree", "collision:rock", "planner stalled: no candidate passed for 127 cycles",
+        "timeout", "out of bounds", "fall", "not reached")]
+    recs.append({**base, "planner": "cautious"})
+    rows = failure_counts(recs)
+    assert [r["method"] for r in rows] == ["graspe", "graspe+cautious"]
+    assert rows[0] == {"scenario": "s1", "method": "graspe", "trials": 8, "collision": 2, "stalled": 1,
+                       "timeout": 1, "out_of_bounds": 1, "other": 2}
+    assert rows[1]["trials"] == 1 and sum(rows[1][k] for k in FAILURE_KINDS) == 0
+    md = failures_markdown(rows)
+    assert "| s1 | graspe | 8 | 2 | 1 | 1 | 1 | 2 |" in md and "out of bounds" in md.splitlines()[0]
