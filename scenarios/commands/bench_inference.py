@@ -48,8 +48,8 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
             profile=predictor.profile.name, variant=predictor.net.variant, checkpoint=args.checkpoint
         )
     result["threads"] = torch.get_num_threads()
-    result["planner"] = "cautious" if args.cautious else "paper"
-    config = DWAConfig.cautious() if args.cautious else DWAConfig()
+    result["planner"] = "cautious" if args.cautious else args.planner
+    config = DWAConfig.preset(result["planner"])
     result.update(bench_planning(DWAPlanner(config), predictor, args.repeats, args.warmup, args.seed))
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
@@ -58,6 +58,7 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
 def register(sub: Any, bench: Any) -> None:
     """Add ``bench inference`` and ``bench planning``."""
     from graspe.fusion.profiles import PROFILES, VARIANTS
+    from scenarios.commands.run import planner_arg
 
     p = bench.add_parser("inference", help="median cycle time of the prediction model from a raw observation")
     p.add_argument(
@@ -87,8 +88,8 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--checkpoint", default=None, help="a trained checkpoint (random weights otherwise)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1; the cycle's own second thread uses the other core)")
-    p.add_argument("--cautious", action="store_true",
-                   help="the planner's safety options (DWAConfig.cautious(); not in the paper)")
+    planner_arg(p)
+    p.add_argument("--cautious", action="store_true", help="the same as --planner cautious")
     p.add_argument("--repeats", type=int, default=50)
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)

@@ -41,3 +41,12 @@ def test_walk_writes_plot_and_json(tmp_path: Path) -> None:
     result = json.loads(proc.stdout[proc.stdout.index("{"):])
     assert result["mode"] == "ideal" and result["falls"] == 0
     assert out.stat().st_size > 10_000
+
+
+def test_bench_planning_names_its_planner(capsys: pytest.CaptureFixture[str]) -> None:
+    """bench planning reports which planner configuration it timed; --cautious is --planner cautious."""
+    cases = (([], "default"), (["--planner", "cautious"], "cautious"), (["--cautious"], "cautious"))
+    for flags, name in cases:
+        assert main(["bench", "planning", "--method", "dwa", "--repeats", "2", "--warmup", "1", "--json",
+                     *flags]) == 0
+        assert json.loads(capsys.readouterr().out)["planner"] == name
