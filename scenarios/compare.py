@@ -30,6 +30,7 @@ from scenarios.tables import FAILURE_KINDS, failure_kind
 __all__ = ["CellComparison", "compare_records", "comparison_markdown", "comparison_total", "holm",
            "load_sweep", "mcnemar_exact"]
 
+
 def mcnemar_exact(b: int, c: int) -> float:
     """Two-sided exact McNemar p-value for ``b`` pairs that went one way and ``c`` the other."""
     if b < 0 or c < 0:
@@ -149,8 +150,8 @@ def compare_records(base: Sequence[Mapping[str, Any]], new: Sequence[Mapping[str
         correction: ``holm`` (Holm's adjustment of the cells' p-values) or ``none``.
 
     Raises:
-        HarnessError: If the sweeps share no episode, one holds a method under two planners, or the
-            correction is unknown.
+        HarnessError: If the sweeps share no episode, one holds a method under two planners, a pair
+            ran with different seeds, or the correction is unknown.
     """
     from harness.errors import HarnessError
     from scenarios.sweep import record_label
@@ -163,6 +164,11 @@ def compare_records(base: Sequence[Mapping[str, Any]], new: Sequence[Mapping[str
         raise HarnessError(f"{base_name} and {new_name} share no episode (same scenario, method and trial)")
     cells: dict[tuple[str, str], list[tuple[Mapping[str, Any], Mapping[str, Any]]]] = {}
     for key in common:
+        seeds = (a[key].get("seed"), b[key].get("seed"))
+        if seeds[0] != seeds[1]:  # the pairing rests on the same start jitter and sensor noise
+            raise HarnessError(
+                f"{key[0]}/{key[1]} trial {key[2]} ran with seed {seeds[0]} in {base_name} and "
+                f"{seeds[1]} in {new_name}: paired trials need the same seed (the same --seed)")
         cells.setdefault(key[:2], []).append((a[key], b[key]))
     out = []
     for (scenario, method), pairs in sorted(cells.items()):

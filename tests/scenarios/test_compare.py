@@ -60,13 +60,17 @@ def test_cells_pair_the_same_trials_and_count_each_way() -> None:
 
 
 def test_bad_inputs_are_refused_with_the_reason() -> None:
-    """No common episode, a method under two planners in one sweep, an unknown correction."""
+    """No common episode, a method under two planners in one sweep, pairs run with other seeds, an
+    unknown correction."""
     with pytest.raises(HarnessError, match="share no episode"):
         compare_records([_rec("s1", "dwa", 0, True)], [_rec("s2", "dwa", 0, True)])
     mixed = [_rec("s1", "dwa", 0, True), {**_rec("s1", "dwa", 1, True, planner="cautious"),
                                           "key": "s1/dwa+cautious/1"}]
     with pytest.raises(HarnessError, match="under the planners cautious, default"):
         compare_records(mixed, mixed)
+    with pytest.raises(HarnessError, match="seed 0 in base and 5 in new"):
+        one = _rec("s1", "dwa", 0, True)
+        compare_records([{**one, "seed": 0}], [{**one, "seed": 5}])
     with pytest.raises(HarnessError, match="unknown correction"):
         compare_records(mixed[:1], mixed[:1], correction="bonferroni")
 
