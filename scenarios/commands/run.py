@@ -118,8 +118,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(json.dumps({k: v for k, v in result.items() if k != "markdown"}))
     else:
         print(result["markdown"])
-        print(f"tables and figures in {out}/ (table1.csv, table2.csv, tables.md, trajectories-*.png, "
-              "predictions-*.png)")
+        figures = "" if args.no_figures else ", trajectories-*.png, predictions-*.png"
+        print(f"tables{'' if args.no_figures else ' and figures'} in {out}/ (table1.csv, table2.csv, "
+              f"tables.md, summary.json{figures})")
     return 0
 
 
