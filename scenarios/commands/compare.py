@@ -28,6 +28,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     new = load_sweep(args.new, args.new_planner)
     cells = compare_records(base, new, str(args.base), str(args.new), args.correction)
     total = comparison_total(cells, args.alpha)
+    total["unpaired"] = {"base": len(base) - total["pairs"], "new": len(new) - total["pairs"]}
     rows = [c.to_dict(args.alpha) for c in cells]
     if args.csv:
         buf = io.StringIO()
@@ -49,7 +50,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         print(comparison_markdown(cells, args.alpha))
         print(f"{len(worse)} cell(s) significantly worse, "
               f"{sum(r['verdict'] == 'better' for r in rows)} better at alpha = {args.alpha} "
-              f"(McNemar's exact test on the trials both sweeps ran, {args.correction} correction)")
+              f"(McNemar's exact test on the trials both sweeps ran, {args.correction} correction); "
+              f"left out, without a pair: {total['unpaired']['base']} episode(s) of BASE, "
+              f"{total['unpaired']['new']} of NEW")
     return 1 if args.fail_on_regression and (worse or total["verdict"] == "worse") else 0
 
 

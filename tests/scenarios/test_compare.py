@@ -88,6 +88,7 @@ def test_compare_command_is_a_ci_gate(tmp_path: Path, capsys) -> None:  # type: 
     out = json.loads(capsys.readouterr().out)
     verdicts = {c["scenario"]: c["verdict"] for c in out["cells"]}
     assert verdicts == {"s1": "worse", "s2": "same"} and out["total"]["lost"] == 12
+    assert out["total"]["unpaired"] == {"base": 0, "new": 0}  # the cut-off line is no episode
     assert out["cells"][0]["p_adjusted"] == pytest.approx(2 * 2 / 4096, abs=1e-6)  # 2 cells x 2^-11
     assert (worse / "episodes.jsonl").read_bytes() == before
     assert main(["compare", str(base), str(base), "--fail-on-regression", "--csv",
