@@ -90,6 +90,19 @@ def test_trace_writes_every_cycle_in_full(tmp_path: Path, capsys) -> None:  # ty
     assert "s3-grass-v1 dwa trial 1 (seed 4)" in shown and len(shown.strip().splitlines()) == 1 + 1 + 3
 
 
+def test_trace_runs_the_episode_of_the_planner_asked_for(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``graspe trace --planner cautious`` reruns the cautious planner's episode: its record is the one
+    ``graspe run --planner cautious`` writes for that trial, and the summary line names the label."""
+    out = tmp_path / "trace.jsonl"
+    assert main(["trace", "--scenario", "s1-trees-v1", "--method", "dwa", "--trial", "0", "--timeout", "2",
+                 "--planner", "cautious", "--out", str(out), "--last", "0"]) == 0
+    record = json.loads(out.read_text().splitlines()[-1])["episode"]
+    assert record["planner"] == "cautious" and record["key"] == "s1-trees-v1/dwa+cautious/0"
+    again = run_episode(EpisodeTask("s1-trees-v1", "dwa", 0, 0, timeout_s=2.0, planner="cautious"))
+    assert record["trajectory"] == again["trajectory"]
+    assert "s1-trees-v1 dwa+cautious trial 0" in capsys.readouterr().out
+
+
 def test_trace_refuses_a_negative_trial(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     """A negative trial index exits 2 with a message that names it; nothing is written."""
     out = tmp_path / "trace.jsonl"
