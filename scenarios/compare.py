@@ -176,13 +176,14 @@ def compare_records(base: Sequence[Mapping[str, Any]], new: Sequence[Mapping[str
         ok_b = [bool(y["success"]) for _, y in pairs]
         lost = sum(1 for x, y in zip(ok_a, ok_b, strict=True) if x and not y)
         gained = sum(1 for x, y in zip(ok_a, ok_b, strict=True) if y and not x)
+        p = mcnemar_exact(lost, gained)
         fa = Counter(k for k in (failure_kind(x) for x, _ in pairs) if k)
         fb = Counter(k for k in (failure_kind(y) for _, y in pairs) if k)
         out.append(CellComparison(
             scenario=scenario, method=method, base_label=record_label(pairs[0][0]),
             new_label=record_label(pairs[0][1]), pairs=len(pairs), base_successes=sum(ok_a),
-            new_successes=sum(ok_b), lost=lost, gained=gained, p_value=mcnemar_exact(lost, gained),
-            p_adjusted=mcnemar_exact(lost, gained), base_failures={k: fa.get(k, 0) for k in FAILURE_KINDS},
+            new_successes=sum(ok_b), lost=lost, gained=gained, p_value=p,
+            p_adjusted=p, base_failures={k: fa.get(k, 0) for k in FAILURE_KINDS},
             new_failures={k: fb.get(k, 0) for k in FAILURE_KINDS},
         ))
     if correction == "holm":

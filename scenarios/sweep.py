@@ -56,9 +56,17 @@ class EpisodeTask:
         return f"{self.scenario}/{self.label}/{self.trial}"
 
 
+_LABEL_SEP = "+"
+
+
 def method_label(method: str, planner: str | None = "default") -> str:
     """``method``, or ``method+planner`` when the planner is not the default one."""
-    return method if planner in (None, "default") else f"{method}+{planner}"
+    return method if planner in (None, "default") else f"{method}{_LABEL_SEP}{planner}"
+
+
+def label_method(label: str) -> str:
+    """The method of a label (:func:`method_label`'s inverse in its first part)."""
+    return label.split(_LABEL_SEP, 1)[0]
 
 
 def record_label(record: Mapping[str, Any]) -> str:

@@ -14,7 +14,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from scenarios.sweep import record_label
+from scenarios.sweep import label_method, record_label
 
 # Table I of the paper (success rate in %, normalised trajectory length, FPR, FNR) per scenario 1-4.
 PAPER_TABLE1: dict[str, dict[str, tuple[float | None, ...]]] = {
@@ -202,11 +202,6 @@ def _fmt(v: float | None, pct: bool = False) -> str:
     return f"{100 * v:.0f}" if pct else f"{v:.2f}"
 
 
-def _base_method(label: str) -> str:
-    """The method of a table label (``graspe+cautious`` -> ``graspe``): the paper's row to show beside it."""
-    return label.split("+", 1)[0]
-
-
 def table1_markdown(rows: Sequence[Table1Row]) -> str:
     """Table I as Markdown, ours beside the paper's (success %, 95 % Wilson interval, n)."""
     lines = [
@@ -216,7 +211,7 @@ def table1_markdown(rows: Sequence[Table1Row]) -> str:
     ]
     for r in rows:
         i = _scenario_index(r.scenario)
-        paper = PAPER_TABLE1.get(_base_method(r.method))
+        paper = PAPER_TABLE1.get(label_method(r.method))
 
         def p(key: str, pct: bool = False, paper: Any = paper, i: int | None = i) -> str:
             if paper is None or i is None:
@@ -237,7 +232,7 @@ def table2_markdown(rates: Mapping[str, float]) -> str:
     """Table II as Markdown, ours beside the paper's."""
     lines = ["| method | rate [Hz] | paper [Hz] |", "|---|---:|---:|"]
     for method, hz in rates.items():
-        paper = PAPER_TABLE2_HZ.get(_base_method(method))
+        paper = PAPER_TABLE2_HZ.get(label_method(method))
         lines.append(f"| {method} | {hz:.1f} | {'-' if paper is None else f'{paper:.2f}'} |")
     return "\n".join(lines) + "\n"
 
