@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 import pybullet
+from embreex import mesh_construction, rtcore_scene
 from pybullet_utils.bullet_client import BulletClient
 
 from graspe.interfaces import CameraFrame, CameraIntrinsics, MountPose
@@ -47,11 +48,14 @@ from harness.sensor_models.corruptions import (
     exposure_time_s,
 )
 from harness.sensor_models.mounts import SensorPose
-from harness.worlds.build import BuiltWorld
+from harness.worlds.build import BuiltWorld, VisualMesh
 from harness.worlds.objects import Tag
 from harness.worlds.world import Lighting
 
-__all__ = ["CameraCapture", "CameraConfig", "CameraModel", "CleanImage"]
+__all__ = ["RENDERERS", "CameraCapture", "CameraConfig", "CameraModel", "CleanImage", "RayCastRenderer"]
+
+RENDERERS: tuple[str, ...] = ("tinyrenderer", "embree")
+"""The camera's renderers (:attr:`CameraConfig.renderer`)."""
 
 _SKY = -1
 # One RGB pixel as a single 3-byte item: gathering and scattering whole pixels by index this way is
@@ -80,6 +84,9 @@ class CameraConfig:
         visibility_m: Distance over which far ground fades into the horizon colour [m].
         sky_horizon_rgb, sky_zenith_rgb: Sky colours at the horizon and overhead, in [0, 1].
         corruption: The corruptions, or ``None`` for clean images.
+        renderer: What draws the world's bodies: ``"tinyrenderer"`` (PyBullet's TinyRenderer and its
+            segmentation buffer) or ``"embree"`` (one Embree ray per pixel over the same triangles,
+            colours, textures and tags, :class:`RayCastRenderer`; the ground and sky are the same).
     """
 
     width: int = 320
@@ -95,9 +102,17 @@ class CameraConfig:
     sky_horizon_rgb: tuple[float, float, float] = (0.80, 0.85, 0.90)
     sky_zenith_rgb: tuple[float, float, float] = (0.42, 0.58, 0.85)
     corruption: CameraCorruption | None = field(default_factory=CameraCorruption)
+    renderer: str = "tinyrenderer"
 
     def __post_init__(self) -> None:
         name = type(self).__name__
+        if self.renderer not in RENDERERS:
+            raise WorldConfigError(name, "renderer", self.renderer, f"expected one of {RENDERERS}")
+        if self.renderer == "embree":
+            for f in ("shadows", "draw_robot"):
+                if getattr(self, f):
+                    raise WorldConfigError(name, f, True, "the embree renderer draws the world's triangles "
+                                           "without shadows or the robot; use renderer='tinyrenderer'")
         for f in ("width", "height"):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, int) or v < 8:
@@ -214,6 +229,118 @@ def _light(lighting: Lighting) -> tuple[list[float], float, float, float]:
     return direction, ambient, diffuse, ground_shade
 
 
+class RayCastRenderer:
+    """Draws a world's visual triangles with one Embree ray per pixel, shaded as TinyRenderer shades.
+
+    The scene is :attr:`~harness.worlds.build.BuiltWorld.visual`, the arrays the PyBullet meshes are
+    made of, so the two renderers draw the same triangles with the same colours, textures and tags.
+    Per pixel: the nearest triangle along the pixel's ray (stopped at the ground, which the camera
+    draws itself), its tag, its depth along the optical axis, and its colour by TinyRenderer's formula
+    for a flat-shaded, textured triangle without specular light: the texel (nearest, the texture
+    repeating, rows flipped as PyBullet stores them) times the triangle's colour, truncated to an
+    integer, times ``ambient + min(diffuse n.l, 1 - ambient)`` of the face the ray sees, truncated
+    again (the order that reproduces TinyRenderer's pixels: where both renderers see the same tag,
+    all but a few pixels in a thousand are equal). Both faces of a triangle are drawn, as TinyRenderer
+    draws them.
+
+    The rays sample the pixel grid where TinyRenderer samples it (column i at x = i, row j at y = j + 1
+    in the intrinsics' pixel coordinates, found by comparing frames), so edges fall on the same pixels:
+    along walks in Scenarios 1-4 the two agree on the tag of 99.9 % of the pixels.
+
+    What differs from TinyRenderer: a grass blade is two coincident triangles facing opposite ways;
+    TinyRenderer shows one or the other pixel by pixel, as the rounding of its depth interpolation
+    decides, while the ray caster lights the face toward the camera. Under a low sun the two faces
+    differ in light, so grass pixels differ there (Scenario 4: about half of them by more than 8
+    levels). Nothing is clipped at the near plane, and bodies that are not in the world's tessellation
+    (the robot) are not drawn.
+
+    Args:
+        visual: The world's drawn triangles.
+        light: ``(direction, ambient, diffuse)`` of the world's sun (world frame, unit direction).
+    """
+
+    def __init__(self, visual: VisualMesh, light: tuple[list[float], float, float]) -> None:
+        self._scene: rtcore_scene.EmbreeScene | None = None
+        if len(visual):
+            self._scene = rtcore_scene.EmbreeScene()
+            triangles = np.ascontiguousarray(visual.triangles, dtype=np.float32)
+            mesh_construction.TriangleMesh(self._scene, triangles)
+        direction, ambient, diffuse = light
+        normals = visual.normals.astype(np.float32)
+        n_dot_l = normals @ np.asarray(direction, dtype=np.float32)
+
+        def intensity(cos: np.ndarray) -> np.ndarray:
+            lit = np.minimum(np.float32(diffuse) * np.maximum(cos, np.float32(0.0)),
+                             np.float32(1.0 - ambient))
+            return (np.float32(ambient) + lit).astype(np.float32)
+
+        uv = visual.uv.astype(np.float32)
+        # per triangle, in one row (one gather per frame): uv0, uv1 - uv0, uv2 - uv0, the intensity of
+        # its front and of its back face, rgb, normal
+        attrs = np.concatenate([uv[:, 0], uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0],
+                                intensity(n_dot_l)[:, None], intensity(-n_dot_l)[:, None],
+                                visual.rgb.astype(np.float32), normals], axis=1)
+        self._attrs = np.ascontiguousarray(attrs, dtype=np.float32)
+        self._attr_row = np.dtype((np.void, self._attrs.shape[1] * 4))
+        self._tag = visual.tag
+        # every tag's texture in one flat texel array, rows flipped (PyBullet flips loaded textures)
+        tags = sorted(visual.textures)
+        size = np.zeros(max(tags, default=0) + 1, dtype=np.int32)
+        offset = np.zeros_like(size)
+        flat, start = [], 0
+        for t in tags:
+            tex = visual.textures[t][::-1]
+            if tex.shape[0] != tex.shape[1]:
+                raise ValueError(f"RayCastRenderer: the texture of tag {t} is not square: {tex.shape}")
+            size[t], offset[t] = tex.shape[0], start
+            flat.append(np.ascontiguousarray(tex).reshape(-1, 3))
+            start += tex.shape[0] * tex.shape[1]
+        self._tex_size, self._tex_offset = size, offset
+        self._texels = np.concatenate(flat) if flat else np.zeros((1, 3), np.uint8)
+
+    def draw(self, eye: np.ndarray, directions: np.ndarray, limit: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The triangles each ray meets before ``limit``.
+
+        Args:
+            eye: ``(3,)`` camera position [m].
+            directions: ``(N, 3)`` float32 world-frame ray directions with a unit forward component.
+            limit: ``(N,)`` float32 farthest depth to look at [m] (the ground, or the far plane).
+
+        Returns:
+            ``(hit, colour, tag, depth)``: the indices of the rays that met a triangle, and for each of
+            them its ``(n, 3)`` uint8 colour, int8 tag and float32 axis depth [m].
+        """
+        if self._scene is None:
+            empty = np.zeros(0, dtype=np.intp)
+            return empty, np.zeros((0, 3), np.uint8), np.zeros(0, np.int8), np.zeros(0, np.float32)
+        origins = np.empty_like(directions)
+        origins[:] = np.asarray(eye, dtype=np.float32)
+        res = self._scene.run(origins, directions, dists=limit, output=1)
+        prim = res["primID"]
+        hit = np.flatnonzero(prim >= 0)
+        p = prim[hit]
+        a = self._attrs.view(self._attr_row).reshape(-1)[p].view(np.float32).reshape(len(p), -1)
+        u = res["u"][hit][:, None]
+        v = res["v"][hit][:, None]
+        uv = a[:, 0:2] + u * a[:, 2:4] + v * a[:, 4:6]
+        tag = self._tag[p]
+        size = self._tex_size[tag]
+        st = uv - np.floor(uv)  # the texture repeats
+        ix = np.minimum((st[:, 0] * size).astype(np.int32), size - 1)
+        iy = np.minimum((st[:, 1] * size).astype(np.int32), size - 1)
+        texel = _pixels(self._texels)[self._tex_offset[tag] + iy * size + ix]
+        texel = texel.view(np.uint8).reshape(-1, 3).astype(np.float32)
+        # the face the ray sees is lit (a blade's two faces are coincident twins: TinyRenderer shows
+        # the one facing the camera)
+        d = directions[hit]
+        back = d[:, 0] * a[:, 11] + d[:, 1] * a[:, 12] + d[:, 2] * a[:, 13] > 0.0
+        light = np.where(back, a[:, 7], a[:, 6])[:, None]
+        tinted = np.floor(texel * a[:, 8:11])
+        colour = (tinted * light).astype(np.uint8)
+        return hit, colour, tag, res["tfar"][hit].astype(np.float32)
+
+
 class CameraModel:
     """Renders and corrupts frames of one camera in one built world.
 
@@ -235,11 +362,15 @@ class CameraModel:
         uu, vv = np.meshgrid(u, v)
         # camera frame: x optical axis, y left, z up; a unit forward component makes t the axis depth
         self._rays = np.stack([np.ones_like(uu), -uu, -vv], axis=-1).reshape(-1, 3).astype(np.float32)
+        uu, vv = np.meshgrid((np.arange(k.width) - k.cx) / k.fx, (np.arange(k.height) + 1.0 - k.cy) / k.fy)
+        self._sample_rays = np.stack([np.ones_like(uu), -uu, -vv], axis=-1).reshape(-1, 3).astype(np.float32)
         self._ray_norm = np.linalg.norm(self._rays, axis=1).astype(np.float32)
         self._ground = _GroundPyramid(built.ground_texture, built.ground_tile_m)
         self._lut = self._tag_lut()
         self._lut_size = len(built.tag_of_body)
         self._light = _light(built.world.lighting)
+        self._raycaster = (RayCastRenderer(built.visual, self._light[:3]) if config.renderer == "embree"
+                           else None)
         self._hidden: list[tuple[int, int, list[float]]] = []
         # view-frustum culling of the world's visual bodies (one per ground tile, see BuildConfig)
         box = built.visual_boxes
@@ -292,15 +423,15 @@ class CameraModel:
             if len(rgba) == 1:
                 self._hidden.append((int(body_id), link, list(next(iter(rgba)))))
 
-    def render(self, pose: SensorPose) -> CleanImage:
-        """The clean image, per-pixel tags and depth seen from ``pose`` (x optical axis, z up)."""
+    def _tiny_render(self, eye: np.ndarray, rot: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """TinyRenderer's ``(N, 3)`` colours, tags, axis depths and drawn mask of the world's bodies."""
         cfg, k, c = self.config, self.intrinsics, self.client
         if len(self.built.tag_of_body) != self._lut_size:  # a body (the robot) registered since
             self._lut = self._tag_lut()
             self._lut_size = len(self.built.tag_of_body)
-        eye, rot = pose.position, pose.rotation
         view = c.computeViewMatrix(eye.tolist(), (eye + rot[:, 0]).tolist(), rot[:, 2].tolist())
-        direction, ambient, diffuse, ground_shade = self._light
+        direction, ambient, diffuse, _ = self._light
         self._cull(eye, rot)
         for body, link, _ in self._hidden:
             c.changeVisualShape(body, link, rgbaColor=[0.0, 0.0, 0.0, 0.0])
@@ -315,7 +446,6 @@ class CameraModel:
                 c.changeVisualShape(body, link, rgbaColor=saved)
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(k.height, k.width, 4)
         out = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB).reshape(-1, 3)  # a contiguous copy, drops alpha
-        pixels = _pixels(out)
         seg = np.asarray(seg, dtype=np.int32).reshape(-1)
         d = np.asarray(depth_buf, dtype=np.float32).reshape(-1)
         n, f = cfg.near_m, cfg.far_m
@@ -324,9 +454,15 @@ class CameraModel:
         depth[drawn] = (f * n) / (f - (f - n) * d[drawn])
         # ids beyond the lookup clip onto its final sky entry (none is below -1)
         tags = np.take(self._lut, seg + 1, mode="clip")
+        return out, tags, depth, drawn
 
-        # Vertical component of each pixel's world-frame ray (unit forward component), without BLAS:
-        # a BLAS thread pool fighting other processes for two cores costs more than the product.
+    def render(self, pose: SensorPose) -> CleanImage:
+        """The clean image, per-pixel tags and depth seen from ``pose`` (x optical axis, z up)."""
+        cfg, k = self.config, self.intrinsics
+        eye, rot = pose.position, pose.rotation
+        ground_shade = self._light[3]
+        # Each pixel's world-frame ray (unit forward component), written out without BLAS: a BLAS
+        # thread pool fighting other processes for two cores costs more than the product.
         r = self._rays
         m = rot.astype(np.float32)
         dz = r[:, 0] * m[2, 0] + r[:, 1] * m[2, 1] + r[:, 2] * m[2, 2]
@@ -335,6 +471,31 @@ class CameraModel:
         if height > 0.0:
             below = dz < 0.0
             t_ground[below] = np.float32(-height) / dz[below]
+        if self._raycaster is not None:
+            # TinyRenderer's samples: column i at x = i, row j at y = j + 1 (its pixel grid, measured
+            # against its frames), so that both renderers put edges and texels on the same pixels
+            q = self._sample_rays
+            dirs = np.empty((len(q), 3), dtype=np.float32)
+            dirs[:, 0] = q[:, 0] * m[0, 0] + q[:, 1] * m[0, 1] + q[:, 2] * m[0, 2]
+            dirs[:, 1] = q[:, 0] * m[1, 0] + q[:, 1] * m[1, 1] + q[:, 2] * m[1, 2]
+            dirs[:, 2] = q[:, 0] * m[2, 0] + q[:, 1] * m[2, 1] + q[:, 2] * m[2, 2]
+            limit = np.full(len(q), np.float32(cfg.far_m), dtype=np.float32)
+            if height > 0.0:
+                down = dirs[:, 2] < 0.0
+                limit[down] = np.minimum(limit[down], np.float32(-height) / dirs[down, 2])
+            hit, colour, hit_tag, hit_depth = self._raycaster.draw(eye, dirs, limit)
+            out = np.zeros((len(r), 3), dtype=np.uint8)
+            pixels = _pixels(out)
+            pixels[hit] = _pixels(colour)
+            tags = np.full(len(r), _SKY, dtype=np.int8)
+            tags[hit] = hit_tag
+            depth = np.full(len(r), np.inf, dtype=np.float32)
+            depth[hit] = hit_depth
+            drawn = np.zeros(len(r), dtype=bool)
+            drawn[hit] = True
+        else:
+            out, tags, depth, drawn = self._tiny_render(eye, rot)
+            pixels = _pixels(out)
         ground = np.flatnonzero(t_ground < depth)
         sky_h = np.asarray(cfg.sky_horizon_rgb, dtype=np.float32) * np.float32(255.0)
         if len(ground):

@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -57,6 +57,7 @@ __all__ = [
     "BuildConfig",
     "BuiltWorld",
     "TriangleSet",
+    "VisualMesh",
     "WorldMesh",
     "box_triangles",
     "build_world",
@@ -406,6 +407,38 @@ def _load_texture(client: BulletClient, rgb: np.ndarray, folder: Path, name: str
 
 
 # -- PyBullet bodies ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class VisualMesh:
+    """What the camera draws, triangle by triangle: the same arrays the PyBullet meshes are made of.
+
+    The ray-cast camera (:mod:`harness.sensor_models.camera`, ``renderer="embree"``) shades from
+    these, so both renderers draw one geometry with one set of colours, textures and tags.
+
+    Attributes:
+        triangles: ``(M, 3, 3)`` float32 vertices [m] (object surfaces but GRASS volumes, then blades).
+        normals: ``(M, 3)`` float32 unit face normals (each vertex's normal in the PyBullet mesh).
+        uv: ``(M, 3, 2)`` float32 texture coordinates of the vertices (the texture repeats).
+        rgb: ``(M, 3)`` float32 colour of each triangle's colour group, in [0, 1].
+        tag: ``(M,)`` int8 :class:`Tag` of each triangle.
+        textures: Tag value -> ``(n, n, 3)`` uint8 detail texture (multiplied by ``rgb``).
+    """
+
+    triangles: np.ndarray
+    normals: np.ndarray
+    uv: np.ndarray
+    rgb: np.ndarray
+    tag: np.ndarray
+    textures: dict[int, np.ndarray]
+
+    def __len__(self) -> int:
+        return int(self.tag.shape[0])
+
+
+def _empty_visual() -> VisualMesh:
+    return VisualMesh(np.zeros((0, 3, 3), np.float32), np.zeros((0, 3), np.float32),
+                      np.zeros((0, 3, 2), np.float32), np.zeros((0, 3), np.float32), np.zeros(0, np.int8), {})
+
+
 @dataclass
 class BuiltWorld:
     """A world's bodies in one PyBullet client.
@@ -424,6 +457,7 @@ class BuiltWorld:
         visual_boxes: ``(len(visual_bodies), 2, 3)`` world-frame bounding box (min, max corner) of each.
         visual_rgba: The colour each was given.
         visual_culled: Whether each is transparent now (left out of the frame being drawn).
+        visual: The drawn triangles with their colours, textures and tags (the ray-cast camera's scene).
     """
 
     client: BulletClient
@@ -438,6 +472,7 @@ class BuiltWorld:
     visual_boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
     visual_rgba: tuple[tuple[float, float, float, float], ...] = ()
     visual_culled: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    visual: VisualMesh = field(default_factory=_empty_visual)
 
     def __post_init__(self) -> None:
         if len(self.visual_culled) != len(self.visual_bodies):
@@ -590,8 +625,10 @@ def build_world(
         client.changeDynamics(ground, -1, lateralFriction=config.ground_friction)
         tags[ground] = Tag.GROUND
 
-        textures = {tag: _load_texture(client, detail_texture(rng, tag), folder, tag.name.lower())
-                    for tag in (Tag.TREE, Tag.BUSH, Tag.ROCK, Tag.PLANT, Tag.GRASS, Tag.LEAVES)}
+        images = {tag: detail_texture(rng, tag)
+                  for tag in (Tag.TREE, Tag.BUSH, Tag.ROCK, Tag.PLANT, Tag.GRASS, Tag.LEAVES)}
+        textures = {tag: _load_texture(client, rgb, folder, tag.name.lower()) for tag, rgb in images.items()}
+        drawn_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Tag]] = []
         colours = np.array([o.rgba[:3] for o in world.objects], dtype=np.float64).reshape(-1, 3)
         normals = mesh.surfaces.normals()
         uv = _surface_uv(mesh.surfaces.triangles.astype(np.float64), normals, config.detail_texture_tile_m)
@@ -614,6 +651,8 @@ def build_world(
                     members = np.unique(tset.object_index[part])
                     alpha = float(np.mean([world.objects[i].rgba[3] for i in members]))
                     rgba = (float(centre[0]), float(centre[1]), float(centre[2]), alpha)
+                    drawn_parts.append((tset.triangles[part], tnormals[part], tuv[part],
+                                        np.broadcast_to(np.asarray(rgba[:3]), (len(part), 3)), tag))
                     for body, box in _mesh_bodies(client, tset.triangles[part], tnormals[part], tuv[part],
                                                   rgba, textures[tag], config.max_mesh_vertices,
                                                   config.mesh_tile_m):
@@ -628,7 +667,20 @@ def build_world(
                 body = _collision_body(client, obj, hidden)
                 tags[body] = obj.tag
                 objects[body] = i
+    if drawn_parts:
+        visual = VisualMesh(
+            np.concatenate([p[0] for p in drawn_parts]).astype(np.float32),
+            np.concatenate([p[1] for p in drawn_parts]).astype(np.float32),
+            np.concatenate([p[2] for p in drawn_parts]).astype(np.float32),
+            np.concatenate([p[3] for p in drawn_parts]).astype(np.float32),
+            np.concatenate([np.full(len(p[0]), int(p[4]), np.int8) for p in drawn_parts]),
+            {int(tag): rgb for tag, rgb in images.items()},
+        )
+    else:
+        visual = replace(_empty_visual(), textures={int(tag): rgb for tag, rgb in images.items()})
+    for a in (visual.triangles, visual.normals, visual.uv, visual.rgb, visual.tag, *visual.textures.values()):
+        a.setflags(write=False)
     return BuiltWorld(client, world, mesh, ground, texture, config.ground_texture_tile_m, tags, objects,
                       tuple(visual_bodies),
                       np.array(visual_boxes, dtype=np.float64).reshape(-1, 2, 3),
-                      tuple(visual_rgba))
+                      tuple(visual_rgba), visual=visual)

@@ -1,4 +1,5 @@
-"""Properties of the camera model: geometry, segmentation, analytic ground, sky, conditions."""
+"""Properties of the camera model: geometry, segmentation, analytic ground, sky, conditions, and the
+agreement of its two renderers (TinyRenderer and the Embree ray caster)."""
 
 from __future__ import annotations
 
@@ -11,22 +12,22 @@ import pytest
 from graspe.interfaces import MountPose
 from harness.errors import WorldConfigError
 from harness.physics import direct_client
-from harness.sensor_models.camera import CameraConfig, CameraModel
+from harness.sensor_models.camera import RENDERERS, CameraConfig, CameraModel
 from harness.sensor_models.corruptions import SensorConditions
 from harness.sensor_models.mounts import SensorPose
 from harness.worlds.build import build_world
-from harness.worlds.objects import Tag, WorldObject
+from harness.worlds.objects import DEFAULT_RGBA, Tag, WorldObject
 from harness.worlds.world import World
 
 EYE = np.array([0.0, 0.0, 0.5])
 TRUNK = WorldObject(Tag.TREE, "cylinder", (3.0, 0.0, 2.0), (0.2, 4.0, 0.0), rgba=(0.4, 0.26, 0.13, 1.0))
 
 
-@pytest.fixture(scope="module")
-def camera():  # type: ignore[no-untyped-def]
+@pytest.fixture(scope="module", params=RENDERERS)
+def camera(request):  # type: ignore[no-untyped-def]
     client = direct_client()
     built = build_world(client, World((TRUNK,)))
-    yield CameraModel(built, CameraConfig())
+    yield CameraModel(built, CameraConfig(renderer=request.param))
     client.disconnect()
 
 
@@ -74,12 +75,13 @@ def test_ground_and_sky_fill_the_rest(camera: CameraModel) -> None:
     assert np.all(sky[:, 2] > sky[:, 0])  # blue sky
 
 
-def test_ground_is_in_front_of_buried_geometry() -> None:
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_ground_is_in_front_of_buried_geometry(renderer: str) -> None:
     """The analytic ground hides the part of an object below z = 0 (depth test against the renderer)."""
     client = direct_client()
     try:
         rock = WorldObject(Tag.ROCK, "sphere", (2.0, 0.0, -0.3), (0.5, 0.0, 0.0))
-        cam = CameraModel(build_world(client, World((rock,))))
+        cam = CameraModel(build_world(client, World((rock,))), CameraConfig(renderer=renderer))
         pitched = SensorPose(EYE, np.array([[math.cos(0.4), 0.0, math.sin(0.4)], [0.0, 1.0, 0.0],
                                              [-math.sin(0.4), 0.0, math.cos(0.4)]]))
         clean = cam.render(pitched)
@@ -113,7 +115,7 @@ def test_frustum_culling_changes_no_pixel() -> None:
     client = direct_client()
     try:
         built = build_world(client, World(trees))
-        cam = CameraModel(built, CameraConfig())
+        cam = CameraModel(built, CameraConfig(renderer="tinyrenderer"))
         forward, back = _level(), SensorPose(EYE, np.diag([-1.0, -1.0, 1.0]))
         culled_view = cam.render(forward)
         culled = built.visual_culled.copy()
@@ -171,3 +173,55 @@ def test_config_validates_fields() -> None:
         CameraConfig(latency_s=-0.01)
     with pytest.raises(WorldConfigError, match="far_m"):
         CameraConfig(near_m=1.0, far_m=0.5)
+
+
+def _mixed_world() -> World:
+    """Every drawn kind of object: trunks, a rock, a bush, a plant, tall grass and hanging leaves,
+    some of them at negative coordinates (where the textures repeat the other way)."""
+    rgba = {t: DEFAULT_RGBA[t] for t in Tag}
+    return World((
+        WorldObject(Tag.TREE, "cylinder", (4.0, 1.0, 2.0), (0.25, 4.0, 0.0), rgba=rgba[Tag.TREE]),
+        WorldObject(Tag.TREE, "cylinder", (7.0, -2.5, 2.5), (0.3, 5.0, 0.0), rgba=rgba[Tag.TREE]),
+        WorldObject(Tag.ROCK, "sphere", (3.0, -1.2, 0.1), (0.35, 0.0, 0.0), rgba=rgba[Tag.ROCK]),
+        WorldObject(Tag.BUSH, "sphere", (5.0, 2.5, 0.4), (0.6, 0.0, 0.0), rgba=rgba[Tag.BUSH]),
+        WorldObject(Tag.PLANT, "cylinder", (2.5, 0.6, 0.3), (0.2, 0.6, 0.0), rgba=rgba[Tag.PLANT]),
+        WorldObject(Tag.GRASS, "box", (6.0, 0.0, 0.4), (1.0, 1.5, 0.4), rgba=rgba[Tag.GRASS]),
+        WorldObject(Tag.LEAVES, "box", (3.5, -0.5, 1.2), (0.05, 0.6, 0.35), yaw=0.3, rgba=rgba[Tag.LEAVES]),
+    ), bounds=(-10.0, 20.0, -10.0, 10.0), seed=3)
+
+
+def test_embree_renderer_draws_what_tinyrenderer_draws() -> None:
+    """The ray caster and TinyRenderer, over the same bodies and from the same poses, agree on the
+    tag of nearly every pixel, and where they agree, on its colour and depth."""
+    client = direct_client()
+    try:
+        built = build_world(client, _mixed_world())
+        tiny = CameraModel(built, CameraConfig(renderer="tinyrenderer"))
+        ray = CameraModel(built, CameraConfig(renderer="embree"))
+        for x, y, yaw in ((0.0, 0.0, 0.0), (-1.0, -3.0, 0.5), (1.0, 3.0, -0.6)):
+            rot = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0],
+                            [0.0, 0.0, 1.0]])
+            pose = SensorPose(np.array([x, y, 0.6]), rot)
+            a, b = tiny.render(pose), ray.render(pose)
+            assert np.mean(a.tags == b.tags) > 0.99
+            objects = (a.tags == b.tags) & (a.tags > int(Tag.GROUND))
+            assert objects.sum() > 2000  # the frame sees the objects
+            drawn = {int(t) for t in np.unique(a.tags[objects])}
+            assert {int(Tag.TREE), int(Tag.GRASS)} <= drawn
+            colour = np.abs(a.image[objects].astype(int) - b.image[objects].astype(int))
+            assert colour.mean() < 1.0  # the same shading and texels (most pixels exactly)
+            assert np.mean(colour.max(axis=1) == 0) > 0.9
+            rel = np.abs(a.depth_m[objects] - b.depth_m[objects]) / a.depth_m[objects]
+            assert np.median(rel) < 0.01  # TinyRenderer's depth buffer is quantised
+    finally:
+        client.disconnect()
+
+
+def test_embree_renderer_refuses_what_it_cannot_draw() -> None:
+    """Shadows and the robot's own body are TinyRenderer's alone; an unknown renderer is named."""
+    with pytest.raises(WorldConfigError, match="shadows"):
+        CameraConfig(renderer="embree", shadows=True)
+    with pytest.raises(WorldConfigError, match="draw_robot"):
+        CameraConfig(renderer="embree", draw_robot=True)
+    with pytest.raises(WorldConfigError, match="renderer"):
+        CameraConfig(renderer="opengl")
