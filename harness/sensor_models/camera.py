@@ -1,4 +1,5 @@
-"""The RGB camera: PyBullet's TinyRenderer with its segmentation buffer, an analytic ground and a sky.
+"""The RGB camera: the world's bodies ray-cast by Embree (or drawn by PyBullet's TinyRenderer), an
+analytic ground and a sky.
 
 Geometry: 320 x 240 pixels, horizontal field of view 70 deg (the paper's RealSense L515 colour camera is
 about 70 x 43 deg; at 4:3 with square pixels the vertical field of view follows,
@@ -7,12 +8,22 @@ about 70 x 43 deg; at 4:3 with square pixels the vertical field of view follows,
 
 One frame:
 
-1. TinyRenderer (``ER_TINY_RENDERER``) draws every body with the world's sun
-   (:class:`~harness.worlds.world.Lighting`: direction from its elevation and azimuth, ambient
-   coefficient ``ambient``, diffuse ``1 - ambient``, so a surface facing the sun shows its full
-   colour), and returns colour, depth and the segmentation buffer (body ids, turned into tags through
-   :attr:`~harness.worlds.build.BuiltWorld.tag_of_body`).
-2. The ground plane z = 0 is drawn analytically where it is nearer than what TinyRenderer drew: each
+1. The world's bodies are drawn with the world's sun (:class:`~harness.worlds.world.Lighting`:
+   direction from its elevation and azimuth, ambient coefficient ``ambient``, diffuse
+   ``1 - ambient``, so a surface facing the sun shows its full colour), giving colour, depth and a tag
+   per pixel. Two renderers (:attr:`CameraConfig.renderer`) draw the same triangles:
+
+   - ``"embree"`` (the default): :class:`RayCastRenderer`, one Embree ray per pixel over
+     :attr:`~harness.worlds.build.BuiltWorld.visual` (the arrays the PyBullet meshes are made of),
+     shaded by TinyRenderer's formula at TinyRenderer's sample positions; the tag is the hit
+     triangle's. About 18 ms a frame in Scenario 1 against 26 ms (``graspe bench sensors
+     --camera-renderer``); along walks in Scenarios 1-4 the two renderers agree on 99.9 % of the
+     tags and, where the tags agree, on all but a few pixels in a thousand (grass under a low sun
+     aside, see :class:`RayCastRenderer`).
+   - ``"tinyrenderer"``: PyBullet's TinyRenderer (``ER_TINY_RENDERER``), with its segmentation
+     buffer (body ids, turned into tags through :attr:`~harness.worlds.build.BuiltWorld.tag_of_body`)
+     and view-frustum culling of the mesh bodies; it alone draws shadows or the robot.
+2. The ground plane z = 0 is drawn analytically where it is nearer than what the renderer drew: each
    pixel's ray meets the plane, the ground texture is looked up in a mip-map pyramid chosen by the
    pixel's footprint, and shaded with TinyRenderer's own formula (colour (ambient + diffuse n.l)).
    This is exact for a plane, free of the aliasing TinyRenderer shows on far ground, and about 8 ms
@@ -102,7 +113,7 @@ class CameraConfig:
     sky_horizon_rgb: tuple[float, float, float] = (0.80, 0.85, 0.90)
     sky_zenith_rgb: tuple[float, float, float] = (0.42, 0.58, 0.85)
     corruption: CameraCorruption | None = field(default_factory=CameraCorruption)
-    renderer: str = "tinyrenderer"
+    renderer: str = "embree"
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -320,7 +331,8 @@ class RayCastRenderer:
         prim = res["primID"]
         hit = np.flatnonzero(prim >= 0)
         p = prim[hit]
-        a = self._attrs.view(self._attr_row).reshape(-1)[p].view(np.float32).reshape(len(p), -1)
+        rows = self._attrs.view(self._attr_row).reshape(-1)[p]
+        a = rows.view(np.float32).reshape(len(p), self._attrs.shape[1])
         u = res["u"][hit][:, None]
         v = res["v"][hit][:, None]
         uv = a[:, 0:2] + u * a[:, 2:4] + v * a[:, 4:6]

@@ -56,15 +56,26 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def bench_sensors(world: Any, start: tuple[float, float, float], mode: str, duration_s: float,
-                  speed_mps: float, seed: int, progress: Any = None) -> dict[str, Any]:
-    """Walk ahead in ``world`` with all sensors at their rates; timings and the real-time factor."""
+                  speed_mps: float, seed: int, progress: Any = None,
+                  camera_renderer: str | None = None) -> dict[str, Any]:
+    """Walk ahead in ``world`` with all sensors at their rates; timings and the real-time factor.
+
+    ``camera_renderer``: the camera's renderer (``None``: the camera's default).
+    """
+    from dataclasses import replace
+
     from graspe.interfaces import Twist
     from graspe.planner.shaping import CommandStreamer
+    from harness.sensor_models.camera import CameraConfig
     from harness.sim_base import SimConfig
     from harness.sim_world import SimWorld
 
     wall0 = time.perf_counter()
-    sim = SimWorld(world, SimConfig(mode=mode, start_xy_yaw=start, seed=seed), seed=seed)  # type: ignore[arg-type]
+    sim_cfg = SimConfig(mode=mode, start_xy_yaw=start, seed=seed)  # type: ignore[arg-type]
+    camera = CameraConfig.for_physics_step(sim_cfg.physics_step_s)
+    if camera_renderer is not None:
+        camera = replace(camera, renderer=camera_renderer)
+    sim = SimWorld(world, sim_cfg, camera=camera, seed=seed)
     build_s = time.perf_counter() - wall0
     with sim:
         clock = sim.base.clock
@@ -95,6 +106,7 @@ def bench_sensors(world: Any, start: tuple[float, float, float], mode: str, dura
             "camera_frame_ms_p90": _percentile(t["camera"], 90),
             "real_time_factor": round(sim_s / wall_s, 2) if wall_s > 0 else math.inf,
             "lidar_rays": sim.lidar_model.config.rays,
+            "camera_renderer": camera.renderer,
             # CPU time of this process (what the rig costs, whatever else the machine runs)
             "lidar_scan_cpu_ms": _percentile(t["lidar_cpu"], 50),
             "camera_frame_cpu_ms": _percentile(t["camera_cpu"], 50),
@@ -135,7 +147,8 @@ def _cmd_bench_sensors(args: argparse.Namespace) -> int:
         start = scenario.start
         label = scenario.id
     with sim_progress(args.duration, f"bench sensors ({label}, {args.mode})", not args.json) as bar:
-        result = bench_sensors(world, start, args.mode, args.duration, args.speed, args.seed, progress=bar)
+        result = bench_sensors(world, start, args.mode, args.duration, args.speed, args.seed, progress=bar,
+                               camera_renderer=args.camera_renderer)
     result = {"world": label, **result}
     if args.out:
         write_json_atomic(args.out, result)
@@ -155,6 +168,9 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
     p.add_argument("--speed", type=float, default=0.5, help="forward speed [m/s]")
     p.add_argument("--seed", type=int, default=0)
+    # harness.sensor_models.camera.RENDERERS (not imported here: the command line loads no simulator)
+    p.add_argument("--camera-renderer", choices=("embree", "tinyrenderer"), default=None,
+                   help="the camera's renderer (default: the camera's own, embree)")
     p.add_argument("--out", default=None, help="also write the JSON object to this file")
     p.add_argument("--json", action="store_true", help="compact JSON only, no progress bar")
     p.set_defaults(func=_cmd_bench_sensors)

@@ -217,6 +217,18 @@ def test_embree_renderer_draws_what_tinyrenderer_draws() -> None:
         client.disconnect()
 
 
+@pytest.mark.parametrize("objects", [(), (TRUNK,)])
+def test_a_frame_without_bodies_in_view_is_ground_and_sky(objects: tuple[WorldObject, ...]) -> None:
+    """An empty world, or one whose only body is behind the camera: every pixel is ground or sky."""
+    client = direct_client()
+    try:
+        cam = CameraModel(build_world(client, World(objects)), CameraConfig(renderer="embree"))
+        clean = cam.render(SensorPose(EYE, np.diag([-1.0, -1.0, 1.0])))  # looking along -x
+        assert set(np.unique(clean.tags).tolist()) == {-1, int(Tag.GROUND)}
+    finally:
+        client.disconnect()
+
+
 def test_embree_renderer_refuses_what_it_cannot_draw() -> None:
     """Shadows and the robot's own body are TinyRenderer's alone; an unknown renderer is named."""
     with pytest.raises(WorldConfigError, match="shadows"):
