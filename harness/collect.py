@@ -29,6 +29,7 @@ import numpy as np
 
 from graspe.fusion.dataset import (
     CONDITIONS,
+    MANIFEST_NAME,
     ShardInfo,
     ShardMeta,
     init_dataset,
@@ -73,6 +74,8 @@ class CollectConfig:
         occlusion_threshold: Lens occlusion above which an observation's condition is ``occlusion``.
         low_light_threshold: Light level below which it is ``low_light``.
         grass_lookahead_m: An observation is ``grass`` when grass lies within this distance ahead [m].
+        camera_renderer: The camera's renderer (:data:`harness.sensor_models.camera.RENDERERS`). A data
+            set whose manifest predates this field was drawn by ``"tinyrenderer"``.
     """
 
     worlds: int = 160
@@ -88,6 +91,7 @@ class CollectConfig:
     occlusion_threshold: float = 0.15
     low_light_threshold: float = 0.4
     grass_lookahead_m: float = 3.0
+    camera_renderer: str = "embree"
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -105,6 +109,16 @@ class CollectConfig:
             raise WorldConfigError(name, "mode", self.mode, "expected 'ideal' or 'legged'")
         if self.seed < 0:
             raise WorldConfigError(name, "seed", self.seed, "expected >= 0")
+        if self.camera_renderer not in ("embree", "tinyrenderer"):  # camera.RENDERERS, without its imports
+            raise WorldConfigError(name, "camera_renderer", self.camera_renderer,
+                                   "expected 'embree' or 'tinyrenderer'")
+
+
+def _predates_renderer(out: Path) -> bool:
+    """Whether the data set in ``out`` has a manifest whose collect settings lack ``camera_renderer``."""
+    if not (out / MANIFEST_NAME).exists():
+        return False
+    return "camera_renderer" not in read_manifest(out).config.get("collect", {})
 
 
 def world_seed(seed: int, index: int) -> int:
@@ -212,7 +226,7 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
     rows = []
     # Sensors fire once per sample period (the frames in between are never recorded), phased so that a
     # frame and a scan are delivered just before each observation.
-    camera = CameraConfig(period_s=cfg.sample_period_s, latency_s=0.03)
+    camera = CameraConfig(period_s=cfg.sample_period_s, latency_s=0.03, renderer=cfg.camera_renderer)
     lidar = LidarConfig(period_s=cfg.sample_period_s)
     with SimWorld(world, sim, camera=camera, lidar=lidar, seed=wseed) as env:
         # observations at 0.05 s past each capture: as fresh as the online pipeline sees them
@@ -288,6 +302,8 @@ def collect(cfg: CollectConfig, out_dir: str | Path, workers: int = 2,
     out = Path(out_dir)
     settings = asdict(cfg)
     settings.pop("worlds")  # a resumed collection may ask for more worlds of the same kind
+    if cfg.camera_renderer == "tinyrenderer" and _predates_renderer(out):
+        settings.pop("camera_renderer")  # a data set from before the field: TinyRenderer drew it
     init_dataset(out, {"collect": settings}, cfg.seed)
     todo = _pending_indices(cfg, out)
 

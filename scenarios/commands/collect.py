@@ -16,7 +16,8 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     from harness.collect import CollectConfig, collect
 
     cfg = CollectConfig(worlds=args.worlds, observations_per_world=args.observations,
-                        candidates=args.candidates, mode=args.mode, seed=args.seed)
+                        candidates=args.candidates, mode=args.mode, seed=args.seed,
+                        camera_renderer=args.camera_renderer)
     conditions: Counter[str] = Counter()
     with progress(cfg.worlds, f"collect into {args.out}", not args.quiet, unit="world") as bar:
         done = len(list_complete_shards(Path(args.out))) if Path(args.out, "manifest.json").exists() else 0
@@ -58,6 +59,9 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--candidates", type=int, default=16, help="labelled candidates per observation, K")
     p.add_argument("--mode", choices=("ideal", "legged"), default="ideal")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--camera-renderer", choices=("embree", "tinyrenderer"), default="embree",
+                   help="the camera's renderer (default embree; the shipped models' data set was drawn "
+                        "by tinyrenderer, before embree was the default)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--json", action="store_true", help="compact JSON summary")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,3 +36,29 @@ def test_collection_writes_labelled_shards_and_resumes(tmp_path: Path) -> None:
     assert list_complete_shards(tmp_path) == ["shard-00000.npz", "shard-00001.npz"]
     assert (tmp_path / "shard-00000.npz").stat().st_mtime_ns == first
     assert json.loads((tmp_path / "manifest.json").read_text())["seed"] == 3
+
+
+def test_a_data_set_is_resumed_only_with_the_renderer_that_drew_it(tmp_path: Path) -> None:
+    """The manifest records the camera's renderer; resuming with the other one is refused, and a data
+    set from before the field (TinyRenderer's) resumes with ``camera_renderer="tinyrenderer"``."""
+    import pytest
+
+    from graspe.fusion.dataset import DatasetError
+    from harness.errors import WorldConfigError
+
+    cfg = CollectConfig(worlds=1, observations_per_world=1, candidates=2, seed=4)
+    collect(cfg, tmp_path, workers=1)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["config"]["collect"]["camera_renderer"] == "embree"
+    with pytest.raises(DatasetError, match="config"):
+        collect(CollectConfig(worlds=1, observations_per_world=1, candidates=2, seed=4,
+                              camera_renderer="tinyrenderer"), tmp_path, workers=1)
+    # a manifest without the field, as the data sets collected before it
+    del manifest["config"]["collect"]["camera_renderer"]
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(DatasetError, match="config"):
+        collect(cfg, tmp_path, workers=1)
+    old = replace(cfg, camera_renderer="tinyrenderer")
+    assert len(collect(old, tmp_path, workers=1)["shards"]) == 1
+    with pytest.raises(WorldConfigError, match="camera_renderer"):
+        CollectConfig(camera_renderer="opengl")
