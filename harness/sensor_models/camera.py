@@ -343,8 +343,8 @@ class RayCastRenderer:
         iy = np.minimum((st[:, 1] * size).astype(np.int32), size - 1)
         texel = _pixels(self._texels)[self._tex_offset[tag] + iy * size + ix]
         texel = texel.view(np.uint8).reshape(-1, 3).astype(np.float32)
-        # the face the ray sees is lit (a blade's two faces are coincident twins: TinyRenderer shows
-        # the one facing the camera)
+        # the face the ray meets is lit: of a blade's two coincident, opposite faces, the one toward
+        # the camera (Embree may report either)
         d = directions[hit]
         back = d[:, 0] * a[:, 11] + d[:, 1] * a[:, 12] + d[:, 2] * a[:, 13] > 0.0
         light = np.where(back, a[:, 7], a[:, 6])[:, None]
