@@ -2,9 +2,10 @@
 
 One tessellation (:func:`tessellate`) turns the world's :class:`~harness.worlds.objects.WorldObject`
 tuple into triangles, each carrying its semantic tag and the index of the object it came from. Both
-sensors read geometry from it: :func:`build_world` makes the camera's PyBullet meshes from it, and the
-LiDAR's Embree scene (:mod:`harness.sensor_models.lidar`) is built over the same triangles. Geometry and
-tags therefore have one source of truth, the object tuple.
+sensors read geometry from it: :func:`build_world` makes the camera's PyBullet meshes from it and keeps
+the same drawn triangles, colours, textures and tags as :class:`VisualMesh` (the ray-cast camera's
+scene), and the LiDAR's Embree scene (:mod:`harness.sensor_models.lidar`) is built over the same
+triangles. Geometry and tags therefore have one source of truth, the object tuple.
 
 What the tessellation holds:
 
