@@ -262,8 +262,8 @@ class RayCastRenderer:
     TinyRenderer shows one or the other pixel by pixel, as the rounding of its depth interpolation
     decides, while the ray caster lights the face toward the camera. Under a low sun the two faces
     differ in light, so grass pixels differ there (Scenario 4: about half of them by more than 8
-    levels). Nothing is clipped at the near plane, and bodies that are not in the world's tessellation
-    (the robot) are not drawn.
+    levels). Bodies that are not in the world's tessellation (the robot) are not drawn. As in
+    TinyRenderer, nothing nearer than the near plane is drawn: each ray starts on it.
 
     Args:
         visual: The world's drawn triangles.
@@ -309,14 +309,15 @@ class RayCastRenderer:
         self._tex_size, self._tex_offset = size, offset
         self._texels = np.concatenate(flat) if flat else np.zeros((1, 3), np.uint8)
 
-    def draw(self, eye: np.ndarray, directions: np.ndarray, limit: np.ndarray
+    def draw(self, eye: np.ndarray, directions: np.ndarray, limit: np.ndarray, near: float = 0.0
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The triangles each ray meets before ``limit``.
+        """The triangles each ray meets between the near plane and ``limit``.
 
         Args:
             eye: ``(3,)`` camera position [m].
             directions: ``(N, 3)`` float32 world-frame ray directions with a unit forward component.
             limit: ``(N,)`` float32 farthest depth to look at [m] (the ground, or the far plane).
+            near: Depth of the near plane [m]: nothing nearer is drawn (TinyRenderer's clipping).
 
         Returns:
             ``(hit, colour, tag, depth)``: the indices of the rays that met a triangle, and for each of
@@ -325,9 +326,10 @@ class RayCastRenderer:
         if self._scene is None:
             empty = np.zeros(0, dtype=np.intp)
             return empty, np.zeros((0, 3), np.uint8), np.zeros(0, np.int8), np.zeros(0, np.float32)
-        origins = np.empty_like(directions)
-        origins[:] = np.asarray(eye, dtype=np.float32)
-        res = self._scene.run(origins, directions, dists=limit, output=1)
+        # each ray starts on the near plane (a unit forward component makes t the axis depth)
+        origins = np.asarray(eye, dtype=np.float32) + np.float32(near) * directions
+        res = self._scene.run(origins, directions, dists=(limit - np.float32(near)).astype(np.float32),
+                              output=1)
         prim = res["primID"]
         hit = np.flatnonzero(prim >= 0)
         p = prim[hit]
@@ -350,7 +352,7 @@ class RayCastRenderer:
         light = np.where(back, a[:, 7], a[:, 6])[:, None]
         tinted = np.floor(texel * a[:, 8:11])
         colour = (tinted * light).astype(np.uint8)
-        return hit, colour, tag, res["tfar"][hit].astype(np.float32)
+        return hit, colour, tag, (res["tfar"][hit] + np.float32(near)).astype(np.float32)
 
 
 class CameraModel:
@@ -495,7 +497,7 @@ class CameraModel:
             if height > 0.0:
                 down = dirs[:, 2] < 0.0
                 limit[down] = np.minimum(limit[down], np.float32(-height) / dirs[down, 2])
-            hit, colour, hit_tag, hit_depth = self._raycaster.draw(eye, dirs, limit)
+            hit, colour, hit_tag, hit_depth = self._raycaster.draw(eye, dirs, limit, cfg.near_m)
             out = np.zeros((len(r), 3), dtype=np.uint8)
             pixels = _pixels(out)
             pixels[hit] = _pixels(colour)

@@ -217,6 +217,22 @@ def test_embree_renderer_draws_what_tinyrenderer_draws() -> None:
         client.disconnect()
 
 
+@pytest.mark.parametrize("renderer", RENDERERS)
+def test_nothing_nearer_than_the_near_plane_is_drawn(renderer: str) -> None:
+    """A leaf 2-4 cm in front of the lens is clipped away (near plane 5 cm): the trunk behind it shows."""
+    leaf = WorldObject(Tag.LEAVES, "box", (EYE[0] + 0.03, 0.0, EYE[2]), (0.01, 0.3, 0.3),
+                       rgba=DEFAULT_RGBA[Tag.LEAVES])
+    client = direct_client()
+    try:
+        cam = CameraModel(build_world(client, World((TRUNK, leaf))), CameraConfig(renderer=renderer))
+        clean = cam.render(_level())
+        k = cam.intrinsics
+        assert clean.tags[int(k.cy) - 5, int(k.cx)] == int(Tag.TREE)
+        assert not np.any(clean.tags == int(Tag.LEAVES))
+    finally:
+        client.disconnect()
+
+
 @pytest.mark.parametrize("objects", [(), (TRUNK,)])
 def test_a_frame_without_bodies_in_view_is_ground_and_sky(objects: tuple[WorldObject, ...]) -> None:
     """An empty world, or one whose only body is behind the camera: every pixel is ground or sky."""
