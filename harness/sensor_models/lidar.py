@@ -40,7 +40,7 @@ from graspe.interfaces import LidarScan, MountPose
 from harness.errors import WorldConfigError
 from harness.sensor_models.corruptions import GrassScatterParams, LidarNoiseParams, corrupt_ranges
 from harness.sensor_models.mounts import SensorPose
-from harness.worlds.build import WorldMesh
+from harness.worlds.build import WorldMesh, box_triangles
 from harness.worlds.objects import Tag, WorldObject
 
 __all__ = ["LidarCapture", "LidarConfig", "LidarModel", "OrientedBox", "RayHits", "ideal_lidar_noise"]
@@ -217,17 +217,6 @@ def _slab(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, n
     return np.minimum(ta, tb).max(axis=1), np.maximum(ta, tb).min(axis=1)
 
 
-def _box_entry(o: np.ndarray, d: np.ndarray, box: OrientedBox, limit: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Where rays ``o + t d`` first meet the surface of ``box`` (entering it, or leaving it from
-    inside), and whether that is within ``[0, limit]``."""
-    rot_t = np.asarray(box.rotation).T
-    local_o, local_d = _rotate(o - np.asarray(box.centre), rot_t), _rotate(d, rot_t)
-    t0, t1 = _slab(local_o, local_d, np.asarray(box.half_extents))
-    t = np.where(t0 >= 0.0, t0, t1)
-    return t, (t0 <= t1) & (t >= 0.0) & (t <= limit)
-
-
 def _axis_slab(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ray-slab ``[t0, t1]`` of ``o + t d`` with ``|x| <= half`` along one axis."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -379,15 +368,19 @@ class LidarModel:
         tag[ground] = int(Tag.GROUND)
         obj[ground] = -1
         if self_boxes:
-            # The robot moves: its boxes are met analytically (a new Embree scene per scan, its
-            # device included, cost more than the rest of the trace)
-            limit = np.minimum(surface, max_range)
-            for box in self_boxes:
-                t, blocked = _box_entry(origins, directions, box, limit)
-                surface[blocked] = t[blocked]
-                limit = np.minimum(limit, np.where(blocked, t, np.inf))
-                tag[blocked] = int(Tag.ROBOT)
-                obj[blocked] = -1
+            # The robot moves: its boxes go into a small Embree scene made for this scan.
+            scene = rtcore_scene.EmbreeScene()
+            local = box_triangles()
+            tris = [np.einsum("tvj,ij->tvi", local * np.asarray(b.half_extents), b.rotation) + b.centre
+                    for b in self_boxes]
+            robot = np.ascontiguousarray(np.concatenate(tris), dtype=np.float32)
+            mesh_construction.TriangleMesh(scene, robot)
+            limit = np.minimum(surface, max_range).astype(np.float32)
+            res = scene.run(o32, d32, dists=limit, output=1)
+            blocked = res["primID"] >= 0
+            surface[blocked] = res["tfar"][blocked]
+            tag[blocked] = int(Tag.ROBOT)
+            obj[blocked] = -1
         surface[surface > max_range] = np.inf
         tag[~np.isfinite(surface)] = -1
         grass = self._grass_intervals(origins, directions, surface, o32, d32)

@@ -127,35 +127,6 @@ def test_self_occlusion_hides_the_body() -> None:
     assert np.all((az[cols] < 60.0) | (az[cols] > 300.0))  # only ahead, where the body lies
 
 
-def test_the_body_box_is_met_where_embree_meets_its_triangles() -> None:
-    """The analytic self-occlusion agrees with Embree over the box's 12 triangles: the same rays
-    blocked (grazing ones aside), at the same distance, from outside the box and from inside it."""
-    from embreex import mesh_construction, rtcore_scene
-
-    from harness.sensor_models.lidar import _box_entry
-    from harness.worlds.build import box_triangles
-
-    c, s_ = math.cos(0.4), math.sin(0.4)
-    rot = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]]) @ np.array(
-        [[1.0, 0.0, 0.0], [0.0, math.cos(0.2), -math.sin(0.2)], [0.0, math.sin(0.2), math.cos(0.2)]])
-    box = OrientedBox(np.array([0.4, 0.1, 0.3]), rot, np.array([0.5, 0.15, 0.1]))
-    rng = np.random.default_rng(0)
-    d = rng.normal(size=(20000, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    scene = rtcore_scene.EmbreeScene()
-    tris = np.einsum("tvj,ij->tvi", box_triangles() * box.half_extents, box.rotation) + box.centre
-    mesh_construction.TriangleMesh(scene, np.ascontiguousarray(tris, dtype=np.float32))
-    for origin in (np.array([0.0, 0.0, 0.64]), box.centre + np.array([0.05, 0.0, 0.0])):  # outside, inside
-        o = np.broadcast_to(origin, d.shape).copy()
-        limit = np.full(len(d), 0.8)
-        t, blocked = _box_entry(o, d, box, limit)
-        res = scene.run(o.astype(np.float32), d.astype(np.float32), dists=limit.astype(np.float32), output=1)
-        ref = res["primID"] >= 0
-        assert 0 < blocked.sum() and np.mean(blocked != ref) < 1e-3
-        both = blocked & ref
-        assert np.allclose(t[both], res["tfar"][both], atol=1e-5)
-
-
 def test_motion_distortion_casts_columns_from_their_firing_pose() -> None:
     """With motion distortion the first and last columns leave from the start and end poses."""
     model = _model((TRUNK,))
