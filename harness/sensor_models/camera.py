@@ -265,6 +265,10 @@ class RayCastRenderer:
     levels). Bodies that are not in the world's tessellation (the robot) are not drawn. As in
     TinyRenderer, nothing nearer than the near plane is drawn: each ray starts on it.
 
+    :class:`CameraModel` casts only the rays of the pixels that lie inside the image rectangle of
+    some object's bounding box (``CameraModel._ray_mask``, conservative: the frames are the same as
+    with every ray cast); in Scenarios 1-3 that is 26-48 % of them.
+
     Args:
         visual: The world's drawn triangles.
         light: ``(direction, ambient, diffuse)`` of the world's sun (world frame, unit direction).
@@ -355,6 +359,25 @@ class RayCastRenderer:
         return hit, colour, tag, (res["tfar"][hit] + np.float32(near)).astype(np.float32)
 
 
+# the 12 edges of a box whose 8 corners are numbered by (x, y, z) bits, as _object_corners orders them
+_BOX_EDGES = np.array([(i, i | bit) for i in range(8) for bit in (1, 2, 4) if not i & bit])
+
+
+def _object_corners(visual: VisualMesh) -> np.ndarray:
+    """``(B, 8, 3)`` corners of the bounding box of each object's drawn triangles."""
+    if not len(visual):
+        return np.zeros((0, 8, 3))
+    order = np.argsort(visual.object_index, kind="stable")
+    obj = visual.object_index[order]
+    starts = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
+    points = visual.triangles[order].astype(np.float64)
+    low = np.minimum.reduceat(points.min(axis=1), starts)
+    high = np.maximum.reduceat(points.max(axis=1), starts)
+    box = np.stack([low, high], axis=1)  # (B, 2, 3)
+    pick = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])
+    return box[:, pick, [0, 1, 2]]
+
+
 class CameraModel:
     """Renders and corrupts frames of one camera in one built world.
 
@@ -385,6 +408,7 @@ class CameraModel:
         self._light = _light(built.world.lighting)
         self._raycaster = (RayCastRenderer(built.visual, self._light[:3]) if config.renderer == "embree"
                            else None)
+        self._object_corners = _object_corners(built.visual)
         self._hidden: list[tuple[int, int, list[float]]] = []
         # view-frustum culling of the world's visual bodies (one per ground tile, see BuildConfig)
         box = built.visual_boxes
@@ -437,6 +461,56 @@ class CameraModel:
             if len(rgba) == 1:
                 self._hidden.append((int(body_id), link, list(next(iter(rgba)))))
 
+    def _ray_mask(self, eye: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Indices of the pixels whose ray may meet a drawn triangle: those inside the image rectangle
+        of some object's bounding box (with a pixel's margin), the whole image for a box that reaches
+        behind the near plane, none for a box wholly behind it. Conservative, so leaving the other
+        rays out changes no pixel; it saves their Embree queries and directions."""
+        k, near = self.intrinsics, self.config.near_m
+        corners = self._object_corners
+        if not len(corners):
+            return np.zeros(0, dtype=np.intp)
+        q = (corners - eye) @ rot  # camera frame: x depth, y left, z up
+        depth = q[..., 0]
+        front = depth > near
+        ahead = np.all(front, axis=1)
+        across = np.flatnonzero(~ahead & np.any(front, axis=1))
+        pts = q[ahead]
+        if len(across):
+            # a box across the near plane: what lies in front of it is bounded by its corners in front
+            # and the points where its edges cross the plane
+            b = q[across]
+            a_end, b_end = b[:, _BOX_EDGES[:, 0]], b[:, _BOX_EDGES[:, 1]]  # (S, 12, 3)
+            da, db = a_end[..., 0], b_end[..., 0]
+            crossing = ((da - near) * (db - near) < 0.0)[..., None]
+            with np.errstate(divide="ignore", invalid="ignore"):  # edges parallel to the plane
+                f = (near - da) / (db - da)
+                cut = np.where(crossing, a_end + f[..., None] * (b_end - a_end), np.nan)
+            cut[..., 0] = np.where(crossing[..., 0], near, np.nan)  # on the plane, not a hair behind it
+            kept = np.where(front[across][..., None], b, np.nan)
+            pts = np.concatenate([np.concatenate([kept, cut], axis=1),
+                                  np.concatenate([pts, np.full((len(pts), 12, 3), np.nan)], axis=1)])
+        if not len(pts):
+            return np.zeros(0, dtype=np.intp)
+        q, depth = pts, pts[..., 0]
+        # the sample grid: column i at x = i, row j at y = j + 1 (see RayCastRenderer)
+        col = k.cx - k.fx * q[..., 1] / depth  # NaN where a point was left out
+        row = k.cy - k.fy * q[..., 2] / depth - 1.0
+        big = 4.0 * (k.width + k.height)  # points on the near plane can project far off the image
+        c0 = np.clip(np.floor(np.nanmin(col, axis=1)) - 1, -1, big).clip(0, k.width).astype(np.intp)
+        c1 = np.clip(np.ceil(np.nanmax(col, axis=1)) + 2, -1, big).clip(0, k.width).astype(np.intp)
+        r0 = np.clip(np.floor(np.nanmin(row, axis=1)) - 1, -1, big).clip(0, k.height).astype(np.intp)
+        r1 = np.clip(np.ceil(np.nanmax(row, axis=1)) + 2, -1, big).clip(0, k.height).astype(np.intp)
+        keep = (c1 > c0) & (r1 > r0)
+        c0, c1, r0, r1 = c0[keep], c1[keep], r0[keep], r1[keep]
+        edges = np.zeros((k.height + 1, k.width + 1), dtype=np.int32)  # rectangles as corner marks
+        np.add.at(edges, (r0, c0), 1)
+        np.add.at(edges, (r0, c1), -1)
+        np.add.at(edges, (r1, c0), -1)
+        np.add.at(edges, (r1, c1), 1)
+        covered = np.cumsum(np.cumsum(edges, axis=0), axis=1)[: k.height, : k.width]
+        return np.flatnonzero(covered > 0)
+
     def _tiny_render(self, eye: np.ndarray, rot: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """TinyRenderer's ``(N, 3)`` colours, tags, axis depths and drawn mask of the world's bodies."""
@@ -488,7 +562,10 @@ class CameraModel:
         if self._raycaster is not None:
             # TinyRenderer's samples: column i at x = i, row j at y = j + 1 (its pixel grid, measured
             # against its frames), so that both renderers put edges and texels on the same pixels
-            q = self._sample_rays
+            mask = self._ray_mask(eye, rot)  # the pixels whose ray may meet a body
+            # most of them: gathering the rays would cost more than it saves
+            sel: np.ndarray | slice = slice(None) if len(mask) > 0.75 * len(r) else mask
+            q = self._sample_rays[sel]
             dirs = np.empty((len(q), 3), dtype=np.float32)
             dirs[:, 0] = q[:, 0] * m[0, 0] + q[:, 1] * m[0, 1] + q[:, 2] * m[0, 2]
             dirs[:, 1] = q[:, 0] * m[1, 0] + q[:, 1] * m[1, 1] + q[:, 2] * m[1, 2]
@@ -498,6 +575,8 @@ class CameraModel:
                 down = dirs[:, 2] < 0.0
                 limit[down] = np.minimum(limit[down], np.float32(-height) / dirs[down, 2])
             hit, colour, hit_tag, hit_depth = self._raycaster.draw(eye, dirs, limit, cfg.near_m)
+            if isinstance(sel, np.ndarray):
+                hit = sel[hit]
             out = np.zeros((len(r), 3), dtype=np.uint8)
             pixels = _pixels(out)
             pixels[hit] = _pixels(colour)

@@ -422,6 +422,7 @@ class VisualMesh:
         rgb: ``(M, 3)`` float32 colour of each triangle's colour group, in [0, 1].
         tag: ``(M,)`` int8 :class:`Tag` of each triangle.
         textures: Tag value -> ``(n, n, 3)`` uint8 detail texture (multiplied by ``rgb``).
+        object_index: ``(M,)`` int32 index of each triangle's object in ``World.objects``.
     """
 
     triangles: np.ndarray
@@ -430,6 +431,7 @@ class VisualMesh:
     rgb: np.ndarray
     tag: np.ndarray
     textures: dict[int, np.ndarray]
+    object_index: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
 
     def __len__(self) -> int:
         return int(self.tag.shape[0])
@@ -629,7 +631,7 @@ def build_world(
         images = {tag: detail_texture(rng, tag)
                   for tag in (Tag.TREE, Tag.BUSH, Tag.ROCK, Tag.PLANT, Tag.GRASS, Tag.LEAVES)}
         textures = {tag: _load_texture(client, rgb, folder, tag.name.lower()) for tag, rgb in images.items()}
-        drawn_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Tag]] = []
+        drawn_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Tag, np.ndarray]] = []
         colours = np.array([o.rgba[:3] for o in world.objects], dtype=np.float64).reshape(-1, 3)
         normals = mesh.surfaces.normals()
         uv = _surface_uv(mesh.surfaces.triangles.astype(np.float64), normals, config.detail_texture_tile_m)
@@ -653,7 +655,8 @@ def build_world(
                     alpha = float(np.mean([world.objects[i].rgba[3] for i in members]))
                     rgba = (float(centre[0]), float(centre[1]), float(centre[2]), alpha)
                     drawn_parts.append((tset.triangles[part], tnormals[part], tuv[part],
-                                        np.broadcast_to(np.asarray(rgba[:3]), (len(part), 3)), tag))
+                                        np.broadcast_to(np.asarray(rgba[:3]), (len(part), 3)), tag,
+                                        tset.object_index[part]))
                     for body, box in _mesh_bodies(client, tset.triangles[part], tnormals[part], tuv[part],
                                                   rgba, textures[tag], config.max_mesh_vertices,
                                                   config.mesh_tile_m):
@@ -676,10 +679,12 @@ def build_world(
             np.concatenate([p[3] for p in drawn_parts]).astype(np.float32),
             np.concatenate([np.full(len(p[0]), int(p[4]), np.int8) for p in drawn_parts]),
             {int(tag): rgb for tag, rgb in images.items()},
+            np.concatenate([p[5] for p in drawn_parts]).astype(np.int32),
         )
     else:
         visual = replace(_empty_visual(), textures={int(tag): rgb for tag, rgb in images.items()})
-    for a in (visual.triangles, visual.normals, visual.uv, visual.rgb, visual.tag, *visual.textures.values()):
+    for a in (visual.triangles, visual.normals, visual.uv, visual.rgb, visual.tag, visual.object_index,
+              *visual.textures.values()):
         a.setflags(write=False)
     return BuiltWorld(client, world, mesh, ground, texture, config.ground_texture_tile_m, tags, objects,
                       tuple(visual_bodies),

@@ -245,6 +245,32 @@ def test_a_frame_without_bodies_in_view_is_ground_and_sky(objects: tuple[WorldOb
         client.disconnect()
 
 
+def test_rays_left_out_by_the_bounds_would_have_met_nothing() -> None:
+    """The ray caster traces only the pixels inside the image rectangles of the objects' bounding
+    boxes; frames with every ray traced are the same, also with objects beside and behind the camera
+    and one reaching across the near plane."""
+    client = direct_client()
+    try:
+        built = build_world(client, _mixed_world())
+        cam = CameraModel(built, CameraConfig(renderer="embree"))
+        everything = CameraModel(built, CameraConfig(renderer="embree"))
+        k = cam.intrinsics
+        everything._ray_mask = lambda eye, rot: np.arange(k.width * k.height)  # type: ignore[method-assign]
+        poses = [(0.0, 0.0, 0.0), (-1.0, -3.0, 0.5), (4.0, 1.5, -1.4), (6.0, 3.0, math.pi), (3.3, -0.5, 0.2)]
+        left_out = []
+        for x, y, yaw in poses:
+            rot = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0],
+                            [0.0, 0.0, 1.0]])
+            pose = SensorPose(np.array([x, y, 0.6]), rot)
+            left_out.append(k.width * k.height - len(cam._ray_mask(pose.position, rot)))
+            a, b = cam.render(pose), everything.render(pose)
+            assert np.array_equal(a.image, b.image) and np.array_equal(a.tags, b.tags)
+            assert np.array_equal(a.depth_m, b.depth_m)
+        assert max(left_out) > 10_000  # the bounds do leave rays out
+    finally:
+        client.disconnect()
+
+
 def test_embree_renderer_refuses_what_it_cannot_draw() -> None:
     """Shadows and the robot's own body are TinyRenderer's alone; an unknown renderer is named."""
     with pytest.raises(WorldConfigError, match="shadows"):
