@@ -16,8 +16,8 @@ One frame:
    - ``"embree"`` (the default): :class:`RayCastRenderer`, one Embree ray per pixel over
      :attr:`~harness.worlds.build.BuiltWorld.visual` (the arrays the PyBullet meshes are made of),
      shaded by TinyRenderer's formula at TinyRenderer's sample positions; the tag is the hit
-     triangle's. In Scenario 1 about 20 ms a frame against 29 ms (``graspe bench sensors
-     --camera-renderer``, corruptions included; in grass only 5-10 % less). Along walks in
+     triangle's. In Scenario 1 about 17 ms a frame against 28 ms (``graspe bench sensors
+     --camera-renderer``, corruptions included; in grass 5-15 % less). Along walks in
      Scenarios 1-4 the two renderers agree on 99.9 % of the tags and, where the tags agree, on all
      but a few pixels in a thousand (grass under a low sun aside, see :class:`RayCastRenderer`).
    - ``"tinyrenderer"``: PyBullet's TinyRenderer (``ER_TINY_RENDERER``), with its segmentation
