@@ -44,6 +44,7 @@ from graspe.fusion.dataset import (
 from graspe.interfaces import VelocityCommand
 from graspe.params import GraphParams
 from harness.errors import WorldConfigError
+from harness.sensor_models import RENDERERS
 from harness.sim_base import SimConfig
 from harness.worlds.config import Band, WorldConfig
 from harness.worlds.generate import generate_world
@@ -74,7 +75,7 @@ class CollectConfig:
         occlusion_threshold: Lens occlusion above which an observation's condition is ``occlusion``.
         low_light_threshold: Light level below which it is ``low_light``.
         grass_lookahead_m: An observation is ``grass`` when grass lies within this distance ahead [m].
-        camera_renderer: The camera's renderer (:data:`harness.sensor_models.camera.RENDERERS`). A data
+        camera_renderer: The camera's renderer (:data:`harness.sensor_models.RENDERERS`). A data
             set whose manifest predates this field was drawn by ``"tinyrenderer"``.
     """
 
@@ -109,9 +110,9 @@ class CollectConfig:
             raise WorldConfigError(name, "mode", self.mode, "expected 'ideal' or 'legged'")
         if self.seed < 0:
             raise WorldConfigError(name, "seed", self.seed, "expected >= 0")
-        if self.camera_renderer not in ("embree", "tinyrenderer"):  # camera.RENDERERS, without its imports
+        if self.camera_renderer not in RENDERERS:
             raise WorldConfigError(name, "camera_renderer", self.camera_renderer,
-                                   "expected 'embree' or 'tinyrenderer'")
+                                   f"expected one of {RENDERERS}")
 
 
 def _predates_renderer(out: Path) -> bool:

@@ -1,6 +1,7 @@
 """Sensor models of the test bench: what the robot's camera, LiDAR and odometry report.
 
-- :mod:`~harness.sensor_models.camera`: RGB camera (TinyRenderer, segmentation, analytic ground, sky).
+- :mod:`~harness.sensor_models.camera`: RGB camera (Embree ray casting or TinyRenderer, per-pixel tags,
+  analytic ground, sky).
 - :mod:`~harness.sensor_models.lidar`: VLP-16 (Embree over the world's triangles, grass scattering).
 - :mod:`~harness.sensor_models.odometry`: legged odometry with noise and drift.
 - :mod:`~harness.sensor_models.corruptions`: pure corruptors (low light, motion blur, leaves on the lens,
@@ -10,3 +11,7 @@
 
 :class:`harness.sim_world.SimWorld` puts them on a robot in a world.
 """
+
+RENDERERS: tuple[str, ...] = ("tinyrenderer", "embree")
+"""The camera's renderers (:attr:`harness.sensor_models.camera.CameraConfig.renderer`); here, where the
+command line and the data collection read them without loading the simulator."""

@@ -52,6 +52,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from graspe.interfaces import CameraFrame, CameraIntrinsics, MountPose
 from harness.errors import WorldConfigError
+from harness.sensor_models import RENDERERS
 from harness.sensor_models.corruptions import (
     CameraCorruption,
     SensorConditions,
@@ -65,8 +66,6 @@ from harness.worlds.world import Lighting
 
 __all__ = ["RENDERERS", "CameraCapture", "CameraConfig", "CameraModel", "CleanImage", "RayCastRenderer"]
 
-RENDERERS: tuple[str, ...] = ("tinyrenderer", "embree")
-"""The camera's renderers (:attr:`CameraConfig.renderer`)."""
 
 _SKY = -1
 # One RGB pixel as a single 3-byte item: gathering and scattering whole pixels by index this way is
@@ -359,7 +358,16 @@ class RayCastRenderer:
         return hit, colour, tag, (res["tfar"][hit] + np.float32(near)).astype(np.float32)
 
 
-# the 12 edges of a box whose 8 corners are numbered by (x, y, z) bits, as _object_corners orders them
+def _box_corners(box: np.ndarray) -> np.ndarray:
+    """``(B, 8, 3)`` corners of ``(B, 2, 3)`` (min, max) boxes; corner i takes the max of x, y, z where
+    its bits 4, 2, 1 are set."""
+    if not len(box):
+        return np.zeros((0, 8, 3))
+    pick = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])
+    return box[:, pick, [0, 1, 2]]
+
+
+# the 12 edges of a box whose 8 corners are numbered by (x, y, z) bits, as _box_corners orders them
 _BOX_EDGES = np.array([(i, i | bit) for i in range(8) for bit in (1, 2, 4) if not i & bit])
 
 
@@ -373,9 +381,7 @@ def _object_corners(visual: VisualMesh) -> np.ndarray:
     points = visual.triangles[order].astype(np.float64)
     low = np.minimum.reduceat(points.min(axis=1), starts)
     high = np.maximum.reduceat(points.max(axis=1), starts)
-    box = np.stack([low, high], axis=1)  # (B, 2, 3)
-    pick = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])
-    return box[:, pick, [0, 1, 2]]
+    return _box_corners(np.stack([low, high], axis=1))
 
 
 class CameraModel:
@@ -412,8 +418,7 @@ class CameraModel:
         self._hidden: list[tuple[int, int, list[float]]] = []
         # view-frustum culling of the world's visual bodies (one per ground tile, see BuildConfig)
         box = built.visual_boxes
-        pick = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])  # min or max of each axis
-        self._corners = box[:, pick, [0, 1, 2]] if len(box) else np.zeros((0, 8, 3))  # (B, 8, 3)
+        self._corners = _box_corners(box)
         self._tan_h = 1.02 * max(k.cx, k.width - k.cx) / k.fx
         self._tan_v = 1.02 * max(k.cy, k.height - k.cy) / k.fy
 

@@ -20,6 +20,7 @@ import os
 import time
 from typing import Any
 
+from harness.sensor_models import RENDERERS
 from scenarios.io import sim_progress, write_json_atomic
 
 
@@ -168,8 +169,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
     p.add_argument("--speed", type=float, default=0.5, help="forward speed [m/s]")
     p.add_argument("--seed", type=int, default=0)
-    # harness.sensor_models.camera.RENDERERS (not imported here: the command line loads no simulator)
-    p.add_argument("--camera-renderer", choices=("embree", "tinyrenderer"), default=None,
+    p.add_argument("--camera-renderer", choices=RENDERERS, default=None,
                    help="the camera's renderer (default: the camera's own, embree)")
     p.add_argument("--out", default=None, help="also write the JSON object to this file")
     p.add_argument("--json", action="store_true", help="compact JSON only, no progress bar")

@@ -8,6 +8,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from harness.sensor_models import RENDERERS
 from scenarios.io import progress
 
 
@@ -59,7 +60,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--candidates", type=int, default=16, help="labelled candidates per observation, K")
     p.add_argument("--mode", choices=("ideal", "legged"), default="ideal")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--camera-renderer", choices=("embree", "tinyrenderer"), default="embree",
+    p.add_argument("--camera-renderer", choices=RENDERERS, default="embree",
                    help="the camera's renderer (default embree; the shipped models' data set was drawn "
                         "by tinyrenderer, before embree was the default)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
