@@ -8,6 +8,7 @@ each sample into a :class:`~graspe.interfaces.VelocityCommand` with an expiry, a
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
 
 from graspe.errors import CommandClampedWarning, InvalidCommandError, ShapingError
+from graspe.floats import np_clip
 from graspe.interfaces import BaseController, Twist, VelocityCommand
 from graspe.validation import require_positive
 
@@ -70,6 +72,12 @@ class TwistLimits:
         """Lower bounds of ``(v_x, v_y, w_z)``."""
         return -np.array([self.max_reverse_v_x_mps, self.max_v_y_mps, self.max_w_z_radps])
 
+    @functools.cached_property
+    def bounds(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """``(lower, upper)`` as float tuples (:attr:`lower` and :attr:`upper`, for scalar code)."""
+        lo, hi = self.lower.tolist(), self.upper.tolist()
+        return (lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2])
+
     @property
     def velocity(self) -> np.ndarray:
         """Largest magnitude per component (for ruckig's bookkeeping)."""
@@ -99,6 +107,9 @@ def clamp_twist(twist: Twist, limits: TwistLimits, *, source: str = "command") -
     for name, value in zip(_COMPONENTS, values, strict=True):
         if not math.isfinite(value):
             raise InvalidCommandError(name, value)
+    lower, upper = limits.bounds
+    if all(lo <= v <= hi for lo, v, hi in zip(lower, values, upper, strict=True)):
+        return twist  # within the limits (the common case, without numpy's per-call cost)
     clipped = np.clip(values, limits.lower, limits.upper)
     if np.any(clipped != values):
         ranges = zip(_COMPONENTS, limits.lower, limits.upper, strict=True)
@@ -127,6 +138,7 @@ class VelocityShaper:
     def __init__(self, limits: TwistLimits = SPOT_LIMITS, dt_s: float = 0.05) -> None:
         require_positive(type(self).__name__, "dt_s", dt_s)
         self.limits = limits
+        self._bounds = limits.bounds
         self.dt_s = float(dt_s)
         self._otg = Ruckig(3, self.dt_s)
         self._inp = InputParameter(3)
@@ -173,9 +185,11 @@ class VelocityShaper:
             raise ShapingError(f"ruckig failed with {result!r} for input {self._inp}")
         self._out.pass_to_input(self._inp)
         # Clip the tiny numerical overshoot ruckig may leave at the limits.
-        v = np.clip(self._inp.current_velocity, self.limits.lower, self.limits.upper)
-        self._inp.current_velocity = list(v)
-        return self.current
+        v = self._inp.current_velocity
+        lo, hi = self._bounds
+        v = [np_clip(v[0], lo[0], hi[0]), np_clip(v[1], lo[1], hi[1]), np_clip(v[2], lo[2], hi[2])]
+        self._inp.current_velocity = v
+        return Twist(v[0], v[1], v[2])
 
 
 class CommandStreamer:

@@ -44,11 +44,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from graspe.floats import np_clip, np_clip_float_bounds, np_maximum, np_minimum
 from harness.robots.kinematics import LegKinematics
 from harness.robots.registry import RobotSpec
 
 # Phase offsets of FL, FR, HL, HR in a trot: the diagonals FL+HR and FR+HL alternate.
 TROT_OFFSETS = np.array([0.0, 0.5, 0.5, 0.0])
+_TROT_OFFSETS = tuple(float(v) for v in TROT_OFFSETS)
+
 
 
 @dataclass(frozen=True)
@@ -216,11 +219,12 @@ class TrotController:
         self.phase = 0.0
         self.stepping = False
         self._rest_time_s = 0.0
-        self._v_filt = np.zeros(3)
-        self._v_cycle = np.zeros(3)  # measured twist low-passed over a gait period
-        self._integral = np.zeros(3)
+        self._v_filt = [0.0, 0.0, 0.0]
+        self._v_cycle = [0.0, 0.0, 0.0]  # measured twist low-passed over a gait period
+        self._integral = [0.0, 0.0, 0.0]
         lin, yaw = self.params.max_feedback_error_mps, self.params.max_feedback_yaw_error_radps
-        self._err_max = np.array([lin, lin, yaw])
+        self._err_max = (float(lin), float(lin), float(yaw))
+        self._nominal_h = self.nominal_h.tolist()
         self.q = np.array(spec.stand_q, dtype=float)
         self.reset()
 
@@ -234,9 +238,9 @@ class TrotController:
         self.phase = 0.0
         self.stepping = False
         self._rest_time_s = 0.0
-        self._v_filt[:] = 0.0
-        self._v_cycle[:] = 0.0
-        self._integral[:] = 0.0
+        self._v_filt[:] = [0.0, 0.0, 0.0]
+        self._v_cycle[:] = [0.0, 0.0, 0.0]
+        self._integral[:] = [0.0, 0.0, 0.0]
         self.legs = _LegState(
             stance=np.ones(4, dtype=bool),
             feet_h=self.nominal_h.copy(),
@@ -249,11 +253,12 @@ class TrotController:
         """Phase of each leg in its own cycle, in [0, 1): stance first, then swing."""
         return (self.phase + TROT_OFFSETS) % 1.0
 
-    def _update_stepping(self, ref: np.ndarray) -> None:
+    def _update_stepping(self, ref: tuple[float, float, float]) -> None:
         moving = abs(ref[0]) > self.params.start_speed_mps or abs(ref[1]) > self.params.start_speed_mps
         moving = moving or abs(ref[2]) > self.params.start_yaw_rate_radps
         # Drift of the body (cycle average: the sway of stepping in place does not count) keeps it stepping.
-        moving = moving or float(np.linalg.norm(self._v_cycle[:2])) > 2 * self.params.start_speed_mps
+        cx, cy = self._v_cycle[0], self._v_cycle[1]
+        moving = moving or math.sqrt(cx * cx + cy * cy) > 2 * self.params.start_speed_mps
         if moving:
             self._rest_time_s = 0.0
             self.stepping = True
@@ -269,17 +274,26 @@ class TrotController:
 
         Returns:
             Joint position targets (12,) and joint velocity targets (12,), in the spec's order.
+
+        The arithmetic runs on Python floats, leg by leg (numpy's per-call cost dominates on arrays of
+        four), in the order and with the tie rules of the array formulas in the comments, so the
+        targets are the same to the bit.
         """
         p = self.params
         dt = self.dt_s
-        ref = np.asarray(ref, dtype=float)
+        r = [float(v) for v in np.asarray(ref, dtype=float)]
+        rvx, rvy, rwz = r
         alpha = dt / (p.velocity_filter_s + dt)
-        measured = body.horizontal_velocity()
-        self._v_filt += alpha * (measured - self._v_filt)
-        self._v_cycle += dt / (p.period_s + dt) * (measured - self._v_cycle)
-        self._update_stepping(ref)
+        measured = body.horizontal_velocity().tolist()
+        vf, vc = self._v_filt, self._v_cycle
+        beta = dt / (p.period_s + dt)
+        for i in range(3):
+            vf[i] += alpha * (measured[i] - vf[i])
+            vc[i] += beta * (measured[i] - vc[i])
+        self._update_stepping((rvx, rvy, rwz))
 
         legs = self.legs
+        old_stance = legs.stance.tolist()
         if self.stepping:
             new_phase = (self.phase + dt / p.period_s) % 1.0
             # Stop at a pair switch once at rest for long enough: all four feet are down there.
@@ -293,79 +307,89 @@ class TrotController:
                         self.stepping = False
                         break
             self.phase = new_phase
-            phases = self.leg_phases()
-            stance = phases < p.duty
-            if not self.stepping:
-                stance[:] = True
-            lifting = legs.stance & ~stance
-            legs.liftoff_h[lifting] = legs.feet_h[lifting]
+            phases = [(self.phase + off) % 1.0 for off in _TROT_OFFSETS]
+            stance = [ph < p.duty for ph in phases] if self.stepping else [True] * 4
         else:
-            phases = self.leg_phases()
-            stance = np.ones(4, dtype=bool)
-        legs.stance = stance
+            phases = [(self.phase + off) % 1.0 for off in _TROT_OFFSETS]
+            stance = [True] * 4
+        feet = legs.feet_h.tolist()
+        liftoff = legs.liftoff_h.tolist()
+        if self.stepping:
+            for i in range(4):
+                if old_stance[i] and not stance[i]:  # lifting off
+                    liftoff[i] = list(feet[i])
 
         # Stance: the feet move backwards in H at the reference twist (no slip assumed), corrected
         # by the measured twist error (proportional and integral) for what slip and PD lag lose. The
         # error is clipped: a large one (a push) is the foot placement's to correct, and stance feet
         # that chase it drive the legs into their torque limits.
-        err = ref - self._v_filt
-        err_fb = np.minimum(np.maximum(err, -self._err_max), self._err_max)
+        err = [r[i] - vf[i] for i in range(3)]
+        # np.minimum(np.maximum(err, -err_max), err_max)
+        err_fb = [np_minimum(np_maximum(err[i], -self._err_max[i]), self._err_max[i]) for i in range(3)]
+        integral = self._integral
         if self.stepping:
-            bound = p.max_stance_correction * np.maximum(np.abs(ref), 0.2)
-            step = p.stance_integral_gain_per_s * err_fb * dt
-            self._integral = np.clip(self._integral + step, -bound, bound)
+            for i in range(3):
+                bound = p.max_stance_correction * np_maximum(abs(r[i]), 0.2)
+                step = p.stance_integral_gain_per_s * err_fb[i] * dt
+                integral[i] = np_clip(integral[i] + step, -bound, bound)
         else:
-            self._integral[:] = 0.0
-        vx, vy, wz = ref + p.stance_feedback_gain * err_fb + self._integral
-        feet = legs.feet_h
-        dx = -(vx - wz * feet[:, 1]) * dt
-        dy = -(vy + wz * feet[:, 0]) * dt
-        feet[stance, 0] += dx[stance]
-        feet[stance, 1] += dy[stance]
-        feet[stance, 2] = self.nominal_h[stance, 2]
+            integral[:] = [0.0, 0.0, 0.0]
+        vx, vy, wz = (r[i] + p.stance_feedback_gain * err_fb[i] + integral[i] for i in range(3))
+        nom = self._nominal_h
+        for i in range(4):
+            if stance[i]:
+                f = feet[i]
+                dx = -(vx - wz * f[1]) * dt
+                dy = -(vy + wz * f[0]) * dt
+                f[0] += dx
+                f[1] += dy
+                f[2] = nom[i][2]
 
         # Swing: towards Raibert's touchdown point.
-        swing = ~stance
-        if np.any(swing):
+        if not all(stance):
             t_st = self.stance_duration_s
-            rvx, rvy, rwz = ref
             half_yaw = rwz * t_st / 2.0
             c, s = math.cos(half_yaw), math.sin(half_yaw)
-            nom = self.nominal_h
-            rot_x = c * nom[:, 0] - s * nom[:, 1]
-            rot_y = s * nom[:, 0] + c * nom[:, 1]
-            # Raibert's velocity feedback. (The outward offset (h/g)^(1/2)/2 (v x w) that legged
-            # controllers add for turns made this trot less stable in the benchmark turns: left out.)
-            td = np.empty((4, 3))
-            td[:, 0] = rot_x + rvx * t_st / 2.0 - p.raibert_gain_s * err[0]
-            td[:, 1] = rot_y + rvy * t_st / 2.0 - p.raibert_gain_s * err[1]
-            offset = td[:, :2] - nom[:, :2]
-            norm = np.linalg.norm(offset, axis=1, keepdims=True)
-            scale = np.minimum(1.0, p.max_step_m / np.maximum(norm, 1e-9))
-            td[:, :2] = nom[:, :2] + offset * scale
-            td[:, 2] = nom[:, 2]
-            legs.touchdown_h = td
-            # Swing progress at the end of this tick: the first swing tick already moves the foot and
-            # the last one puts it on the touchdown point.
             t_sw = (1.0 - p.duty) * p.period_s
-            sw = np.clip((phases - p.duty) / (1.0 - p.duty) + dt / t_sw, 0.0, 1.0)
-            # Horizontal: cubic Hermite from the lift-off point to the touchdown point, both end
-            # tangents the body-relative velocity of a stance foot at the nominal point, so the foot
-            # leaves and lands at zero ground speed.
-            tangent = np.empty((4, 2))
-            tangent[:, 0] = (rwz * nom[:, 1] - rvx) * t_sw
-            tangent[:, 1] = -(rvy + rwz * nom[:, 0]) * t_sw
-            # Hermite basis: h01 = s^2 (3 - 2 s), h00 = 1 - h01, and h10 + h11 = s (1 - s) (1 - 2 s)
-            # for the two equal tangents.
-            h_td = (sw * sw * (3.0 - 2.0 * sw))[:, None]
-            h_tangent = (sw * (1.0 - sw) * (1.0 - 2.0 * sw))[:, None]
-            lo = legs.liftoff_h[:, :2]
-            xy = lo + h_td * (td[:, :2] - lo) + h_tangent * tangent
-            # Vertical: a sine arch, which clears the ground at once after lift-off. (A (1 - cos) arch,
-            # landing at zero vertical speed, made go2 fall on the fixed profile: measured, left out.)
-            lift = p.swing_height_m * np.sin(math.pi * sw)
-            feet[swing, :2] = xy[swing]
-            feet[swing, 2] = nom[swing, 2] + lift[swing]
+            td = []
+            for i in range(4):
+                n0, n1, n2 = nom[i]
+                rot_x = c * n0 - s * n1
+                rot_y = s * n0 + c * n1
+                # Raibert's velocity feedback. (The outward offset (h/g)^(1/2)/2 (v x w) that legged
+                # controllers add for turns made this trot less stable in the benchmark turns: left out.)
+                tx = rot_x + rvx * t_st / 2.0 - p.raibert_gain_s * err[0]
+                ty = rot_y + rvy * t_st / 2.0 - p.raibert_gain_s * err[1]
+                ox, oy = tx - n0, ty - n1
+                norm = math.sqrt(ox * ox + oy * oy)
+                scale = np_minimum(1.0, p.max_step_m / np_maximum(norm, 1e-9))
+                tx, ty = n0 + ox * scale, n1 + oy * scale
+                td.append([tx, ty, n2])
+                if stance[i]:
+                    continue
+                # Swing progress at the end of this tick: the first swing tick already moves the foot
+                # and the last one puts it on the touchdown point.
+                sw = np_clip_float_bounds((phases[i] - p.duty) / (1.0 - p.duty) + dt / t_sw, 0.0, 1.0)
+                # Horizontal: cubic Hermite from the lift-off point to the touchdown point, both end
+                # tangents the body-relative velocity of a stance foot at the nominal point, so the
+                # foot leaves and lands at zero ground speed. Hermite basis: h01 = s^2 (3 - 2 s),
+                # h00 = 1 - h01, and h10 + h11 = s (1 - s) (1 - 2 s) for the two equal tangents.
+                gx = (rwz * n1 - rvx) * t_sw
+                gy = -(rvy + rwz * n0) * t_sw
+                h_td = sw * sw * (3.0 - 2.0 * sw)
+                h_tangent = sw * (1.0 - sw) * (1.0 - 2.0 * sw)
+                lx, ly = liftoff[i][0], liftoff[i][1]
+                # Vertical: a sine arch, which clears the ground at once after lift-off. (A
+                # (1 - cos) arch, landing at zero vertical speed, made go2 fall on the fixed profile:
+                # measured, left out.)
+                feet[i] = [lx + h_td * (tx - lx) + h_tangent * gx, ly + h_td * (ty - ly) + h_tangent * gy,
+                           n2 + p.swing_height_m * math.sin(math.pi * sw)]
+            legs.touchdown_h = np.array(td)
+        legs.stance = np.array(stance)
+        legs.feet_h = np.array(feet)
+        legs.liftoff_h = np.array(liftoff)
+        feet_a = legs.feet_h
+        stance_a = legs.stance
 
         # To the base frame. Swing feet go through the measured tilt, so they land on the ground;
         # stance feet through a fraction of it, so the stance legs pull the body towards level
@@ -374,11 +398,10 @@ class TrotController:
         if self.stepping:
             w = p.stance_tilt_compensation
             # R^T p for each foot, as rows: p @ R.
-            targets_b = np.where(
-                stance[:, None], feet @ rotation_rp(w * roll, w * pitch), feet @ rotation_rp(roll, pitch)
-            )
+            level = feet_a @ rotation_rp(w * roll, w * pitch)
+            targets_b = np.where(stance_a[:, None], level, feet_a @ rotation_rp(roll, pitch))
         else:
-            targets_b = feet.copy()
+            targets_b = feet_a.copy()
         self.targets_b = targets_b
         q_prev = self.q
         self.q = self.kin.inverse_kinematics(targets_b, q_prev)

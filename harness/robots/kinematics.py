@@ -133,7 +133,10 @@ class LegKinematics:
         self.q_index = np.array([model.idx_qs[j] for j in joint_ids], dtype=int)
         self.q_index.setflags(write=False)
         v_cols = np.array([model.idx_vs[j] for j in joint_ids]).reshape(4, 3)
-        self._v_cols = tuple(v_cols[leg] for leg in range(4))
+        # a leg's columns as a slice where they are consecutive (a slice is half the cost of a gather)
+        self._v_cols = tuple(
+            slice(int(c[0]), int(c[0]) + 3) if np.array_equal(c, c[0] + np.arange(3)) else c for c in v_cols
+        )
 
         frame_ids = []
         for leg, name in enumerate(self.foot_frames):
@@ -265,15 +268,19 @@ class LegKinematics:
         tol2 = tol * tol
         best_q = q
         best_err2 = np.full(4, np.inf)
+        update = pin.updateFramePlacement
         for iteration in range(max_iters + 1):
             full[q_index] = q.ravel()
             pin.computeJointJacobians(model, data, full)  # also the forward kinematics
-            feet = np.array([pin.updateFramePlacement(model, data, f).translation for f in frame_ids])
+            feet = np.array([update(model, data, f).translation for f in frame_ids])
             error = target - feet
             err2 = (error * error).sum(axis=1)
             better = err2 < best_err2
-            best_err2 = np.where(better, err2, best_err2)
-            best_q = np.where(better[:, None], q, best_q)
+            if better.all():  # the first iterate, and most of those that follow
+                best_err2, best_q = err2, q
+            else:
+                best_err2 = np.where(better, err2, best_err2)
+                best_q = np.where(better[:, None], q, best_q)
             if iteration == max_iters or best_err2.max() < tol2:
                 break
             jac = self._jacobians()
