@@ -194,18 +194,32 @@ def _axis_angle(rot: np.ndarray) -> np.ndarray:
     return axis / norm * angle
 
 
-def _rodrigues(rotvecs: np.ndarray) -> np.ndarray:
-    """``(M, 3, 3)`` rotation matrices of ``(M, 3)`` rotation vectors."""
+def _rodrigues_elements(rotvecs: np.ndarray) -> list[list[np.ndarray]]:
+    """The nine ``(M,)`` elements ``R[i][j]`` of the rotation matrices of ``(M, 3)`` rotation vectors.
+
+    ``R = I + sin(a) K + (1 - cos(a)) K K`` with ``K`` the cross-product matrix of the unit axis,
+    element by element: each element of ``K K`` is one product or the sum of two (the others are
+    exact zeros), so this gives the matrix formula's results to the bit (the zero of ``I`` is kept
+    in the sums for the sign of a zero result).
+    """
     angle = np.linalg.norm(rotvecs, axis=1)
     safe = np.where(angle > 1e-12, angle, 1.0)
     k = rotvecs / safe[:, None]
     kx, ky, kz = k[:, 0], k[:, 1], k[:, 2]
-    zero = np.zeros_like(kx)
-    kmat = np.stack([np.stack([zero, -kz, ky], 1), np.stack([kz, zero, -kx], 1),
-                     np.stack([-ky, kx, zero], 1)], 1)
-    s = np.sin(angle)[:, None, None]
-    c = (1.0 - np.cos(angle))[:, None, None]
-    return np.eye(3)[None] + s * kmat + c * np.einsum("mij,mjk->mik", kmat, kmat)
+    nx, ny, nz = -kx, -ky, -kz
+    s = np.sin(angle)
+    c = 1.0 - np.cos(angle)
+    off = [  # (i, j, K[i][j], (K K)[i][j]) off the diagonal
+        (0, 1, nz, ky * kx), (0, 2, ky, nz * nx), (1, 0, kz, nx * ny),
+        (1, 2, nx, kz * ky), (2, 0, ny, kx * kz), (2, 1, kx, ny * nz),
+    ]
+    diag = [nz * kz + ky * ny, kz * nz + nx * kx, ny * ky + kx * nx]
+    rot: list[list[np.ndarray]] = [[np.empty(0)] * 3 for _ in range(3)]
+    for i in range(3):
+        rot[i][i] = (1.0 + s * 0.0) + c * diag[i]
+    for i, j, kij, kk in off:
+        rot[i][j] = (0.0 + s * kij) + c * kk
+    return rot
 
 
 def _slab(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,6 +229,22 @@ def _slab(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, n
         ta = (-half - o) * inv
         tb = (half - o) * inv
     return np.minimum(ta, tb).max(axis=1), np.maximum(ta, tb).min(axis=1)
+
+
+def _rays_entering_box(o: np.ndarray, d: np.ndarray, limit: np.ndarray, low: np.ndarray,
+                       high: np.ndarray) -> np.ndarray:
+    """Indices of the rays ``o + t d``, ``0 <= t <= limit``, that meet the axis-aligned box [low, high]."""
+    t0 = np.zeros(len(o))
+    t1 = limit.astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for axis in range(3):
+            dc = d[:, axis]
+            inv = 1.0 / np.where(np.abs(dc) < 1e-12, 1e-12, dc)
+            a = (low[axis] - o[:, axis]) * inv
+            b = (high[axis] - o[:, axis]) * inv
+            t0 = np.maximum(t0, np.minimum(a, b))
+            t1 = np.minimum(t1, np.maximum(a, b))
+    return np.flatnonzero(t0 <= t1)
 
 
 def _axis_slab(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -271,6 +301,7 @@ class LidarModel:
         self._local = np.stack([ce * np.cos(az)[None], ce * np.sin(az)[None],
                                 np.broadcast_to(se, (config.rings, config.columns))], axis=-1)
         self._fraction = config.firing_fraction
+        self._local_planes = tuple(np.ascontiguousarray(self._local[:, :, b]) for b in range(3))
 
     @staticmethod
     def _scene(triangles: np.ndarray) -> rtcore_scene.EmbreeScene | None:
@@ -297,11 +328,17 @@ class LidarModel:
             return np.ascontiguousarray(origins), dirs
         f = self._fraction
         rel = _axis_angle(start.rotation.T @ end.rotation)
-        rots = np.einsum("ij,mjk->mik", start.rotation, _rodrigues(f[:, None] * rel[None]))
-        # dirs[r, m] = rots[m] @ local[r, m], written out: twice as fast as its einsum, and summed in
-        # the order that einsum sums it, (b0 + b2) + b1, so the scans are the same to the bit
-        p = [rots[None, :, :, b] * local[:, :, None, b] for b in range(3)]
-        dirs = ((p[0] + p[2]) + p[1]).reshape(-1, 3)
+        a = start.rotation
+        r = _rodrigues_elements(f[:, None] * rel[None])
+        # rots[m] = a @ r[m] (an einsum's, summed in its order), then dirs[r, m] = rots[m] @ local[r, m],
+        # summed in the order that einsum sums it, (b0 + b2) + b1: the scans are the same to the bit.
+        # Component by component on (rings, columns) planes, the arrays stay contiguous.
+        lx, ly, lz = self._local_planes
+        comps = []
+        for i in range(3):
+            rots_i = [(a[i, 0] * r[0][k] + a[i, 1] * r[1][k]) + a[i, 2] * r[2][k] for k in range(3)]
+            comps.append((rots_i[0] * lx + rots_i[2] * lz) + rots_i[1] * ly)
+        dirs = np.stack(comps, axis=-1).reshape(-1, 3)
         pos = start.position[None] + f[:, None] * (end.position - start.position)[None]
         origins = np.broadcast_to(pos[None], (cfg.rings, cfg.columns, 3)).reshape(-1, 3)
         return np.ascontiguousarray(origins), dirs
@@ -376,11 +413,18 @@ class LidarModel:
             robot = np.ascontiguousarray(np.concatenate(tris), dtype=np.float32)
             mesh_construction.TriangleMesh(scene, robot)
             limit = np.minimum(surface, max_range).astype(np.float32)
-            res = scene.run(o32, d32, dists=limit, output=1)
-            blocked = res["primID"] >= 0
-            surface[blocked] = res["tfar"][blocked]
-            tag[blocked] = int(Tag.ROBOT)
-            obj[blocked] = -1
+            # only the rays that enter the robot's bounding box (a centimetre wider than its triangles,
+            # far more than float rounding) can meet it: most rays point away from the body
+            vertices = robot.reshape(-1, 3).astype(np.float64)
+            near = _rays_entering_box(origins, directions, limit, vertices.min(axis=0) - 0.01,
+                                      vertices.max(axis=0) + 0.01)
+            if len(near):
+                res = scene.run(o32[near], d32[near], dists=limit[near], output=1)
+                met = res["primID"] >= 0
+                blocked = near[met]
+                surface[blocked] = res["tfar"][met]
+                tag[blocked] = int(Tag.ROBOT)
+                obj[blocked] = -1
         surface[surface > max_range] = np.inf
         tag[~np.isfinite(surface)] = -1
         grass = self._grass_intervals(origins, directions, surface, o32, d32)

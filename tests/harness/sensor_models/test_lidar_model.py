@@ -141,6 +141,31 @@ def test_motion_distortion_casts_columns_from_their_firing_pose() -> None:
     assert np.allclose(still[:, 0], 0.1)
 
 
+def _rotation(rotvec: np.ndarray) -> np.ndarray:
+    """A rotation matrix by the matrix form of Rodrigues' formula (the reference of the test below)."""
+    angle = float(np.linalg.norm(rotvec))
+    k = rotvec / angle if angle > 1e-12 else np.zeros(3)
+    kmat = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kmat + (1.0 - math.cos(angle)) * (kmat @ kmat)
+
+
+def test_motion_compensated_directions_rotate_each_column_from_the_start_pose() -> None:
+    """Column m leaves along start.rotation @ R(f_m * rel) @ local (rel: the rotation over the scan)."""
+    model = _model((TRUNK,))
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        start_rot, rel = _rotation(rng.normal(size=3)), 0.2 * rng.normal(size=3)
+        start = SensorPose(np.array([0.0, 0.0, HEIGHT]), start_rot)
+        end = SensorPose(np.array([0.2, 0.1, HEIGHT]), start_rot @ _rotation(rel))
+        _, dirs = model.ray_directions(start, end)
+        dirs = dirs.reshape(16, 1800, 3)
+        frac = model.config.firing_fraction
+        local = model._local
+        for m in (0, 1, 900, 1799):
+            expected = local[:, m] @ (start_rot @ _rotation(frac[m] * rel)).T
+            np.testing.assert_allclose(dirs[:, m], expected, atol=1e-12)
+
+
 def test_same_seed_same_scan() -> None:
     """The scan is a pure function of the geometry and the generator seed."""
     grass = WorldObject(Tag.GRASS, "box", (4.0, 0.0, 0.45), (1.5, 2.0, 0.45))
