@@ -78,6 +78,14 @@ def _pixels(rgb: np.ndarray) -> np.ndarray:
     return rgb.view(_PIXEL).reshape(-1)
 
 
+_ROW3F = np.dtype((np.void, 12))
+
+
+def _rows(vectors: np.ndarray) -> np.ndarray:
+    """A contiguous ``(N, 3)`` float32 array viewed as ``(N,)`` whole rows (gathers them faster)."""
+    return np.ascontiguousarray(vectors, dtype=np.float32).view(_ROW3F).reshape(-1)
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """The colour camera.
@@ -294,8 +302,7 @@ class RayCastRenderer:
         attrs = np.concatenate([uv[:, 0], uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0],
                                 intensity(n_dot_l)[:, None], intensity(-n_dot_l)[:, None],
                                 visual.rgb.astype(np.float32), normals], axis=1)
-        self._attrs = np.ascontiguousarray(attrs, dtype=np.float32)
-        self._attr_row = np.dtype((np.void, self._attrs.shape[1] * 4))
+        self._attrs_t = np.ascontiguousarray(attrs.T, dtype=np.float32)  # (attribute, triangle)
         self._tag = visual.tag
         # every tag's texture in one flat texel array, rows flipped (PyBullet flips loaded textures)
         tags = sorted(visual.textures)
@@ -336,24 +343,28 @@ class RayCastRenderer:
         prim = res["primID"]
         hit = np.flatnonzero(prim >= 0)
         p = prim[hit]
-        rows = self._attrs.view(self._attr_row).reshape(-1)[p]
-        a = rows.view(np.float32).reshape(len(p), self._attrs.shape[1])
-        u = res["u"][hit][:, None]
-        v = res["v"][hit][:, None]
-        uv = a[:, 0:2] + u * a[:, 2:4] + v * a[:, 4:6]
+        # the hit triangles' attributes, one contiguous row per attribute (column access is then
+        # contiguous; the element-wise arithmetic is that of the row formulas)
+        a = self._attrs_t.take(p, axis=1)
+        u = res["u"][hit]
+        v = res["v"][hit]
         tag = self._tag[p]
         size = self._tex_size[tag]
-        st = uv - np.floor(uv)  # the texture repeats
-        ix = np.minimum((st[:, 0] * size).astype(np.int32), size - 1)
-        iy = np.minimum((st[:, 1] * size).astype(np.int32), size - 1)
+        # uv = uv0 + u (uv1 - uv0) + v (uv2 - uv0); the texture repeats
+        s_ = a[0] + u * a[2] + v * a[4]
+        t_ = a[1] + u * a[3] + v * a[5]
+        s_ -= np.floor(s_)
+        t_ -= np.floor(t_)
+        ix = np.minimum((s_ * size).astype(np.int32), size - 1)
+        iy = np.minimum((t_ * size).astype(np.int32), size - 1)
         texel = _pixels(self._texels)[self._tex_offset[tag] + iy * size + ix]
         texel = texel.view(np.uint8).reshape(-1, 3).astype(np.float32)
         # the face the ray meets is lit: of a blade's two coincident, opposite faces, the one toward
         # the camera (Embree may report either)
-        d = directions[hit]
-        back = d[:, 0] * a[:, 11] + d[:, 1] * a[:, 12] + d[:, 2] * a[:, 13] > 0.0
-        light = np.where(back, a[:, 7], a[:, 6])[:, None]
-        tinted = np.floor(texel * a[:, 8:11])
+        d = _rows(directions)[hit].view(np.float32).reshape(-1, 3)
+        back = d[:, 0] * a[11] + d[:, 1] * a[12] + d[:, 2] * a[13] > 0.0
+        light = np.where(back, a[7], a[6])[:, None]
+        tinted = np.floor(texel * a[8:11].T)
         colour = (tinted * light).astype(np.uint8)
         return hit, colour, tag, (res["tfar"][hit] + np.float32(near)).astype(np.float32)
 
@@ -507,14 +518,12 @@ class CameraModel:
         r0 = np.clip(np.floor(np.nanmin(row, axis=1)) - 1, -1, big).clip(0, k.height).astype(np.intp)
         r1 = np.clip(np.ceil(np.nanmax(row, axis=1)) + 2, -1, big).clip(0, k.height).astype(np.intp)
         keep = (c1 > c0) & (r1 > r0)
-        c0, c1, r0, r1 = c0[keep], c1[keep], r0[keep], r1[keep]
-        edges = np.zeros((k.height + 1, k.width + 1), dtype=np.int32)  # rectangles as corner marks
-        np.add.at(edges, (r0, c0), 1)
-        np.add.at(edges, (r0, c1), -1)
-        np.add.at(edges, (r1, c0), -1)
-        np.add.at(edges, (r1, c1), 1)
-        covered = np.cumsum(np.cumsum(edges, axis=0), axis=1)[: k.height, : k.width]
-        return np.flatnonzero(covered > 0)
+        covered = np.zeros((k.height, k.width), dtype=bool)
+        # a slice per rectangle (a few hundred of them) costs less than summed corner marks
+        for a, b, c, d in zip(r0[keep].tolist(), r1[keep].tolist(), c0[keep].tolist(), c1[keep].tolist(),
+                              strict=True):
+            covered[a:b, c:d] = True
+        return np.flatnonzero(covered)
 
     def _tiny_render(self, eye: np.ndarray, rot: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
