@@ -81,6 +81,18 @@ def _pixels(rgb: np.ndarray) -> np.ndarray:
 _ROW3F = np.dtype((np.void, 12))
 
 
+def _lerp_u8(a: np.ndarray, b: np.ndarray, w: np.ndarray, a_scale: np.float32 | None = None) -> np.ndarray:
+    """``(a + (b - a) w)`` as ``(N, 3)`` uint8 (truncated), for colours ``a`` (``(N, 3)`` uint8 taken
+    as float32 times ``a_scale``, or ``(3,)`` float32) and ``b`` ``(3,)`` float32, and float32
+    weights ``w`` ``(N,)``. Channel by channel, which is faster than broadcasting over rows of three
+    and gives the same values."""
+    out = np.empty((len(w), 3), dtype=np.uint8)
+    for c in range(3):
+        ac = a[..., c] if a_scale is None else a[:, c].astype(np.float32) * a_scale
+        out[:, c] = ac + (b[c] - ac) * w
+    return out
+
+
 def _rows(vectors: np.ndarray) -> np.ndarray:
     """A contiguous ``(N, 3)`` float32 array viewed as ``(N,)`` whole rows (gathers them faster)."""
     return np.ascontiguousarray(vectors, dtype=np.float32).view(_ROW3F).reshape(-1)
@@ -219,7 +231,7 @@ class _GroundPyramid:
         self.texel_m = self.tile_m / float(texture.shape[0])
 
     def lookup(self, x: np.ndarray, y: np.ndarray, footprint_m: np.ndarray) -> np.ndarray:
-        """Texture colour ``(N, 3)`` float32 at ground points ``(x, y)`` [m], at the mip level whose
+        """Texture colour ``(N, 3)`` uint8 at ground points ``(x, y)`` [m], at the mip level whose
         texel matches the pixel footprint [m]."""
         ratio = np.maximum(footprint_m * np.float32(1.0 / self.texel_m), np.float32(1.0))
         level = np.minimum(np.log2(ratio).astype(np.int32), len(self.sizes) - 1)
@@ -235,7 +247,7 @@ class _GroundPyramid:
             ix %= size
             iy %= size
         texels = _pixels(self.flat)[self.offsets[level] + iy * size + ix]
-        return texels.view(np.uint8).reshape(-1, 3).astype(np.float32)
+        return texels.view(np.uint8).reshape(-1, 3)
 
 
 def _light(lighting: Lighting) -> tuple[list[float], float, float, float]:
@@ -358,14 +370,16 @@ class RayCastRenderer:
         ix = np.minimum((s_ * size).astype(np.int32), size - 1)
         iy = np.minimum((t_ * size).astype(np.int32), size - 1)
         texel = _pixels(self._texels)[self._tex_offset[tag] + iy * size + ix]
-        texel = texel.view(np.uint8).reshape(-1, 3).astype(np.float32)
+        texel = texel.view(np.uint8).reshape(-1, 3)
         # the face the ray meets is lit: of a blade's two coincident, opposite faces, the one toward
         # the camera (Embree may report either)
         d = _rows(directions)[hit].view(np.float32).reshape(-1, 3)
         back = d[:, 0] * a[11] + d[:, 1] * a[12] + d[:, 2] * a[13] > 0.0
-        light = np.where(back, a[7], a[6])[:, None]
-        tinted = np.floor(texel * a[8:11].T)
-        colour = (tinted * light).astype(np.uint8)
+        light = np.where(back, a[7], a[6])
+        # floor(texel x rgb) x light, channel by channel; the assignment truncates as astype(uint8)
+        colour = np.empty((len(p), 3), dtype=np.uint8)
+        for c in range(3):
+            colour[:, c] = np.floor(texel[:, c].astype(np.float32) * a[8 + c]) * light
         return hit, colour, tag, (res["tfar"][hit] + np.float32(near)).astype(np.float32)
 
 
@@ -419,6 +433,7 @@ class CameraModel:
         uu, vv = np.meshgrid((np.arange(k.width) - k.cx) / k.fx, (np.arange(k.height) + 1.0 - k.cy) / k.fy)
         self._sample_rays = np.stack([np.ones_like(uu), -uu, -vv], axis=-1).reshape(-1, 3).astype(np.float32)
         self._ray_norm = np.linalg.norm(self._rays, axis=1).astype(np.float32)
+        self._ray_planes = tuple(np.ascontiguousarray(self._rays[:, i]) for i in range(3))
         self._ground = _GroundPyramid(built.ground_texture, built.ground_tile_m)
         self._lut = self._tag_lut()
         self._lut_size = len(built.tag_of_body)
@@ -566,8 +581,9 @@ class CameraModel:
         # Each pixel's world-frame ray (unit forward component), written out without BLAS: a BLAS
         # thread pool fighting other processes for two cores costs more than the product.
         r = self._rays
+        rx, ry, rz = self._ray_planes
         m = rot.astype(np.float32)
-        dz = r[:, 0] * m[2, 0] + r[:, 1] * m[2, 1] + r[:, 2] * m[2, 2]
+        dz = rx * m[2, 0] + ry * m[2, 1] + rz * m[2, 2]
         height = float(eye[2])
         t_ground = np.full(dz.shape, np.inf, dtype=np.float32)
         if height > 0.0:
@@ -579,7 +595,8 @@ class CameraModel:
             mask = self._ray_mask(eye, rot)  # the pixels whose ray may meet a body
             # most of them: gathering the rays would cost more than it saves
             sel: np.ndarray | slice = slice(None) if len(mask) > 0.75 * len(r) else mask
-            q = self._sample_rays[sel]
+            q = self._sample_rays[sel] if isinstance(sel, slice) else (
+                _rows(self._sample_rays)[sel].view(np.float32).reshape(-1, 3))
             dirs = np.empty((len(q), 3), dtype=np.float32)
             dirs[:, 0] = q[:, 0] * m[0, 0] + q[:, 1] * m[0, 1] + q[:, 2] * m[0, 2]
             dirs[:, 1] = q[:, 0] * m[1, 0] + q[:, 1] * m[1, 1] + q[:, 2] * m[1, 2]
@@ -607,27 +624,26 @@ class CameraModel:
         sky_h = np.asarray(cfg.sky_horizon_rgb, dtype=np.float32) * np.float32(255.0)
         if len(ground):
             tg = t_ground[ground]
-            rg = np.take(r, ground, axis=0)
-            dx = rg[:, 0] * m[0, 0] + rg[:, 1] * m[0, 1] + rg[:, 2] * m[0, 2]
-            dy = rg[:, 0] * m[1, 0] + rg[:, 1] * m[1, 1] + rg[:, 2] * m[1, 2]
+            gx, gy, gz = rx[ground], ry[ground], rz[ground]
+            dx = gx * m[0, 0] + gy * m[0, 1] + gz * m[0, 2]
+            dy = gx * m[1, 0] + gy * m[1, 1] + gz * m[1, 2]
             x = np.float32(eye[0]) + tg * dx
             y = np.float32(eye[1]) + tg * dy
             norm = self._ray_norm[ground]
             dist = tg * norm
             sin_graze = np.maximum(np.abs(dz[ground]) / norm, np.float32(0.02))
             footprint = dist / np.float32(k.fx) / np.sqrt(sin_graze)
-            colour = self._ground.lookup(x, y, footprint) * np.float32(ground_shade)
-            haze = (np.float32(1.0) - np.exp(-dist / np.float32(cfg.visibility_m)))[:, None]
-            # the float -> uint8 cast truncates, as an assignment into the uint8 image would
-            pixels[ground] = _pixels((colour + (sky_h - colour) * haze).astype(np.uint8))
+            texel = self._ground.lookup(x, y, footprint)
+            haze = np.float32(1.0) - np.exp(-dist / np.float32(cfg.visibility_m))
+            pixels[ground] = _pixels(_lerp_u8(texel, sky_h, haze, np.float32(ground_shade)))
             tags[ground] = int(Tag.GROUND)
             depth[ground] = tg
         sky = np.flatnonzero(~drawn & ~np.isfinite(t_ground))
         if len(sky):
             el = np.arcsin(np.clip(dz[sky] / self._ray_norm[sky], 0.0, 1.0))
-            w = np.sqrt(el * np.float32(2.0 / math.pi))[:, None]
+            w = np.sqrt(el * np.float32(2.0 / math.pi))
             sky_z = np.asarray(cfg.sky_zenith_rgb, dtype=np.float32) * np.float32(255.0)
-            pixels[sky] = _pixels((sky_h + (sky_z - sky_h) * w).astype(np.uint8))
+            pixels[sky] = _pixels(_lerp_u8(sky_h, sky_z, w))
         image = out.reshape(k.height, k.width, 3)
         tags2 = tags.reshape(k.height, k.width)
         depth2 = depth.reshape(k.height, k.width)
