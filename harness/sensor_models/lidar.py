@@ -247,6 +247,18 @@ def _rays_entering_box(o: np.ndarray, d: np.ndarray, limit: np.ndarray, low: np.
     return np.flatnonzero(t0 <= t1)
 
 
+def _object_boxes(triangles: np.ndarray, objects: np.ndarray) -> np.ndarray:
+    """``(B, 2, 3)`` (min, max) bounding boxes of the triangles of each object in ``objects``."""
+    if not len(triangles):
+        return np.zeros((0, 2, 3))
+    order = np.argsort(objects, kind="stable")
+    obj = objects[order]
+    starts = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
+    points = triangles[order].astype(np.float64)
+    return np.stack([np.minimum.reduceat(points.min(axis=1), starts),
+                     np.maximum.reduceat(points.max(axis=1), starts)], axis=1)
+
+
 def _axis_slab(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ray-slab ``[t0, t1]`` of ``o + t d`` with ``|x| <= half`` along one axis."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -288,6 +300,9 @@ class LidarModel:
         self._grass_obj = surfaces.object_index[grass].copy()
         self._solid = self._scene(surfaces.triangles[~grass])
         self._grass = self._scene(surfaces.triangles[grass])
+        # the bounding box of each grass object's triangles, and the top of all of them
+        self._grass_boxes = _object_boxes(surfaces.triangles[grass], self._grass_obj)
+        self._grass_top = float(self._grass_boxes[:, 1, 2].max()) if len(self._grass_boxes) else -np.inf
         n = len(objects)
         self._shape = np.array([_SHAPES[o.shape] for o in objects], dtype=np.int8).reshape(n)
         self._centre = np.array([o.position for o in objects], dtype=np.float64).reshape(n, 3)
@@ -430,6 +445,25 @@ class LidarModel:
         grass = self._grass_intervals(origins, directions, surface, o32, d32)
         return RayHits(surface, tag, obj, grass)
 
+    def _rays_that_may_reach_grass(self, origins: np.ndarray, directions: np.ndarray,
+                                   limit: np.ndarray) -> np.ndarray:
+        """Indices of the rays that may meet a grass triangle before ``limit``; the others end (at their
+        surface, or where they rise above the tallest grass) nearer than any grass box is to any origin
+        (exact bounds, with a centimetre to spare for float rounding)."""
+        n = len(origins)
+        low = np.array([origins[:, i].min() for i in range(3)])  # per column: far faster than axis=0
+        high = np.array([origins[:, i].max() for i in range(3)])
+        boxes = self._grass_boxes
+        gap = np.maximum(np.maximum(boxes[:, 0] - high, low - boxes[:, 1]), 0.0)
+        nearest = float(np.sqrt((gap * gap).sum(axis=1)).min()) - 0.01
+        if nearest <= 0.0:
+            return np.arange(n)
+        reach = limit.copy()
+        dz = directions[:, 2]
+        up = dz > 0.0
+        reach[up] = np.minimum(reach[up], (self._grass_top - origins[up, 2]) / dz[up])
+        return np.flatnonzero(reach >= nearest)
+
     def _grass_intervals(self, origins: np.ndarray, directions: np.ndarray, surface: np.ndarray,
                          origins32: np.ndarray, directions32: np.ndarray) -> np.ndarray:
         n, k_max = len(origins), self.config.max_grass_layers
@@ -438,13 +472,13 @@ class LidarModel:
             return out
         limit = np.minimum(surface, self.config.max_range_m)
         t_cur = np.zeros(n)
-        idx = np.arange(n)
+        idx = self._rays_that_may_reach_grass(origins, directions, limit)
         for layer in range(k_max):
             idx = idx[t_cur[idx] < limit[idx]]
             if len(idx) == 0:
                 break
-            if layer == 0:  # every ray, from its origin
-                o32, d32 = origins32, directions32
+            if layer == 0:  # from the origins
+                o32, d32 = (origins32, directions32) if len(idx) == n else (origins32[idx], directions32[idx])
             else:
                 o32 = (origins[idx] + t_cur[idx, None] * directions[idx]).astype(np.float32)
                 d32 = directions32[idx]
