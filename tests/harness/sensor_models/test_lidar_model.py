@@ -127,6 +127,34 @@ def test_self_occlusion_hides_the_body() -> None:
     assert np.all((az[cols] < 60.0) | (az[cols] > 300.0))  # only ahead, where the body lies
 
 
+def test_ray_bounds_change_no_return(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Casting only the rays that can reach the robot's box or a grass box gives the scan that casting
+    every ray gives (grass near, far, and behind; the body box under and around the sensor)."""
+    from harness.sensor_models import lidar
+
+    body = OrientedBox(np.array([0.3, 0.0, HEIGHT - 0.2]), np.eye(3), np.array([0.5, 0.12, 0.08]))
+    leg = OrientedBox(np.array([0.6, 0.15, 0.25]), np.eye(3), np.array([0.04, 0.04, 0.25]))
+    worlds = [
+        (WorldObject(Tag.GRASS, "box", (2.0, 0.5, 0.4), (0.5, 0.5, 0.4)), TRUNK),
+        (WorldObject(Tag.GRASS, "box", (12.0, -3.0, 0.6), (1.0, 1.0, 0.6)),
+         WorldObject(Tag.GRASS, "cylinder", (-20.0, 4.0, 0.5), (1.5, 1.0, 0.0)), TRUNK),
+    ]
+    for objects in worlds:
+        model = _model(objects, replace(LidarConfig(), noise=ideal_lidar_noise()))
+        start = SensorPose(np.array([0.0, 0.0, HEIGHT]), np.eye(3))
+        end = SensorPose(np.array([0.05, 0.01, HEIGHT]), np.eye(3))
+        origins, dirs = model.ray_directions(start, end)
+        bounded = model.trace(origins, dirs, (body, leg))
+        with monkeypatch.context() as m:
+            m.setattr(lidar, "_rays_entering_box", lambda o, *_: np.arange(len(o)))
+            m.setattr(lidar.LidarModel, "_rays_that_may_reach_grass", lambda self, o, *_: np.arange(len(o)))
+            every = model.trace(origins, dirs, (body, leg))
+        assert np.any(bounded.surface_tag == int(Tag.ROBOT))
+        assert np.any(np.isfinite(bounded.grass_m))
+        for field in ("surface_m", "surface_tag", "surface_object", "grass_m"):
+            np.testing.assert_array_equal(getattr(bounded, field), getattr(every, field))
+
+
 def test_motion_distortion_casts_columns_from_their_firing_pose() -> None:
     """With motion distortion the first and last columns leave from the start and end poses."""
     model = _model((TRUNK,))
