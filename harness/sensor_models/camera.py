@@ -60,7 +60,7 @@ from harness.sensor_models.corruptions import (
     exposure_time_s,
 )
 from harness.sensor_models.mounts import SensorPose
-from harness.worlds.build import BuiltWorld, VisualMesh
+from harness.worlds.build import BuiltWorld, VisualMesh, object_boxes
 from harness.worlds.objects import Tag
 from harness.worlds.world import Lighting
 
@@ -400,13 +400,7 @@ def _object_corners(visual: VisualMesh) -> np.ndarray:
     """``(B, 8, 3)`` corners of the bounding box of each object's drawn triangles."""
     if not len(visual):
         return np.zeros((0, 8, 3))
-    order = np.argsort(visual.object_index, kind="stable")
-    obj = visual.object_index[order]
-    starts = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
-    points = visual.triangles[order].astype(np.float64)
-    low = np.minimum.reduceat(points.min(axis=1), starts)
-    high = np.maximum.reduceat(points.max(axis=1), starts)
-    return _box_corners(np.stack([low, high], axis=1))
+    return _box_corners(object_boxes(visual.triangles, visual.object_index))
 
 
 class CameraModel:

@@ -40,7 +40,7 @@ from graspe.interfaces import LidarScan, MountPose
 from harness.errors import WorldConfigError
 from harness.sensor_models.corruptions import GrassScatterParams, LidarNoiseParams, corrupt_ranges
 from harness.sensor_models.mounts import SensorPose
-from harness.worlds.build import WorldMesh, box_triangles
+from harness.worlds.build import WorldMesh, box_triangles, object_boxes
 from harness.worlds.objects import Tag, WorldObject
 
 __all__ = ["LidarCapture", "LidarConfig", "LidarModel", "OrientedBox", "RayHits", "ideal_lidar_noise"]
@@ -247,18 +247,6 @@ def _rays_entering_box(o: np.ndarray, d: np.ndarray, limit: np.ndarray, low: np.
     return np.flatnonzero(t0 <= t1)
 
 
-def _object_boxes(triangles: np.ndarray, objects: np.ndarray) -> np.ndarray:
-    """``(B, 2, 3)`` (min, max) bounding boxes of the triangles of each object in ``objects``."""
-    if not len(triangles):
-        return np.zeros((0, 2, 3))
-    order = np.argsort(objects, kind="stable")
-    obj = objects[order]
-    starts = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
-    points = triangles[order].astype(np.float64)
-    return np.stack([np.minimum.reduceat(points.min(axis=1), starts),
-                     np.maximum.reduceat(points.max(axis=1), starts)], axis=1)
-
-
 def _axis_slab(o: np.ndarray, d: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Ray-slab ``[t0, t1]`` of ``o + t d`` with ``|x| <= half`` along one axis."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -301,7 +289,7 @@ class LidarModel:
         self._solid = self._scene(surfaces.triangles[~grass])
         self._grass = self._scene(surfaces.triangles[grass])
         # the bounding box of each grass object's triangles, and the top of all of them
-        self._grass_boxes = _object_boxes(surfaces.triangles[grass], self._grass_obj)
+        self._grass_boxes = object_boxes(surfaces.triangles[grass], self._grass_obj)
         self._grass_top = float(self._grass_boxes[:, 1, 2].max()) if len(self._grass_boxes) else -np.inf
         n = len(objects)
         self._shape = np.array([_SHAPES[o.shape] for o in objects], dtype=np.int8).reshape(n)

@@ -185,6 +185,19 @@ def box_triangles() -> np.ndarray:
     return _box_local(1.0, 1.0, 1.0)
 
 
+def object_boxes(triangles: np.ndarray, object_index: np.ndarray) -> np.ndarray:
+    """``(B, 2, 3)`` (min, max) bounding boxes of the triangles ``(N, 3, 3)`` of each object, in the
+    order of the objects' indices (``object_index`` ``(N,)``: the object of each triangle)."""
+    if not len(triangles):
+        return np.zeros((0, 2, 3))
+    order = np.argsort(object_index, kind="stable")
+    obj = object_index[order]
+    starts = np.flatnonzero(np.r_[True, obj[1:] != obj[:-1]])
+    points = triangles[order].astype(np.float64)
+    return np.stack([np.minimum.reduceat(points.min(axis=1), starts),
+                     np.maximum.reduceat(points.max(axis=1), starts)], axis=1)
+
+
 def _box_local(hx: float, hy: float, hz: float) -> np.ndarray:
     corners = np.array([[sx * hx, sy * hy, sz * hz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
     # corner index = ix + 2 iy + 4 iz; each face as two counter-clockwise triangles seen from outside
