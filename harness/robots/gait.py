@@ -53,7 +53,6 @@ TROT_OFFSETS = np.array([0.0, 0.5, 0.5, 0.0])
 _TROT_OFFSETS = tuple(float(v) for v in TROT_OFFSETS)
 
 
-
 @dataclass(frozen=True)
 class GaitParams:
     """Settings of the trot (defaults scaled to the robot by :meth:`for_robot`).
@@ -276,8 +275,8 @@ class TrotController:
             Joint position targets (12,) and joint velocity targets (12,), in the spec's order.
 
         The arithmetic runs on Python floats, leg by leg (numpy's per-call cost dominates on arrays of
-        four), in the order and with the tie rules of the array formulas in the comments, so the
-        targets are the same to the bit.
+        four), each operation in the order of the array formulation it replaced and with numpy's tie
+        rules (:mod:`graspe.floats`), so the targets are the array code's to the bit.
         """
         p = self.params
         dt = self.dt_s
@@ -314,10 +313,9 @@ class TrotController:
             stance = [True] * 4
         feet = legs.feet_h.tolist()
         liftoff = legs.liftoff_h.tolist()
-        if self.stepping:
-            for i in range(4):
-                if old_stance[i] and not stance[i]:  # lifting off
-                    liftoff[i] = list(feet[i])
+        for i in range(4):
+            if old_stance[i] and not stance[i]:  # lifting off
+                liftoff[i] = list(feet[i])
 
         # Stance: the feet move backwards in H at the reference twist (no slip assumed), corrected
         # by the measured twist error (proportional and integral) for what slip and PD lag lose. The
