@@ -14,6 +14,7 @@ or :meth:`SimBase.run_for`) a seeded run is deterministic bit for bit.
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -187,6 +188,7 @@ class SimBase:
         self._ideal_pose = np.array([x, y, yaw])
         self._last_record: StepRecord | None = None
         self.on_control: list[Callable[[StepRecord], None]] = []
+        self.control_cpu_s = 0.0  # CPU time spent in the gait control ticks (for benchmarks)
         self._set_joints_now(self._q_target)
         if config.mode == "legged":
             self._settle()
@@ -252,7 +254,9 @@ class SimBase:
     def step(self) -> None:
         """Advance the simulation by one physics step (running gait control when it is due)."""
         if self.clock.due(self.control_period):
+            cpu = time.thread_time()
             self._control_tick()
+            self.control_cpu_s += time.thread_time() - cpu
         if self.config.mode == "legged":
             self.client.stepSimulation()
         else:

@@ -8,7 +8,9 @@ calling thread). The world is a scenario's (``--scenario ID``) or a synthetic Sc
 
 Wall-clock figures (``*_ms``, ``real_time_factor``) depend on what else the machine runs; the CPU-time
 figures (``*_cpu_ms``, ``real_time_factor_cpu``: this process's CPU time) measure what the rig itself
-costs, and ``load_average`` says how busy the machine was.
+costs, and ``load_average`` says how busy the machine was. ``cpu_s_per_sim_s`` splits the CPU time per
+simulated second into the camera, the LiDAR, and physics and the rest; ``gait_control`` is the part of
+the last spent in the gait controller's ticks (gait, leg IK, robot-side shaping).
 """
 
 from __future__ import annotations
@@ -85,6 +87,7 @@ def bench_sensors(world: Any, start: tuple[float, float, float], mode: str, dura
         streamer.set_target(Twist(speed_mps, 0.0, 0.0))
         steps = clock.steps_until(sim.now() + duration_s)
         load0 = os.getloadavg()[0]
+        control0 = sim.base.control_cpu_s
         wall0, cpu0 = time.perf_counter(), time.process_time()
         for i in range(steps):
             if clock.due(command):
@@ -116,6 +119,8 @@ def bench_sensors(world: Any, start: tuple[float, float, float], mode: str, dura
                 "camera": round(cam_cpu / sim_s, 3),
                 "lidar": round(lid_cpu / sim_s, 3),
                 "physics_and_rest": round((cpu_s - cam_cpu - lid_cpu) / sim_s, 3),
+                # of physics_and_rest: the gait controller's ticks (gait, leg IK, shaping)
+                "gait_control": round((sim.base.control_cpu_s - control0) / sim_s, 3),
             },
             "load_average": [round(load0, 2), round(load1, 2)],
             "scans": len(t["lidar"]),

@@ -50,3 +50,20 @@ def test_bench_planning_names_its_planner(capsys: pytest.CaptureFixture[str]) ->
         assert main(["bench", "planning", "--method", "dwa", "--repeats", "2", "--warmup", "1", "--json",
                      *flags]) == 0
         assert json.loads(capsys.readouterr().out)["planner"] == name
+
+
+def test_bench_sensors_reports_the_issue_fields(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """bench sensors prints the scan and frame times, the real-time factor, the ray count and where the
+    CPU time went (the gait control a part of physics and rest), and writes the same object to --out."""
+    out = tmp_path / "bench.json"
+    assert main(["bench", "sensors", "--scenario", "s3-grass-v1", "--duration", "0.4", "--json",
+                 "--out", str(out)]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result == json.loads(out.read_text())
+    for key in ("lidar_scan_ms", "camera_frame_ms", "real_time_factor", "lidar_rays"):
+        assert key in result
+    assert result["lidar_rays"] == 28800 and result["scans"] >= 3 and result["frames"] >= 5
+    shares = result["cpu_s_per_sim_s"]
+    assert all(v > 0.0 for v in shares.values())
+    assert shares["gait_control"] < shares["physics_and_rest"]
+    assert result["mode"] == "legged" and result["falls"] == 0
