@@ -138,7 +138,6 @@ class VelocityShaper:
     def __init__(self, limits: TwistLimits = SPOT_LIMITS, dt_s: float = 0.05) -> None:
         require_positive(type(self).__name__, "dt_s", dt_s)
         self.limits = limits
-        self._bounds = limits.bounds
         self.dt_s = float(dt_s)
         self._otg = Ruckig(3, self.dt_s)
         self._inp = InputParameter(3)
@@ -186,7 +185,7 @@ class VelocityShaper:
         self._out.pass_to_input(self._inp)
         # Clip the tiny numerical overshoot ruckig may leave at the limits.
         v = self._inp.current_velocity
-        lo, hi = self._bounds
+        lo, hi = self.limits.bounds
         v = [np_clip(v[0], lo[0], hi[0]), np_clip(v[1], lo[1], hi[1]), np_clip(v[2], lo[2], hi[2])]
         self._inp.current_velocity = v
         return Twist(v[0], v[1], v[2])

@@ -306,11 +306,8 @@ class TrotController:
                         self.stepping = False
                         break
             self.phase = new_phase
-            phases = [(self.phase + off) % 1.0 for off in _TROT_OFFSETS]
-            stance = [ph < p.duty for ph in phases] if self.stepping else [True] * 4
-        else:
-            phases = [(self.phase + off) % 1.0 for off in _TROT_OFFSETS]
-            stance = [True] * 4
+        phases = [(self.phase + off) % 1.0 for off in _TROT_OFFSETS]
+        stance = [ph < p.duty for ph in phases] if self.stepping else [True] * 4
         feet = legs.feet_h.tolist()
         liftoff = legs.liftoff_h.tolist()
         for i in range(4):
