@@ -23,13 +23,15 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from graspe.fusion.dataset import (
     CONDITIONS,
+    LIDAR_TAGS_KEY,
     MANIFEST_NAME,
+    LidarTagNames,
     ShardInfo,
     ShardMeta,
     init_dataset,
@@ -49,7 +51,11 @@ from harness.sim_base import SimConfig
 from harness.worlds.config import Band, WorldConfig
 from harness.worlds.generate import generate_world
 from harness.worlds.ground_truth import WorldIndex, collides, grass_ahead, in_grass, label_candidates
+from harness.worlds.objects import PLIABLE, Tag
 from harness.worlds.world import Lighting, World
+
+if TYPE_CHECKING:
+    from harness.sensor_models.lidar import LidarCapture
 
 __all__ = ["CollectConfig", "collect", "collect_world", "random_world_config", "world_seed"]
 
@@ -174,6 +180,16 @@ def random_world_config(rng: np.random.Generator, seed: int, cfg: CollectConfig)
     )
 
 
+LIDAR_TAG_NAMES = LidarTagNames(tuple(t.name.lower() for t in sorted(Tag)), tuple(int(t) for t in PLIABLE))
+"""The classes of a collected shard's ``lidar_tags``: the world's tags, by code."""
+
+
+def dataset_lidar_tags(capture: LidarCapture) -> np.ndarray:
+    """``(R, C)`` int8 ``lidar_tags`` of a capture: each return's tag, -1 where the scan has no return
+    (including the rays the robot's own body blocks)."""
+    return np.where(np.isfinite(capture.scan.ranges_m), capture.tags, np.int8(-1)).astype(np.int8)
+
+
 def _condition(cfg: CollectConfig, world: World, index: WorldIndex, pose: tuple[float, float, float],
                occlusion: float) -> int:
     """Condition code of an observation; precedence occlusion, low light, grass, clear."""
@@ -242,9 +258,10 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
             cap = env.latest_camera
             occlusion = 0.0 if cap is None else cap.conditions.occlusion_fraction
             cond = _condition(cfg, world, gindex, pose, occlusion)
-            if obs.camera is not None and obs.lidar is not None:
+            lid = env.latest_lidar
+            if obs.camera is not None and obs.lidar is not None and lid is not None and lid.scan is obs.lidar:
                 rows.append(record_from_observation(obs, cand, labels, condition=cond, world_seed=wseed,
-                                                    split=split))
+                                                    split=split, lidar_tags=dataset_lidar_tags(lid)))
             k = _follow(labels, cand, p.yaw, rng, cfg.p_safe)
             v, w = float(cand[k, 0]), float(cand[k, 1])
             t_end = env.now() + cfg.sample_period_s
@@ -254,7 +271,8 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
             q = env.true_pose()
             if collides(gindex, q.x, q.y, q.yaw) is not None or env.base.fallen:
                 break
-        meta = ShardMeta.from_observation(obs, graph.horizon, graph.step_dt_s) if rows else None
+        extra = {LIDAR_TAGS_KEY: LIDAR_TAG_NAMES.to_dict()}
+        meta = ShardMeta.from_observation(obs, graph.horizon, graph.step_dt_s, extra) if rows else None
     summary: dict[str, Any] = {"index": index, "world_seed": wseed, "observations": len(rows)}
     if not rows:
         return summary
@@ -272,7 +290,8 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
             candidates=np.stack([r.candidates for r in rows]), labels=labels_all,
             condition=np.array([int(r.condition) for r in rows], np.int8),
             world_seed=np.full(len(rows), wseed, np.int64),
-            split=np.full(len(rows), split, np.int8), meta=meta)
+            split=np.full(len(rows), split, np.int8), meta=meta,
+            lidar_tags=np.stack([np.asarray(r.lidar_tags) for r in rows]))
         summary["shard"] = info.to_dict()
     return summary
 

@@ -23,7 +23,16 @@ array               dtype, shape     meaning
 ``world_seed``      int64 (M,)       seed of the procedural world the observation came from
 ``split``           int8 (M,)        index into :data:`SPLITS`, assigned by world seed
 ``meta``            0-d str          JSON of :class:`ShardMeta` (sensor geometry, T, step, schema)
+``lidar_tags``      int8 (M,R,C)     optional ground truth: the semantic class of each return, -1
+                                     where there is none (see :class:`LidarTagNames`)
 =================== ================ ==========================================================
+
+``lidar_tags`` is what a simulator knows and a robot does not: the class of the surface (or the
+vegetation) that gave each return. A shard that has it names its classes in ``meta.extra``
+(:data:`LIDAR_TAGS_KEY`, a :class:`LidarTagNames`), which also says which of them are pliable. It
+lets a reference check see what perfect point classification would give
+(:func:`~graspe.fusion.evaluate.lidar_reference` with ``pliable_returns=False``), and lets point
+segmentation be trained on the same data.
 
 A *sample* is one (observation, candidate) pair; it is *positive* when all T labels are 1 (the
 candidate is traversable over the whole horizon) and negative otherwise.
@@ -68,10 +77,12 @@ from graspe.interfaces import (
 __all__ = [
     "CONDITIONS",
     "HISTORY_STEPS",
+    "LIDAR_TAGS_KEY",
     "MANIFEST_NAME",
     "SCHEMA_VERSION",
     "SPLITS",
     "DatasetManifest",
+    "LidarTagNames",
     "ObservationRecord",
     "ShardData",
     "ShardInfo",
@@ -106,6 +117,9 @@ HISTORY_STEPS = 50
 MANIFEST_NAME = "manifest.json"
 _FORMAT = "graspe-dataset"
 _LOCK_NAME = ".manifest.lock"
+LIDAR_TAGS_KEY = "lidar_tags"
+"""Key of :class:`LidarTagNames` in ``ShardMeta.extra`` of a shard with ``lidar_tags``."""
+
 ARRAY_NAMES: tuple[str, ...] = (
     "image",
     "has_image",
@@ -285,6 +299,51 @@ class ShardMeta:
         )
 
 
+@dataclass(frozen=True)
+class LidarTagNames:
+    """The classes of a shard's ``lidar_tags``.
+
+    Attributes:
+        names: Class name of each code (codes 0 .. n - 1; -1 is "no return").
+        pliable: The codes of pliable classes (vegetation the robot can walk through).
+    """
+
+    names: tuple[str, ...]
+    pliable: tuple[int, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "names", tuple(str(n) for n in self.names))
+        object.__setattr__(self, "pliable", tuple(sorted({int(c) for c in self.pliable})))
+        if not self.names or len(self.names) > 127:
+            raise ValueError(f"LidarTagNames: expected 1 to 127 class names (got {len(self.names)})")
+        bad = [c for c in self.pliable if not 0 <= c < len(self.names)]
+        if bad:
+            raise ValueError(
+                f"LidarTagNames: pliable codes {bad} are not class codes 0..{len(self.names) - 1}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (stored in ``ShardMeta.extra[LIDAR_TAGS_KEY]``)."""
+        return {"names": list(self.names), "pliable": list(self.pliable)}
+
+    @classmethod
+    def from_meta(cls, meta: ShardMeta) -> LidarTagNames | None:
+        """The classes a shard's meta names, or ``None`` when it names none.
+
+        Raises:
+            ValueError: If the entry is malformed.
+        """
+        d = meta.extra.get(LIDAR_TAGS_KEY)
+        if d is None:
+            return None
+        try:
+            return cls(tuple(d["names"]), tuple(d["pliable"]))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(
+                f"extra[{LIDAR_TAGS_KEY!r}] is malformed ({exc!r}); expected names and pliable"
+            ) from exc
+
+
 # -- shard data -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class ShardData:
@@ -302,6 +361,7 @@ class ShardData:
     split: np.ndarray
     meta: ShardMeta
     sources: tuple[str, ...] = ()
+    lidar_tags: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.image.shape[0])
@@ -314,7 +374,8 @@ class ShardData:
     def select(self, rows: np.ndarray) -> ShardData:
         """The rows ``rows`` (a boolean mask or integer indices)."""
         arrays = {name: getattr(self, name)[rows] for name in ARRAY_NAMES}
-        return ShardData(**arrays, meta=self.meta, sources=self.sources)
+        tags = None if self.lidar_tags is None else self.lidar_tags[rows]
+        return ShardData(**arrays, meta=self.meta, sources=self.sources, lidar_tags=tags)
 
     @staticmethod
     def concatenate(parts: Sequence[ShardData]) -> ShardData:
@@ -334,7 +395,15 @@ class ShardData:
                     f"first shard's K = {first.candidates.shape[1]}",
                 )
         arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in ARRAY_NAMES}
-        return ShardData(**arrays, meta=first.meta, sources=tuple(s for p in parts for s in p.sources))
+        # the ground-truth tags only where every part has them (and names the same classes)
+        names = {repr(p.meta.extra.get(LIDAR_TAGS_KEY)) for p in parts}
+        tags = (
+            np.concatenate([p.lidar_tags for p in parts if p.lidar_tags is not None])
+            if all(p.lidar_tags is not None for p in parts) and len(names) == 1
+            else None
+        )
+        sources = tuple(s for p in parts for s in p.sources)
+        return ShardData(**arrays, meta=first.meta, sources=sources, lidar_tags=tags)
 
     def positive(self) -> np.ndarray:
         """``(M, K)`` bool: the candidate's T labels are all 1."""
@@ -392,6 +461,9 @@ def _validate(
         raise DatasetError(path, "ranges", f"expected ranges >= 0 or NaN (got {finite.min()})")
     if np.isinf(out["ranges"]).any():
         raise DatasetError(path, "ranges", "expected finite ranges or NaN for no return (got inf)")
+    if arrays.get("lidar_tags") is not None:
+        out["lidar_tags"] = _validate_lidar_tags(np.asarray(arrays["lidar_tags"]), meta, path, (m, r, c),
+                                                 strict_dtypes)
     for name, names in (("condition", CONDITIONS), ("split", SPLITS)):
         v = out[name]
         if v.size and (v.min() < 0 or v.max() >= len(names)):
@@ -401,6 +473,28 @@ def _validate(
                 f"expected codes 0..{len(names) - 1} for {names} (got {int(v.min())}..{int(v.max())})",
             )
     return out
+
+
+def _validate_lidar_tags(
+    a: np.ndarray, meta: ShardMeta, path: str | os.PathLike[str], shape: tuple[int, ...], strict_dtypes: bool
+) -> np.ndarray:
+    """Check the optional ``lidar_tags`` array against the shape and the classes ``meta`` names."""
+    if not strict_dtypes and a.dtype != np.int8 and a.dtype.kind in "iu":
+        a = a.astype(np.int8)
+    if a.dtype != np.int8 or a.shape != shape:
+        raise DatasetError(
+            path, "lidar_tags", f"expected int8 (M, R, C) = {shape} (got {a.dtype} {a.shape})"
+        )
+    try:
+        names = LidarTagNames.from_meta(meta)
+    except ValueError as exc:
+        raise DatasetError(path, "meta", str(exc)) from exc
+    if names is None:
+        raise DatasetError(path, "meta", f"lidar_tags needs its class names in extra[{LIDAR_TAGS_KEY!r}]")
+    if a.size and (a.min() < -1 or a.max() >= len(names.names)):
+        got = f"{int(a.min())}..{int(a.max())}"
+        raise DatasetError(path, "lidar_tags", f"expected codes -1..{len(names.names) - 1} (got {got})")
+    return a
 
 
 # -- shard info and manifest ----------------------------------------------------------------------
@@ -695,36 +789,43 @@ def write_shard(
     world_seed: np.ndarray,
     split: np.ndarray,
     meta: ShardMeta,
+    lidar_tags: np.ndarray | None = None,
 ) -> ShardInfo:
     """Validate the arrays of one shard and write them atomically to ``path``.
 
     Arrays are cast to the documented dtypes where the cast is safe; rows without an image get
-    zeros and rows without a scan get NaN. Does not touch the manifest (see
+    zeros and rows without a scan get NaN (and tag -1). ``lidar_tags`` is optional; with it,
+    ``meta.extra`` must name its classes (:class:`LidarTagNames`). Does not touch the manifest (see
     :func:`update_manifest`, or use :class:`ShardWriter`, which does both).
 
     Returns:
         The shard's counts for the manifest.
     """
     path = Path(path)
+    given: dict[str, np.ndarray] = dict(
+        image=image,
+        has_image=has_image,
+        ranges=ranges,
+        has_lidar=has_lidar,
+        velocity_history=velocity_history,
+        candidates=candidates,
+        labels=labels,
+        condition=condition,
+        world_seed=world_seed,
+        split=split,
+    )
+    if lidar_tags is not None:
+        given["lidar_tags"] = lidar_tags
     arrays = _validate(
-        dict(
-            image=image,
-            has_image=has_image,
-            ranges=ranges,
-            has_lidar=has_lidar,
-            velocity_history=velocity_history,
-            candidates=candidates,
-            labels=labels,
-            condition=condition,
-            world_seed=world_seed,
-            split=split,
-        ),
+        given,
         meta,
         path,
         strict_dtypes=False,
     )
     arrays["image"] = np.where(arrays["has_image"][:, None, None, None], arrays["image"], np.uint8(0))
     arrays["ranges"] = np.where(arrays["has_lidar"][:, None, None], arrays["ranges"], np.float32(np.nan))
+    if "lidar_tags" in arrays:
+        arrays["lidar_tags"] = np.where(arrays["has_lidar"][:, None, None], arrays["lidar_tags"], np.int8(-1))
     meta_json = np.array(json.dumps(meta.to_dict()))
     payload: dict[str, Any] = {**arrays, "meta": meta_json}
     _write_atomic(path, lambda f: np.savez_compressed(f, **payload))
@@ -744,6 +845,7 @@ class ObservationRecord:
         condition: Condition name or code (:data:`CONDITIONS`).
         world_seed: Seed of the world.
         split: Split name or code (:data:`SPLITS`); see :func:`split_for_world_seed`.
+        lidar_tags: ``(R, C)`` int8 ground-truth class of each return (-1: none), or ``None``.
     """
 
     image: np.ndarray | None
@@ -754,6 +856,7 @@ class ObservationRecord:
     condition: int | str
     world_seed: int
     split: int | str
+    lidar_tags: np.ndarray | None = None
 
 
 def record_from_observation(
@@ -764,8 +867,12 @@ def record_from_observation(
     condition: int | str,
     world_seed: int,
     split: int | str,
+    lidar_tags: np.ndarray | None = None,
 ) -> ObservationRecord:
-    """The shard row of an :class:`~graspe.interfaces.Observation` and its labelled candidates."""
+    """The shard row of an :class:`~graspe.interfaces.Observation` and its labelled candidates
+    (``lidar_tags``: the ground-truth classes of the scan's returns, where a simulator knows them)."""
+    if lidar_tags is not None and observation.lidar is None:
+        raise ValueError("record_from_observation: lidar_tags given for an observation without a scan")
     return ObservationRecord(
         image=None if observation.camera is None else observation.camera.image,
         ranges=None if observation.lidar is None else observation.lidar.ranges_m,
@@ -775,6 +882,7 @@ def record_from_observation(
         condition=condition,
         world_seed=int(world_seed),
         split=split,
+        lidar_tags=None if lidar_tags is None else np.asarray(lidar_tags),
     )
 
 
@@ -782,7 +890,8 @@ class ShardWriter:
     """Buffers :class:`ObservationRecord` rows and writes them as shards of ``shard_size`` rows.
 
     Each flush writes ``shard-NNNNN.npz`` atomically, then records it in the manifest, which
-    :func:`init_dataset` must have created. Used as a context manager it flushes the last partial
+    :func:`init_dataset` must have created. A shard gets ``lidar_tags`` when its rows carry them
+    (every row with a scan, or none). Used as a context manager it flushes the last partial
     shard on a normal exit and drops it on an exception (a resumed run writes it again).
 
     Args:
@@ -839,8 +948,19 @@ class ShardWriter:
         name = shard_name(self.next_index)
         image = np.zeros((len(rows), h, w, 3), np.uint8)
         ranges = np.full((len(rows), r, c), np.nan, np.float32)
+        tagged = [row.lidar_tags is not None for row in rows if row.ranges is not None]
+        if any(tagged) and not all(tagged):
+            raise DatasetError(self.directory / name, "lidar_tags",
+                               f"{tagged.count(False)} of {len(tagged)} rows with a scan have no tags")
+        tags = np.full((len(rows), r, c), -1, np.int8) if tagged and all(tagged) else None
         for i, row in enumerate(rows):
-            for what, src, dst in (("image", row.image, image), ("ranges", row.ranges, ranges)):
+            fields: list[tuple[str, np.ndarray | None, np.ndarray]] = [
+                ("image", row.image, image),
+                ("ranges", row.ranges, ranges),
+            ]
+            if tags is not None:
+                fields.append(("lidar_tags", row.lidar_tags, tags))
+            for what, src, dst in fields:
                 if src is None:
                     continue
                 if np.shape(src) != dst.shape[1:]:
@@ -864,6 +984,7 @@ class ShardWriter:
                 world_seed=np.array([row.world_seed for row in rows], np.int64),
                 split=np.array([_code(row.split, SPLITS, "split") for row in rows], np.int8),
                 meta=self.meta,
+                lidar_tags=tags,
             )
         except ValueError as exc:
             if isinstance(exc, DatasetError):

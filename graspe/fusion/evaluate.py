@@ -12,11 +12,14 @@ observation* only. The first rewards a model that tells easy scenes from hard on
 what a planner needs, which of the candidates in front of it are safe. A model that has learnt only
 that slower candidates fail less often scores as well as the ``slower_is_safer`` reference that
 :func:`evaluate_checkpoint` reports beside it (score ``-v``). :func:`lidar_reference` scores the
-planner's own LiDAR collision check on the same candidates: what a learned model has to beat.
+planner's own LiDAR collision check on the same candidates: what a learned model has to beat;
+with ``pliable_returns=False`` it gets the ground truth's non-pliable returns only, which bounds what
+any reading of the scan alone could reach.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -236,6 +239,7 @@ def lidar_reference(
     split: str = "test",
     e_th: float = PlannerParams().e_th,
     step_dt_s: float | None = None,
+    pliable_returns: bool = True,
 ) -> dict[str, Any]:
     """Rates and ROC areas of the planner's LiDAR collision check on one split, as a reference model.
 
@@ -247,13 +251,19 @@ def lidar_reference(
     candidates first), the same at every step; so at ``e_th`` it predicts traversable exactly the
     collision-free candidates. A row without a scan sees nothing in the way.
 
+    With ``pliable_returns=False`` the check is given the returns of the non-pliable classes only,
+    taken from the shards' ground-truth ``lidar_tags``: what the check would do with a perfect
+    classification of the points into pliable vegetation and obstacles. What it still misses is what
+    the scan does not show (obstacles hidden behind vegetation, or below the lowest beam).
+
     Returns:
-        The fields of :func:`evaluate_predictions`, plus ``split``.
+        The fields of :func:`evaluate_predictions`, plus ``split`` and ``pliable_returns``.
 
     Raises:
-        DatasetError: If the split is empty.
+        DatasetError: If the split is empty, or (``pliable_returns=False``) a shard has no
+            ``lidar_tags``.
     """
-    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record
     from graspe.fusion.errors import DatasetError
     from graspe.params import GraphParams
     from graspe.planner.dwa import DWAConfig, collision_index, obstacle_points, predict_trajectory
@@ -264,8 +274,19 @@ def lidar_reference(
     for part in iter_shards(data_dir, (split,)):
         t = part.labels.shape[2]
         times = np.arange(1, t + 1) * dt
+        pliable = None
+        if not pliable_returns:
+            names = LidarTagNames.from_meta(part.meta)
+            if part.lidar_tags is None or names is None:
+                raise DatasetError(part.sources[0] if part.sources else data_dir, "lidar_tags",
+                                   "the check without pliable returns needs the ground-truth lidar_tags "
+                                   "(collected by this version of graspe collect)")
+            pliable = np.isin(part.lidar_tags, names.pliable)
         for row in range(len(part)):
             obs = observation_from_record(part, row)
+            if pliable is not None and obs.lidar is not None:
+                kept = np.where(pliable[row], np.float32(np.nan), obs.lidar.ranges_m).astype(np.float32)
+                obs = dataclasses.replace(obs, lidar=dataclasses.replace(obs.lidar, ranges_m=kept))
             cand = part.candidates[row].astype(np.float64)
             points = obstacle_points(obs.lidar, config)
             first = collision_index(predict_trajectory(cand, times), points, config)
@@ -278,4 +299,5 @@ def lidar_reference(
         raise DatasetError(data_dir, "split", f"no observations in the {split} split")
     out = evaluate_predictions(np.stack(scores), np.stack(labels), np.asarray(conditions), e_th)
     out["split"] = split
+    out["pliable_returns"] = bool(pliable_returns)
     return out

@@ -30,12 +30,14 @@ __all__ = [
     "DEFAULT_CAMERA_INTRINSICS",
     "DEFAULT_CAMERA_MOUNT",
     "DEFAULT_LIDAR_MOUNT",
+    "SYNTHETIC_LIDAR_TAGS",
     "Box",
     "Cylinder",
     "GrassVolume",
     "synthetic_image",
     "synthetic_observation",
     "synthetic_scan",
+    "synthetic_scan_with_tags",
     "vlp16_angles",
 ]
 
@@ -105,6 +107,10 @@ def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple
     return np.where(hit, np.maximum(tn, 0.0), np.inf), np.where(hit, tf, np.inf)
 
 
+SYNTHETIC_LIDAR_TAGS = ("ground", "rock", "trunk", "grass")
+"""Classes of :func:`synthetic_scan_with_tags`' tags, by code (grass is the pliable one)."""
+
+
 def synthetic_scan(
     rng: np.random.Generator,
     *,
@@ -127,6 +133,26 @@ def synthetic_scan(
         max_range_m: Returns beyond this range are NaN [m].
         noise_m: Standard deviation of Gaussian range noise [m].
     """
+    return synthetic_scan_with_tags(
+        rng, boxes=boxes, cylinders=cylinders, grass=grass, mount=mount, columns=columns,
+        max_range_m=max_range_m, noise_m=noise_m, stamp_s=stamp_s,
+    )[0]
+
+
+def synthetic_scan_with_tags(
+    rng: np.random.Generator,
+    *,
+    boxes: tuple[Box, ...] = (),
+    cylinders: tuple[Cylinder, ...] = (),
+    grass: tuple[GrassVolume, ...] = (),
+    mount: MountPose = DEFAULT_LIDAR_MOUNT,
+    columns: int = 1800,
+    max_range_m: float = 100.0,
+    noise_m: float = 0.0,
+    stamp_s: float = 0.0,
+) -> tuple[LidarScan, np.ndarray]:
+    """:func:`synthetic_scan` and the ``(R, C)`` int8 class of each return (codes of
+    :data:`SYNTHETIC_LIDAR_TAGS`; -1 where there is none)."""
     el, az = vlp16_angles(columns)
     ce, se = np.cos(el)[:, None], np.sin(el)[:, None]
     d_s = np.stack([ce * np.cos(az)[None], ce * np.sin(az)[None], se * np.ones((1, columns))], axis=-1)
@@ -134,9 +160,11 @@ def synthetic_scan(
     o = mount.translation()
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(d[:, 2] < 0, -o[2] / d[:, 2], np.inf)
+    tag = np.zeros(t.shape, np.int8)
     for b in boxes:
         c, half = np.array([b.x, b.y, b.z]), np.array([b.sx, b.sy, b.sz]) / 2
         tn, _ = _slab(o, d, c - half, c + half)
+        tag[tn < t] = 1
         t = np.minimum(t, tn)
     for cy in cylinders:
         ox, oy = o[0] - cy.x, o[1] - cy.y
@@ -148,16 +176,21 @@ def synthetic_scan(
             tc = (-bq - np.sqrt(disc)) / (2 * a)
         z = o[2] + tc * d[:, 2]
         ok = (disc >= 0) & (tc > 0) & (z >= 0) & (z <= cy.height)
+        tag[ok & (tc < t)] = 2
         t = np.where(ok, np.minimum(t, tc), t)
     for g in grass:
         tn, tf = _slab(o, d, np.array([g.x0, g.y0, 0.0]), np.array([g.x1, g.y1, g.height]))
         tg = tn + rng.exponential(1.0 / g.density_per_m, size=tn.shape)
         scatter = np.isfinite(tn) & (tg < tf) & (tg < t)
+        tag[scatter] = 3
         t = np.where(scatter, tg, t)
     if noise_m > 0:
         t = t + rng.normal(0.0, noise_m, size=t.shape)
-    t = np.where((t > 0) & (t <= max_range_m), t, np.nan)
-    return LidarScan(stamp_s, t.reshape(el.size, columns).astype(np.float32), el, az, mount)
+    valid = (t > 0) & (t <= max_range_m)
+    t = np.where(valid, t, np.nan)
+    tag[~valid] = -1
+    scan = LidarScan(stamp_s, t.reshape(el.size, columns).astype(np.float32), el, az, mount)
+    return scan, tag.reshape(el.size, columns)
 
 
 def synthetic_image(
@@ -304,9 +337,12 @@ def synthetic_dataset(
     :func:`label_candidates`. Observations are spread over ``worlds`` world seeds (and splits by
     :func:`~graspe.fusion.dataset.split_for_world_seed`); conditions follow the scene (grass when
     the grass patch is near, low light and occlusion at random, with darker or occluded images).
+    The shards carry each return's class (``lidar_tags``, :data:`SYNTHETIC_LIDAR_TAGS`).
     """
     from graspe.fusion.dataset import (
         CONDITIONS,
+        LIDAR_TAGS_KEY,
+        LidarTagNames,
         ShardMeta,
         ShardWriter,
         init_dataset,
@@ -324,7 +360,12 @@ def synthetic_dataset(
         DEFAULT_LIDAR_MOUNT,
         horizon,
         step_dt_s,
-        extra={"source": "graspe.fusion.synthetic"},
+        extra={
+            "source": "graspe.fusion.synthetic",
+            LIDAR_TAGS_KEY: LidarTagNames(
+                SYNTHETIC_LIDAR_TAGS, (SYNTHETIC_LIDAR_TAGS.index("grass"),)
+            ).to_dict(),
+        },
     )
     with ShardWriter(directory, meta, shard_size) as writer:
         for i in range(observations):
@@ -351,7 +392,7 @@ def synthetic_dataset(
                 for _ in range(int(rng.integers(0, 3)))
             )
             grass = (GrassVolume(1.0, 4.0, -2.0, 2.0),) if CONDITIONS[cond] == "grass" else ()
-            scan = synthetic_scan(rng, boxes=boxes, cylinders=cylinders, grass=grass)
+            scan, tags = synthetic_scan_with_tags(rng, boxes=boxes, cylinders=cylinders, grass=grass)
             image = synthetic_image(
                 rng,
                 brightness=0.15 if CONDITIONS[cond] == "low_light" else 1.0,
@@ -372,6 +413,12 @@ def synthetic_dataset(
             labels = label_candidates(cand, boxes, cylinders, horizon, step_dt_s)
             writer.add(
                 record_from_observation(
-                    obs, cand, labels, condition=cond, world_seed=world, split=split_for_world_seed(world)
+                    obs,
+                    cand,
+                    labels,
+                    condition=cond,
+                    world_seed=world,
+                    split=split_for_world_seed(world),
+                    lidar_tags=tags,
                 )
             )

@@ -37,19 +37,22 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )
     if args.lidar_reference:
         results["lidar-collision-check"] = lidar_reference(args.data, args.split, args.e_th)
+    if args.lidar_reference_non_pliable:
+        results["lidar-check-non-pliable"] = lidar_reference(args.data, args.split, args.e_th,
+                                                             pliable_returns=False)
     if args.out:
         write_json_atomic(args.out, results)
     if args.json:
         print(json.dumps(results))
         return 0
-    print(f"{'method':<20} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'AUC-o':>5} {'samples':>8}")
+    print(f"{'method':<24} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'AUC-o':>5} {'samples':>8}")
     for name, r in results.items():
         rows = [("all", r), *r["by_condition"].items()]
         for i, (cond, c) in enumerate(rows):
-            print(f"{name if i == 0 else '':<20} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} "
+            print(f"{name if i == 0 else '':<24} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} "
                   f"{_fmt(c['auc'])} {_fmt(c['auc_within_observation'])} {c['samples']:>8}")
     ref = results[args.checkpoint[0][0]]["slower_is_safer"]
-    print(f"{'slower is safer (-v)':<20} {'all':<10} {'':>5} {'':>5} {_fmt(ref['auc'])} "
+    print(f"{'slower is safer (-v)':<24} {'all':<10} {'':>5} {'':>5} {_fmt(ref['auc'])} "
           f"{_fmt(ref['auc_within_observation'])}")
     print("AUC-o: ROC area over pairs of candidates of one observation (which of the candidates in front of "
           "the robot are safe)")
@@ -78,6 +81,12 @@ def register(sub: Any, bench: Any) -> None:
         action="store_true",
         help="also score the LiDAR-only DWA's collision check on the same candidates "
         "(entry lidar-collision-check)",
+    )
+    p.add_argument(
+        "--lidar-reference-non-pliable",
+        action="store_true",
+        help="also score that check given only the returns the ground truth tags as non-pliable: a "
+        "perfect point classification (entry lidar-check-non-pliable; needs a data set with lidar_tags)",
     )
     p.add_argument("--out", default=None, help="also write the JSON to this file")
     p.add_argument("--json", action="store_true", help="print JSON keyed by method name")

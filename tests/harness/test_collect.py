@@ -31,6 +31,15 @@ def test_collection_writes_labelled_shards_and_resumes(tmp_path: Path) -> None:
     assert data.labels.shape[1:] == (4, 10)
     assert set(np.unique(data.labels)) <= {0.0, 1.0}
     assert data.image.shape[1:] == (240, 320, 3) and data.ranges.shape[1:] == (16, 1800)
+    # the scan's ground truth: every return tagged with a world class, -1 exactly where none came back
+    from graspe.fusion.dataset import LidarTagNames
+    from harness.worlds.objects import PLIABLE, Tag
+
+    names = LidarTagNames.from_meta(data.meta)
+    assert data.lidar_tags is not None and names is not None
+    assert names.names[int(Tag.TREE)] == "tree" and set(names.pliable) == {int(t) for t in PLIABLE}
+    np.testing.assert_array_equal(data.lidar_tags == -1, np.isnan(data.ranges))
+    assert (data.lidar_tags == int(Tag.GROUND)).any() and (data.lidar_tags != int(Tag.ROBOT)).all()
     first = (tmp_path / "shard-00000.npz").stat().st_mtime_ns
     collect(CollectConfig(worlds=2, observations_per_world=2, candidates=4, seed=3), tmp_path, workers=1)
     assert list_complete_shards(tmp_path) == ["shard-00000.npz", "shard-00001.npz"]

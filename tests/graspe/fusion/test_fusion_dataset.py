@@ -10,7 +10,10 @@ import pytest
 
 from graspe.fusion.dataset import (
     CONDITIONS,
+    LIDAR_TAGS_KEY,
     SCHEMA_VERSION,
+    LidarTagNames,
+    ShardData,
     ShardMeta,
     ShardWriter,
     init_dataset,
@@ -225,6 +228,70 @@ def test_split_filter_and_geometry_consistency(tmp_path: Path) -> None:
     update_manifest(tmp_path, write_shard(tmp_path / shard_name(1), **_arrays(), meta=other))
     with pytest.raises(DatasetError, match=r"shard-00001\.npz: meta"):
         list(iter_shards(tmp_path))
+
+
+TAG_NAMES = LidarTagNames(("ground", "trunk", "grass"), (2,))
+TAGGED_META = ShardMeta(
+    INTR, META.camera_mount, tuple(EL), tuple(AZ), META.lidar_mount, horizon=5, step_dt_s=0.3,
+    extra={LIDAR_TAGS_KEY: TAG_NAMES.to_dict()},
+)
+
+
+def _tags(arrays: dict[str, np.ndarray], seed: int = 1) -> np.ndarray:
+    tags = np.random.default_rng(seed).integers(0, 3, arrays["ranges"].shape).astype(np.int8)
+    return np.where(np.isfinite(arrays["ranges"]), tags, np.int8(-1)).astype(np.int8)
+
+
+def test_lidar_tags_round_trip_and_are_optional(tmp_path: Path) -> None:
+    """The optional ground-truth tags read back bit for bit with the classes meta names, a row
+    without a scan gets -1, and a shard without them reads as before (``lidar_tags`` None); rows
+    and concatenations keep them only where every part has them."""
+    arrays = _arrays()
+    arrays["has_lidar"][1] = False
+    tags = _tags(arrays)
+    write_shard(tmp_path / "a.npz", **arrays, meta=TAGGED_META, lidar_tags=tags)
+    tagged = read_shard(tmp_path / "a.npz")
+    assert tagged.lidar_tags is not None and LidarTagNames.from_meta(tagged.meta) == TAG_NAMES
+    np.testing.assert_array_equal(tagged.lidar_tags[[0, *range(2, 6)]], tags[[0, *range(2, 6)]])
+    assert (tagged.lidar_tags[1] == -1).all()
+    np.testing.assert_array_equal(tagged.select(np.array([2, 4])).lidar_tags, tagged.lidar_tags[[2, 4]])
+    write_shard(tmp_path / "b.npz", **_arrays(seed=2), meta=TAGGED_META)
+    plain = read_shard(tmp_path / "b.npz")
+    assert plain.lidar_tags is None and LidarTagNames.from_meta(read_shard(tmp_path / "b.npz").meta)
+    assert ShardData.concatenate([tagged, plain]).lidar_tags is None
+    both = ShardData.concatenate([tagged, tagged])
+    assert both.lidar_tags is not None and both.lidar_tags.shape == (12, 4, 60)
+
+
+def test_lidar_tags_are_refused_without_names_or_outside_them(tmp_path: Path) -> None:
+    """Tags need their class names in meta, codes within them, the scan's shape; a shard writer
+    refuses rows of which only some carry tags."""
+    arrays = _arrays()
+    tags = _tags(arrays)
+    with pytest.raises(DatasetError, match="meta: lidar_tags needs its class names"):
+        write_shard(tmp_path / "a.npz", **arrays, meta=META, lidar_tags=tags)
+    bad = tags.copy()
+    bad[0, 1, 1] = 3
+    with pytest.raises(DatasetError, match=r"lidar_tags: expected codes -1\.\.2"):
+        write_shard(tmp_path / "a.npz", **arrays, meta=TAGGED_META, lidar_tags=bad)
+    with pytest.raises(DatasetError, match="lidar_tags: expected int8"):
+        write_shard(tmp_path / "a.npz", **arrays, meta=TAGGED_META, lidar_tags=tags[:, :2])
+    with pytest.raises(ValueError, match="pliable codes"):
+        LidarTagNames(("ground",), (1,))
+    init_dataset(tmp_path, {}, 0)
+    rng = np.random.default_rng(0)
+    obs = synthetic_observation(rng, intrinsics=INTR, lidar=False)
+    scan = LidarScan(0.0, rng.uniform(1, 5, (4, 60)).astype(np.float32), EL, AZ, META.lidar_mount)
+    full = Observation(0.0, obs.odometry, obs.camera, scan, obs.velocity_history)
+    labels = np.ones((3, 5), np.float32)
+    with pytest.raises(ValueError, match="without a scan"):
+        record_from_observation(obs, np.zeros((3, 2)), labels, condition=0, world_seed=0, split=0,
+                                lidar_tags=np.zeros((4, 60), np.int8))
+    w = ShardWriter(tmp_path, TAGGED_META, shard_size=2)
+    w.add(record_from_observation(full, np.zeros((3, 2)), labels, condition=0, world_seed=0, split=0,
+                                  lidar_tags=np.zeros((4, 60), np.int8)))
+    with pytest.raises(DatasetError, match="1 of 2 rows with a scan have no tags"):
+        w.add(record_from_observation(full, np.zeros((3, 2)), labels, condition=0, world_seed=1, split=0))
 
 
 def test_split_for_world_seed_is_stable_and_proportional() -> None:

@@ -256,6 +256,29 @@ def test_lidar_reference_sees_every_obstacle_and_takes_grass_for_a_wall(data: Pa
     assert r["auc_within_observation"] > 0.5
 
 
+def test_lidar_reference_without_pliable_returns_walks_through_the_grass(data: Path, tmp_path: Path) -> None:
+    """Given only the returns the ground truth tags as non-pliable, the check stops taking the grass
+    for a wall (its grass FNR falls from above 0.5 to below 0.1) and is the same check elsewhere;
+    a data set without the tags is refused, naming them."""
+    from graspe.fusion.dataset import init_dataset, read_shard, update_manifest, write_shard
+    from graspe.fusion.errors import DatasetError
+
+    plain, truth = lidar_reference(data, "train"), lidar_reference(data, "train", pliable_returns=False)
+    assert plain["pliable_returns"] and not truth["pliable_returns"]
+    assert truth["by_condition"]["grass"]["fnr"] < 0.1 < 0.5 < plain["by_condition"]["grass"]["fnr"]
+    assert truth["fpr"] == 0.0 and truth["negatives"] == plain["negatives"] > 0
+    for cond in ("clear", "low_light", "occlusion"):
+        assert truth["by_condition"][cond] == plain["by_condition"][cond]
+    shard = read_shard(data / "shard-00000.npz")
+    init_dataset(tmp_path, {}, 0)
+    arrays = {n: getattr(shard, n) for n in ("image", "has_image", "ranges", "has_lidar", "velocity_history",
+                                             "candidates", "labels", "condition", "world_seed", "split")}
+    update_manifest(tmp_path, write_shard(tmp_path / "shard-00000.npz", **arrays, meta=shard.meta))
+    split = ("train", "val", "test")[int(shard.split[0])]
+    with pytest.raises(DatasetError, match="lidar_tags"):
+        lidar_reference(tmp_path, split, pliable_returns=False)
+
+
 def test_evaluate_checkpoint_by_condition(trained: Path, data: Path) -> None:
     """Evaluating a checkpoint on the test split reports FPR, FNR and samples overall and by condition."""
     r = evaluate_checkpoint(trained, data, "test", progress=False)
@@ -308,13 +331,14 @@ def test_commands_train_evaluate_bench(
                 "--threads",
                 "1",
                 "--lidar-reference",
+                "--lidar-reference-non-pliable",
                 "--json",
             ]
         )
         == 0
     )
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"ablation", "lidar-collision-check"}
+    assert set(result) == {"ablation", "lidar-collision-check", "lidar-check-non-pliable"}
     for entry in result.values():
         assert {"fpr", "fnr", "samples", "auc", "auc_within_observation", "by_condition"} <= set(entry)
     assert (
