@@ -55,7 +55,9 @@ from harness.worlds.objects import PLIABLE, Tag
 from harness.worlds.world import Lighting, World
 
 if TYPE_CHECKING:
+    from graspe.interfaces import Observation
     from harness.sensor_models.lidar import LidarCapture
+    from harness.sim_world import SimWorld
 
 __all__ = ["CollectConfig", "collect", "collect_world", "random_world_config", "world_seed"]
 
@@ -214,8 +216,17 @@ def _follow(labels: np.ndarray, candidates: np.ndarray, yaw: float, rng: np.rand
     return int(rng.integers(0, len(candidates)))
 
 
-def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = None) -> dict[str, Any]:
+ObservationHook = Callable[["SimWorld", "Observation", np.ndarray, np.ndarray, int], None]
+"""Called with (environment, observation, candidates, labels, condition code) for each recorded row."""
+
+
+def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = None,
+                  on_observation: ObservationHook | None = None) -> dict[str, Any]:
     """Run world episode ``index`` and, with ``out_dir``, write it as shard ``index``.
+
+    ``on_observation`` sees each recorded row while its environment is live (the sensors' ground
+    truth: ``env.latest_camera``, ``env.latest_lidar``), which is how :mod:`harness.ceiling` scores
+    privileged checks on exactly the observations a collection records.
 
     Returns:
         A summary: world seed, observations, positive and negative samples, conditions, and
@@ -262,6 +273,8 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
             if obs.camera is not None and obs.lidar is not None and lid is not None and lid.scan is obs.lidar:
                 rows.append(record_from_observation(obs, cand, labels, condition=cond, world_seed=wseed,
                                                     split=split, lidar_tags=dataset_lidar_tags(lid)))
+                if on_observation is not None:
+                    on_observation(env, obs, cand, labels, cond)
             k = _follow(labels, cand, p.yaw, rng, cfg.p_safe)
             v, w = float(cand[k, 0]), float(cand[k, 1])
             t_end = env.now() + cfg.sample_period_s

@@ -42,6 +42,7 @@ clock when the camera is declared (:func:`harness.sensor_models.timing.declare_s
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -566,6 +567,15 @@ class CameraModel:
         # ids beyond the lookup clip onto its final sky entry (none is below -1)
         tags = np.take(self._lut, seg + 1, mode="clip")
         return out, tags, depth, drawn
+
+    def surface_points(self, clean: CleanImage, tags: Collection[int]) -> np.ndarray:
+        """``(N, 3)`` camera-frame points [m] (x optical axis, y left, z up) of the pixels of ``clean``
+        whose tag is one of ``tags``: each pixel's ray scaled by its depth, so the points lie on the
+        surfaces drawn (ground truth: a depth camera that classifies every pixel right). The rays are
+        the bodies' sample positions, which both renderers share."""
+        pick = np.isin(clean.tags.reshape(-1), np.asarray(list(tags), dtype=np.int64))
+        pick &= np.isfinite(clean.depth_m.reshape(-1))
+        return self._sample_rays[pick].astype(np.float64) * clean.depth_m.reshape(-1)[pick, None]
 
     def render(self, pose: SensorPose) -> CleanImage:
         """The clean image, per-pixel tags and depth seen from ``pose`` (x optical axis, z up)."""

@@ -12,13 +12,32 @@ from harness.sensor_models import RENDERERS
 from scenarios.io import progress
 
 
+def collect_config(args: argparse.Namespace) -> Any:
+    """The :class:`~harness.collect.CollectConfig` of :func:`add_collection_args`' options."""
+    from harness.collect import CollectConfig
+
+    return CollectConfig(worlds=args.worlds, observations_per_world=args.observations,
+                         candidates=args.candidates, mode=args.mode, seed=args.seed,
+                         camera_renderer=args.camera_renderer)
+
+
+def add_collection_args(p: argparse.ArgumentParser) -> None:
+    """The options that fix what a collection records (shared by ``collect`` and ``ceiling``)."""
+    p.add_argument("--worlds", type=int, default=160, help="world episodes, one shard each (default 160)")
+    p.add_argument("--observations", type=int, default=20, help="observations per world (default 20)")
+    p.add_argument("--candidates", type=int, default=16, help="labelled candidates per observation, K")
+    p.add_argument("--mode", choices=("ideal", "legged"), default="ideal")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--camera-renderer", choices=RENDERERS, default="embree",
+                   help="the camera's renderer (default embree; the shipped models' data set was drawn "
+                        "by tinyrenderer, before embree was the default)")
+
+
 def _cmd_collect(args: argparse.Namespace) -> int:
     from graspe.fusion.dataset import list_complete_shards
-    from harness.collect import CollectConfig, collect
+    from harness.collect import collect
 
-    cfg = CollectConfig(worlds=args.worlds, observations_per_world=args.observations,
-                        candidates=args.candidates, mode=args.mode, seed=args.seed,
-                        camera_renderer=args.camera_renderer)
+    cfg = collect_config(args)
     conditions: Counter[str] = Counter()
     with progress(cfg.worlds, f"collect into {args.out}", not args.quiet, unit="world") as bar:
         done = len(list_complete_shards(Path(args.out))) if Path(args.out, "manifest.json").exists() else 0
@@ -55,14 +74,7 @@ def register(sub: Any, bench: Any) -> None:
     p = sub.add_parser("collect", help="drive a randomised planner through randomised worlds and record "
                                        "(observation, label) pairs; resumable")
     p.add_argument("--out", required=True, help="data set directory (resumed if it exists)")
-    p.add_argument("--worlds", type=int, default=160, help="world episodes, one shard each (default 160)")
-    p.add_argument("--observations", type=int, default=20, help="observations per world (default 20)")
-    p.add_argument("--candidates", type=int, default=16, help="labelled candidates per observation, K")
-    p.add_argument("--mode", choices=("ideal", "legged"), default="ideal")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--camera-renderer", choices=RENDERERS, default="embree",
-                   help="the camera's renderer (default embree; the shipped models' data set was drawn "
-                        "by tinyrenderer, before embree was the default)")
+    add_collection_args(p)
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--json", action="store_true", help="compact JSON summary")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

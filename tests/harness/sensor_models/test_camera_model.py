@@ -58,6 +58,23 @@ def test_trunk_pixels_are_tagged_tree_where_the_trunk_is(camera: CameraModel) ->
     assert np.mean(clean.depth_m[:, int(k.cx)][centre == int(Tag.TREE)]) == pytest.approx(2.8, abs=0.1)
 
 
+def test_surface_points_lie_on_the_surfaces_drawn(camera: CameraModel) -> None:
+    """The trunk's pixels back-projected with their depth lie on the trunk's surface (within 2 cm of its
+    radius, on the side facing the camera), from a pose turned and tilted towards it; no other tag
+    gives points there."""
+    yaw, pitch = math.radians(10.0), math.radians(8.0)
+    rz = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
+    ry = np.array([[math.cos(pitch), 0, math.sin(pitch)], [0, 1, 0], [-math.sin(pitch), 0, math.cos(pitch)]])
+    pose = SensorPose(EYE, rz @ ry)
+    clean = camera.render(pose)
+    pts = camera.surface_points(clean, [int(Tag.TREE)])
+    assert len(pts) == int((clean.tags == int(Tag.TREE)).sum()) > 500
+    world = pts @ pose.rotation.T + pose.position
+    radial = np.hypot(world[:, 0] - TRUNK.position[0], world[:, 1] - TRUNK.position[1])
+    assert np.abs(radial - TRUNK.size[0]).max() < 0.02 and (world[:, 0] < TRUNK.position[0]).all()
+    assert len(camera.surface_points(clean, [int(Tag.ROCK), int(Tag.BUSH)])) == 0
+
+
 def test_ground_and_sky_fill_the_rest(camera: CameraModel) -> None:
     """Below the horizon the ground (at its analytic depth), above it the sky (tag -1, infinite depth)."""
     clean = camera.render(_level())
