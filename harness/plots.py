@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -12,23 +11,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from graspe.atomic import write_atomic
 from harness.locomotion import WalkLog, integrate_twist, trailing_mean
 
 
 def save_figure_atomic(fig: plt.Figure, path: str | os.PathLike[str], dpi: int = 120) -> Path:
     """Save ``fig`` to ``path`` through a temporary file in the same folder, then close it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
+    fmt = path.suffix.lstrip(".") or None
     try:
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
-        os.replace(tmp, path)
+        return write_atomic(path, lambda f: fig.savefig(f, format=fmt, dpi=dpi, bbox_inches="tight"),
+                            suffix=path.suffix)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
 def plot_walk(log: WalkLog, path: str | os.PathLike[str], title: str = "") -> Path:

@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from graspe.atomic import write_atomic
 from graspe.fusion.dataset import SCHEMA_VERSION
 from graspe.fusion.errors import CheckpointError
 from graspe.fusion.model import (
@@ -130,16 +130,7 @@ def save_checkpoint(path: str | os.PathLike[str], ckpt: Checkpoint) -> Path:
         "optimizer": ckpt.optimizer,
         "rng": ckpt.rng,
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, lambda f: torch.save(payload, f))
 
 
 def _params(path: Path, cls: type, d: Any, what: str) -> Any:

@@ -54,7 +54,6 @@ import dataclasses
 import fcntl
 import json
 import os
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from graspe.atomic import write_atomic
 from graspe.fusion.errors import DatasetError
 from graspe.interfaces import (
     CameraFrame,
@@ -680,18 +680,8 @@ class DatasetManifest:
 
 
 def _write_atomic(path: Path, write: Any) -> None:
-    """Call ``write(file)`` on a temporary file next to ``path``, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Call ``write(file)`` on a temporary file next to ``path``, flush it to disk, rename it into place."""
+    write_atomic(path, write, fsync=True)
 
 
 def _write_manifest(directory: Path, manifest: DatasetManifest) -> None:

@@ -24,7 +24,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from graspe.atomic import write_atomic
 from graspe.errors import ParameterError
 from graspe.fusion.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from graspe.fusion.dataset import (
@@ -259,16 +259,8 @@ def prepare_split(
     }
     out = PreparedSplit(**stacked, meta=meta)
     if cache is not None:
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=cache.parent, prefix=f".{cache.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                payload: dict[str, Any] = {**stacked, "meta": np.array(json.dumps(meta.to_dict()))}
-                np.savez(f, **payload)
-            os.replace(tmp, cache)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        payload: dict[str, Any] = {**stacked, "meta": np.array(json.dumps(meta.to_dict()))}
+        write_atomic(cache, lambda f: np.savez(f, **payload))
     return out
 
 

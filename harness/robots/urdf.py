@@ -18,6 +18,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 
+from graspe.atomic import write_atomic
 from harness.errors import HarnessError, UrdfLoadError
 
 __all__ = [
@@ -81,15 +82,7 @@ def write_cached_text(text: str, stem: str, suffix: str = ".urdf", cache_dir: Pa
     path = (directory / f"{stem}-{digest}{suffix}").resolve()
     if path.is_file():
         return path
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{stem}-", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, lambda f: f.write(text.encode("utf-8")))
 
 
 def _erd_candidates() -> list[Path]:
