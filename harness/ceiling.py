@@ -10,6 +10,9 @@ planner's own collision check (:func:`graspe.planner.dwa.collision_index`, score
 ``lidar``
     every LiDAR return between the ground and the robot's top, pliable or not (the LiDAR-only DWA;
     the same figures as ``graspe evaluate --lidar-reference``);
+``lidar-solid``
+    only the returns that lie on locally consistent surfaces (:func:`graspe.planner.dwa.solid_returns`,
+    a reading of the scan alone: the returns scattered through grass are not solid);
 ``lidar-non-pliable``
     only the returns the ground truth tags as trees, bushes or rocks: a perfect classification of the
     points (``graspe evaluate --lidar-reference-non-pliable``);
@@ -37,7 +40,13 @@ from graspe.fusion.dataset import CONDITIONS, SPLITS, split_for_world_seed
 from graspe.fusion.evaluate import evaluate_predictions
 from graspe.interfaces import LidarScan
 from graspe.params import GraphParams, PlannerParams
-from graspe.planner.dwa import DWAConfig, collision_index, obstacle_points, predict_trajectory
+from graspe.planner.dwa import (
+    DWAConfig,
+    collision_index,
+    obstacle_points,
+    obstacle_returns,
+    predict_trajectory,
+)
 from harness.collect import CollectConfig, collect_world, world_seed
 from harness.worlds.ground_truth import WorldIndex, auto_substeps, extrapolate
 from harness.worlds.objects import NON_PLIABLE, PLIABLE, Tag
@@ -48,7 +57,7 @@ if TYPE_CHECKING:
 
 __all__ = ["CHECKS", "ceiling_indices", "perception_ceiling", "score_world"]
 
-CHECKS: tuple[str, ...] = ("lidar", "lidar-non-pliable", "lidar-camera-non-pliable")
+CHECKS: tuple[str, ...] = ("lidar", "lidar-solid", "lidar-non-pliable", "lidar-camera-non-pliable")
 """The point sets the check is given, from the sensors as they are to perfect perception."""
 
 _PLIABLE_CODES = [int(t) for t in PLIABLE]
@@ -113,8 +122,10 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
             low, high = config.obstacle_min_height_m, config.obstacle_max_height_m
             seen = cam[(cam[:, 2] > low) & (cam[:, 2] <= high), :2]
             truth_points = obstacle_points(truth, config)
+            every, solid, _ = obstacle_returns(obs.lidar, config)
             points = {
-                "lidar": obstacle_points(obs.lidar, config),
+                "lidar": every,
+                "lidar-solid": every[solid],
                 "lidar-non-pliable": truth_points,
                 "lidar-camera-non-pliable": np.concatenate([truth_points, seen]),
             }

@@ -39,7 +39,8 @@ def test_the_replay_scores_what_the_data_set_scores(tmp_path: Path) -> None:
 
 def test_more_points_and_wider_margins_only_add_collisions() -> None:
     """The camera's points can only make a candidate collide earlier, and so can a wider footprint:
-    the scores never rise from the LiDAR's truth to both sensors', or from one margin to a wider one."""
+    the scores never rise from the LiDAR's truth to both sensors', from the solid returns to all of
+    them, or from one margin to a wider one."""
     index = ceiling_indices(CFG, "train")[0]
     r = score_world(CFG, index, (0.1, 0.4))
     assert r["labels"].shape == (3, 6, 10) and r["obstacle"].shape == (3, 6)
@@ -48,6 +49,7 @@ def test_more_points_and_wider_margins_only_add_collisions() -> None:
     assert set(r["scores"]) == {(m, c) for m in (0.1, 0.4) for c in CHECKS}
     for m in (0.1, 0.4):
         assert (r["scores"][(m, "lidar-camera-non-pliable")] <= r["scores"][(m, "lidar-non-pliable")]).all()
+        assert (r["scores"][(m, "lidar")] <= r["scores"][(m, "lidar-solid")]).all()  # the solid are a subset
     for name in CHECKS:
         assert (r["scores"][(0.4, name)] <= r["scores"][(0.1, name)]).all()
 
