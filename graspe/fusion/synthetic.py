@@ -9,8 +9,11 @@ robot: a camera at the front of a Spot-like body and a VLP-16 on its back.
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ParamSpec
 
 import cv2
 import numpy as np
@@ -25,6 +28,8 @@ from graspe.interfaces import (
     Pose,
     Twist,
 )
+
+_P = ParamSpec("_P")
 
 __all__ = [
     "DEFAULT_CAMERA_INTRINSICS",
@@ -111,34 +116,6 @@ SYNTHETIC_LIDAR_TAGS = ("ground", "rock", "trunk", "grass")
 """Classes of :func:`synthetic_scan_with_tags`' tags, by code (grass is the pliable one)."""
 
 
-def synthetic_scan(
-    rng: np.random.Generator,
-    *,
-    boxes: tuple[Box, ...] = (),
-    cylinders: tuple[Cylinder, ...] = (),
-    grass: tuple[GrassVolume, ...] = (),
-    mount: MountPose = DEFAULT_LIDAR_MOUNT,
-    columns: int = 1800,
-    max_range_m: float = 100.0,
-    noise_m: float = 0.0,
-    stamp_s: float = 0.0,
-) -> LidarScan:
-    """A VLP-16-like organised scan of a synthetic scene (ground plane z = 0 plus objects).
-
-    Args:
-        rng: Random generator (grass scattering and range noise).
-        boxes, cylinders, grass: Scene objects in the footprint frame.
-        mount: LiDAR pose in the footprint frame.
-        columns: Azimuth columns per revolution.
-        max_range_m: Returns beyond this range are NaN [m].
-        noise_m: Standard deviation of Gaussian range noise [m].
-    """
-    return synthetic_scan_with_tags(
-        rng, boxes=boxes, cylinders=cylinders, grass=grass, mount=mount, columns=columns,
-        max_range_m=max_range_m, noise_m=noise_m, stamp_s=stamp_s,
-    )[0]
-
-
 def synthetic_scan_with_tags(
     rng: np.random.Generator,
     *,
@@ -151,8 +128,17 @@ def synthetic_scan_with_tags(
     noise_m: float = 0.0,
     stamp_s: float = 0.0,
 ) -> tuple[LidarScan, np.ndarray]:
-    """:func:`synthetic_scan` and the ``(R, C)`` int8 class of each return (codes of
-    :data:`SYNTHETIC_LIDAR_TAGS`; -1 where there is none)."""
+    """A VLP-16-like organised scan of a synthetic scene (ground plane z = 0 plus objects), and the
+    ``(R, C)`` int8 class of each return (codes of :data:`SYNTHETIC_LIDAR_TAGS`; -1 where there is none).
+
+    Args:
+        rng: Random generator (grass scattering and range noise).
+        boxes, cylinders, grass: Scene objects in the footprint frame.
+        mount: LiDAR pose in the footprint frame.
+        columns: Azimuth columns per revolution.
+        max_range_m: Returns beyond this range are NaN [m].
+        noise_m: Standard deviation of Gaussian range noise [m].
+    """
     el, az = vlp16_angles(columns)
     ce, se = np.cos(el)[:, None], np.sin(el)[:, None]
     d_s = np.stack([ce * np.cos(az)[None], ce * np.sin(az)[None], se * np.ones((1, columns))], axis=-1)
@@ -191,6 +177,19 @@ def synthetic_scan_with_tags(
     tag[~valid] = -1
     scan = LidarScan(stamp_s, t.reshape(el.size, columns).astype(np.float32), el, az, mount)
     return scan, tag.reshape(el.size, columns)
+
+
+def _without_tags(scan: Callable[_P, tuple[LidarScan, np.ndarray]]) -> Callable[_P, LidarScan]:
+    @functools.wraps(scan)
+    def scan_only(*args: _P.args, **kwargs: _P.kwargs) -> LidarScan:
+        return scan(*args, **kwargs)[0]
+
+    scan_only.__name__ = scan_only.__qualname__ = "synthetic_scan"
+    scan_only.__doc__ = "The scan of :func:`synthetic_scan_with_tags` (same arguments), without the tags."
+    return scan_only
+
+
+synthetic_scan = _without_tags(synthetic_scan_with_tags)
 
 
 def synthetic_image(

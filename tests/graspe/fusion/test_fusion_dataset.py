@@ -106,13 +106,18 @@ def test_init_refuses_other_config(tmp_path: Path) -> None:
         init_dataset(tmp_path, {"a": 1}, 1)
 
 
-def test_shard_writer_flushes_and_resumes(tmp_path: Path) -> None:
-    """ShardWriter writes and records shards of shard_size rows; a new writer continues the numbering."""
-    init_dataset(tmp_path, {}, 0)
+def _observations() -> tuple[Observation, Observation]:
+    """A synthetic observation without a scan, and the same with a random 4 x 60 scan."""
     rng = np.random.default_rng(0)
     obs = synthetic_observation(rng, intrinsics=INTR, lidar=False)
     scan = LidarScan(0.0, rng.uniform(1, 5, (4, 60)).astype(np.float32), EL, AZ, META.lidar_mount)
-    full = Observation(0.0, obs.odometry, obs.camera, scan, obs.velocity_history)
+    return obs, Observation(0.0, obs.odometry, obs.camera, scan, obs.velocity_history)
+
+
+def test_shard_writer_flushes_and_resumes(tmp_path: Path) -> None:
+    """ShardWriter writes and records shards of shard_size rows; a new writer continues the numbering."""
+    init_dataset(tmp_path, {}, 0)
+    obs, full = _observations()
     labels = np.ones((3, 5), np.float32)
     with ShardWriter(tmp_path, META, shard_size=2) as w:
         for i in range(5):
@@ -279,10 +284,7 @@ def test_lidar_tags_are_refused_without_names_or_outside_them(tmp_path: Path) ->
     with pytest.raises(ValueError, match="pliable codes"):
         LidarTagNames(("ground",), (1,))
     init_dataset(tmp_path, {}, 0)
-    rng = np.random.default_rng(0)
-    obs = synthetic_observation(rng, intrinsics=INTR, lidar=False)
-    scan = LidarScan(0.0, rng.uniform(1, 5, (4, 60)).astype(np.float32), EL, AZ, META.lidar_mount)
-    full = Observation(0.0, obs.odometry, obs.camera, scan, obs.velocity_history)
+    obs, full = _observations()
     labels = np.ones((3, 5), np.float32)
     with pytest.raises(ValueError, match="without a scan"):
         record_from_observation(obs, np.zeros((3, 2)), labels, condition=0, world_seed=0, split=0,
