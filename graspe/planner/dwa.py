@@ -89,7 +89,7 @@ DecisionMode = Literal[
 
 
 # -- configuration --------------------------------------------------------------------------------
-PLANNER_PRESETS = ("default", "cautious")
+PLANNER_PRESETS = ("default", "cautious", "solid")
 """Names of :meth:`DWAConfig.preset` (``graspe run/reproduce/trace --planner``)."""
 
 
@@ -156,6 +156,11 @@ class DWAConfig:
             returns (:func:`solid_returns`) instead of dropping it (item 6 of the module docstring;
             False, the default, is Algorithm 1 as printed). The fallback's turn in place is then
             checked against them too, and so is the creep of item 9.
+        solid_obstacles: Whether every obstacle check (V_a, the distance term, the fallback's turn)
+            sees the *solid* returns only (:func:`solid_returns`; False, the default, is Fox's DWA
+            and Algorithm 1: every return above the ground is an obstacle). Not in the paper: the
+            hand-made reading of the scan that `graspe ceiling`'s ``lidar-solid`` check scores, as a
+            planner (preset ``solid``).
         solid_neighbours: Returns on each side along the ring that a solid return's neighbourhood
             holds (3).
         solid_spacing_deg: Azimuth between those neighbours [deg] (0.6, as r_point's smoothness).
@@ -221,6 +226,7 @@ class DWAConfig:
     max_sensor_age_s: float = 0.5
     r_th: float = ReliabilityParams().r_th
     solid_va: bool = False
+    solid_obstacles: bool = False
     solid_neighbours: int = 3
     solid_spacing_deg: float = 0.6
     solid_run: int = 2
@@ -300,8 +306,8 @@ class DWAConfig:
 
     @classmethod
     def preset(cls, name: str) -> DWAConfig:
-        """A named configuration: ``default`` (Algorithm 1 with the parameter table) or ``cautious``
-        (:meth:`cautious`).
+        """A named configuration: ``default`` (Algorithm 1 with the parameter table), ``cautious``
+        (:meth:`cautious`) or ``solid`` (obstacles are the solid returns only, ``solid_obstacles``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -310,6 +316,8 @@ class DWAConfig:
             return cls()
         if name == "cautious":
             return cls.cautious()
+        if name == "solid":
+            return cls(solid_obstacles=True)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
@@ -1080,7 +1088,11 @@ class DWAPlanner:
         ones) and, for GrASPE with ``solid_va``, on the solid ones (the V_a an unreliable scan keeps)."""
         t = time.perf_counter()
         c = self.config
-        points, solid, height = obstacle_returns(lidar, c, with_solid=c.solid_va or c.memory_s > 0.0)
+        points, solid, height = obstacle_returns(
+            lidar, c, with_solid=c.solid_va or c.solid_obstacles or c.memory_s > 0.0
+        )
+        if c.solid_obstacles:  # scattered returns (grass, foliage) are not obstacles
+            points, height, solid = points[solid], height[solid], solid[solid]
         if c.memory_s > 0.0:
             earlier = self._memory.update(now_s, pose, lidar, points, solid, height)
             points = np.concatenate([points, earlier])

@@ -129,9 +129,10 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
     from graspe.planner.dwa import PLANNER_PRESETS
 
     p.add_argument("--planner", choices=PLANNER_PRESETS, default="default",
-                   help="planner configuration: default (Algorithm 1 with the parameter table) or cautious "
-                        "(the safety options of the README, not in the paper; the tables name the "
-                        "methods METHOD+cautious)")
+                   help="planner configuration: default (Algorithm 1 with the parameter table), cautious "
+                        "(the safety options of the README) or solid (only the solid LiDAR returns are "
+                        "obstacles); the last two are not in the paper, and the tables name the methods "
+                        "METHOD+cautious, METHOD+solid")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -719,16 +719,32 @@ def test_planning_bench_reports_the_cycle_and_its_stages() -> None:
         bench_planning(DWAPlanner(), None, repeats=0)
 
 
-def test_presets_name_the_default_and_the_cautious_configuration() -> None:
-    """``DWAConfig.preset`` gives the default and the cautious configurations by name; an unknown name is
-    refused with the known ones listed."""
+def test_presets_name_the_default_cautious_and_solid_configurations() -> None:
+    """``DWAConfig.preset`` gives the default, cautious and solid configurations by name; an unknown
+    name is refused with the known ones listed."""
     from graspe.planner.dwa import PLANNER_PRESETS
 
-    assert PLANNER_PRESETS == ("default", "cautious")
+    assert PLANNER_PRESETS == ("default", "cautious", "solid")
     assert DWAConfig.preset("default") == DWAConfig()
     assert DWAConfig.preset("cautious") == DWAConfig.cautious()
-    with pytest.raises(ParameterError, match="expected one of default, cautious"):
+    assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
+    with pytest.raises(ParameterError, match="expected one of default, cautious, solid"):
         DWAConfig.preset("bold")
+
+
+def test_solid_obstacles_walk_the_lidar_only_dwa_through_grass_not_into_a_trunk() -> None:
+    """With ``solid_obstacles`` the LiDAR-only DWA drives straight into a grass patch, whose scattered
+    returns stop Fox's DWA, and still keeps out of a trunk's way (its returns are solid)."""
+    grass = observation(v=0.5, lidar=_grass_wall())
+    plain = DWAPlanner().plan(grass, GOAL_AHEAD)
+    solid = DWAPlanner(DWAConfig.preset("solid")).plan(grass, GOAL_AHEAD)
+    assert not any(c.admissible for c in plain.candidates if c.w_radps == 0.0 and c.v_mps >= 0.5)
+    assert all(c.admissible for c in solid.candidates) and solid.w_radps == 0.0 and solid.v_mps > 0.5
+    trunk = observation(v=0.8, lidar=ray_cast_scan([Cylinder(1.6, 0.0, 0.2, 1.0)], columns=1800))
+    d = DWAPlanner(DWAConfig.preset("solid")).plan(trunk, GOAL_AHEAD)
+    fastest = [c for c in d.candidates if c.w_radps == 0.0 and c.v_mps == max(x.v_mps for x in d.candidates)]
+    assert fastest and not any(c.admissible for c in fastest)
+    assert d.w_radps != 0.0 or d.v_mps < fastest[0].v_mps
 
 
 def test_va_brakes_from_the_current_speed_when_faster() -> None:
