@@ -5,7 +5,7 @@ that know every obstacle, seen or not. How far can any reading of the sensors ge
 a collection (:func:`harness.collect.collect_world`: the same worlds, observations, candidates and
 labels as ``graspe collect`` with the same settings) and scores, on each recorded observation, the
 planner's own collision check (:func:`graspe.planner.dwa.collision_index`, scored as
-:func:`graspe.fusion.evaluate.lidar_reference` scores it) given three sets of obstacle points:
+:func:`graspe.fusion.evaluate.lidar_reference` scores it) given four sets of obstacle points:
 
 ``lidar``
     every LiDAR return between the ground and the robot's top, pliable or not (the LiDAR-only DWA;
@@ -29,7 +29,6 @@ check's footprint; each safety margin trades FPR for FNR.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import TYPE_CHECKING, Any
@@ -37,16 +36,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from graspe.fusion.dataset import CONDITIONS, SPLITS, split_for_world_seed
-from graspe.fusion.evaluate import evaluate_predictions
-from graspe.interfaces import LidarScan
+from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions, scan_without
 from graspe.params import GraphParams, PlannerParams
-from graspe.planner.dwa import (
-    DWAConfig,
-    collision_index,
-    obstacle_points,
-    obstacle_returns,
-    predict_trajectory,
-)
+from graspe.planner.dwa import DWAConfig, obstacle_points, obstacle_returns, predict_trajectory
 from harness.collect import CollectConfig, collect_world, world_seed
 from harness.worlds.ground_truth import WorldIndex, auto_substeps, extrapolate
 from harness.worlds.objects import NON_PLIABLE, PLIABLE, Tag
@@ -72,14 +64,6 @@ def ceiling_indices(cfg: CollectConfig, split: str = "test") -> list[int]:
     return [i for i in range(cfg.worlds) if split_for_world_seed(world_seed(cfg.seed, i)) == code]
 
 
-def _scores(trajectories: np.ndarray, points: np.ndarray, config: DWAConfig, v: np.ndarray, t: int
-            ) -> np.ndarray:
-    """``(K, T)`` scores of the collision check, as :func:`~graspe.fusion.evaluate.lidar_reference`."""
-    first = collision_index(trajectories, points, config)
-    score = np.where(first >= t, 1.0, 0.5 * np.minimum(first, t) / t) - 1e-3 * v
-    return np.repeat(score[:, None], t, axis=1)
-
-
 def _first_obstacle_tags(index: WorldIndex, pose: tuple[float, float, float], cand: np.ndarray, t: int,
                          dt: float) -> np.ndarray:
     """``(K,)`` int8 tag of the first obstacle each candidate's footprint meets within the horizon
@@ -103,17 +87,17 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
     configs = [DWAConfig(safety_margin_m=float(m)) for m in margins]
     dt = GraphParams().step_dt_s
     rows: list[tuple[np.ndarray, int, dict[tuple[float, str], np.ndarray], np.ndarray]] = []
-    indices: dict[int, WorldIndex] = {}
+    world_index: WorldIndex | None = None  # the labeller's index of the world, built on first use
 
     def observe(env: SimWorld, obs: Observation, cand: np.ndarray, labels: np.ndarray, cond: int) -> None:
+        nonlocal world_index
         lidar, camera = env.latest_lidar, env.latest_camera
         assert obs.lidar is not None and lidar is not None and camera is not None
         assert env.camera_model is not None
         t = labels.shape[1]
         c = np.asarray(cand, dtype=np.float64)
         trajectories = predict_trajectory(c, np.arange(1, t + 1) * dt)
-        kept = np.where(np.isin(lidar.tags, _PLIABLE_CODES), np.float32(np.nan), obs.lidar.ranges_m)
-        truth: LidarScan = dataclasses.replace(obs.lidar, ranges_m=kept.astype(np.float32))
+        truth = scan_without(obs.lidar, np.isin(lidar.tags, _PLIABLE_CODES))
         mount = camera.frame.mount
         cam = env.camera_model.surface_points(camera.clean, _OBSTACLE_CODES) @ mount.rotation().T
         cam += mount.translation()
@@ -130,8 +114,8 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
                 "lidar-camera-non-pliable": np.concatenate([truth_points, seen]),
             }
             for name, p in points.items():
-                scores[(float(margin), name)] = _scores(trajectories, p, config, c[:, 0], t)
-        world_index = indices.setdefault(id(env.world), WorldIndex(env.world))
+                scores[(float(margin), name)] = collision_check_scores(trajectories, p, config, c[:, 0], t)
+        world_index = world_index or WorldIndex(env.world)
         true = env.true_pose()
         obstacle = _first_obstacle_tags(world_index, (true.x, true.y, true.yaw), c, t, dt)
         rows.append((np.asarray(labels, np.float32), int(cond), scores, obstacle))
@@ -159,7 +143,7 @@ def perception_ceiling(
     workers: int = 2,
     on_world: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Rates of the three checks (:data:`CHECKS`) at each safety margin on one split of a collection.
+    """Rates of the four checks (:data:`CHECKS`) at each safety margin on one split of a collection.
 
     Args:
         cfg: The collection (its seed, world count and settings pick the worlds and observations).

@@ -22,19 +22,25 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from graspe.fusion.dataset import CONDITIONS
 from graspe.params import PlannerParams
 
+if TYPE_CHECKING:
+    from graspe.interfaces import LidarScan
+    from graspe.planner.dwa import DWAConfig
+
 __all__ = [
     "Rates",
+    "collision_check_scores",
     "evaluate_checkpoint",
     "evaluate_predictions",
     "lidar_reference",
     "roc_auc",
+    "scan_without",
     "traversability_rates",
     "within_observation_auc",
 ]
@@ -234,6 +240,32 @@ def evaluate_checkpoint(
     return out
 
 
+def collision_check_scores(trajectories: np.ndarray, points: np.ndarray, config: DWAConfig,
+                           v: np.ndarray, t: int) -> np.ndarray:
+    """``(K, T)`` scores of the planner's collision check as a model: 1 for a collision-free horizon,
+    half the free fraction of it otherwise, less ``1e-3 v`` (the slower of two equal candidates first),
+    the same at every step (see :func:`lidar_reference`).
+
+    Args:
+        trajectories: ``(K, S, 3)`` poses of the candidates (:func:`~graspe.planner.dwa.predict_trajectory`).
+        points: ``(N, 2)`` obstacle points in the footprint frame [m].
+        config: The check's footprint and grid.
+        v: ``(K,)`` the candidates' forward speeds [m/s].
+        t: T, label steps.
+    """
+    from graspe.planner.dwa import collision_index
+
+    first = collision_index(trajectories, points, config)
+    score = np.where(first >= t, 1.0, 0.5 * (np.minimum(first, t) / t)) - 1e-3 * v
+    return np.repeat(score[:, None], t, axis=1)
+
+
+def scan_without(scan: LidarScan, drop: np.ndarray) -> LidarScan:
+    """``scan`` with the returns where ``drop`` ``(R, C)`` is set removed (NaN: no return)."""
+    kept = np.where(drop, np.float32(np.nan), scan.ranges_m).astype(np.float32)
+    return dataclasses.replace(scan, ranges_m=kept)
+
+
 def lidar_reference(
     data_dir: str | os.PathLike[str],
     split: str = "test",
@@ -266,7 +298,7 @@ def lidar_reference(
     from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record
     from graspe.fusion.errors import DatasetError
     from graspe.params import GraphParams
-    from graspe.planner.dwa import DWAConfig, collision_index, obstacle_points, predict_trajectory
+    from graspe.planner.dwa import DWAConfig, obstacle_points, predict_trajectory
 
     config = DWAConfig()
     dt = GraphParams().step_dt_s if step_dt_s is None else float(step_dt_s)
@@ -285,14 +317,11 @@ def lidar_reference(
         for row in range(len(part)):
             obs = observation_from_record(part, row)
             if pliable is not None and obs.lidar is not None:
-                kept = np.where(pliable[row], np.float32(np.nan), obs.lidar.ranges_m).astype(np.float32)
-                obs = dataclasses.replace(obs, lidar=dataclasses.replace(obs.lidar, ranges_m=kept))
+                obs = dataclasses.replace(obs, lidar=scan_without(obs.lidar, pliable[row]))
             cand = part.candidates[row].astype(np.float64)
             points = obstacle_points(obs.lidar, config)
-            first = collision_index(predict_trajectory(cand, times), points, config)
-            free = np.minimum(first, t) / t
-            score = np.where(first >= t, 1.0, 0.5 * free) - 1e-3 * cand[:, 0]
-            scores.append(np.repeat(score[:, None], t, axis=1))
+            trajectories = predict_trajectory(cand, times)
+            scores.append(collision_check_scores(trajectories, points, config, cand[:, 0], t))
             labels.append(part.labels[row])
             conditions.append(part.condition[row])
     if not scores:
