@@ -31,6 +31,7 @@ from graspe.fusion.model import (
     canonical_variant,
     flush_subnormal_weights_,
 )
+from graspe.fusion.prior import GeometryPriorParams
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.trajectory_image import TrajectoryImageParams
 from graspe.params import GraphParams, ReliabilityParams
@@ -54,6 +55,8 @@ class Checkpoint:
         config: Training configuration and data set summary.
         graph: GraphParams used (lambda, horizon, step).
         reliability, image_norm, point_norm, trajectory: Preprocessing settings used.
+        prior: Whether the model takes the geometric prior (a file without the entry predates it:
+            off).
         epoch: Epochs completed.
         history: Per-epoch metrics (``train_loss``, ``val_loss``, ``val_fpr``, ``val_fnr``, ``seconds``).
         best_state_dict: Weights of the epoch with the lowest validation loss (or the latest).
@@ -78,11 +81,12 @@ class Checkpoint:
     best_epoch: int = 0
     optimizer: dict[str, Any] | None = None
     rng: dict[str, Any] | None = None
+    prior: GeometryPriorParams = field(default_factory=GeometryPriorParams)
 
     def build_net(self, best: bool = True) -> GraspeNet:
         """The model with the best (or latest) weights, in eval mode, subnormal weights set to zero
         (:func:`~graspe.fusion.model.flush_subnormal_weights_`)."""
-        net = GraspeNet(PROFILES[self.profile], self.variant, self.graph)
+        net = GraspeNet(PROFILES[self.profile], self.variant, self.graph, prior=self.prior)
         state = self.best_state_dict if best and self.best_state_dict is not None else self.state_dict
         net.load_state_dict(state)
         flush_subnormal_weights_(net)
@@ -125,6 +129,7 @@ def save_checkpoint(path: str | os.PathLike[str], ckpt: Checkpoint) -> Path:
         "image_norm": _asdict(ckpt.image_norm),
         "point_norm": _asdict(ckpt.point_norm),
         "trajectory": _asdict(ckpt.trajectory),
+        "prior": _asdict(ckpt.prior),
         "epoch": ckpt.epoch,
         "history": ckpt.history,
         "optimizer": ckpt.optimizer,
@@ -204,6 +209,7 @@ def load_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
         best_epoch=int(d.get("best_epoch", 0)),
         optimizer=d.get("optimizer"),
         rng=d.get("rng"),
+        prior=_params(path, GeometryPriorParams, d.get("prior") or {}, "geometric prior"),
     )
     try:
         ckpt.build_net(best=False)

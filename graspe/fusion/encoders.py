@@ -275,17 +275,24 @@ class TrajNet(nn.Module):
         height, width: Size of the trajectory image [px].
         channels: Channels of the three convolutions.
         out_features: Length of f_traj (20).
+        extra_features: Length of a vector per candidate that the linear layer takes beside the
+            flattened maps (0, the paper's TrajNet; the geometric prior of :mod:`graspe.fusion.prior`).
 
     Shapes:
-        - input: ``(S, 1, height, width)`` uint8 or float binary image
+        - input: ``(S, 1, height, width)`` uint8 or float binary image, and with ``extra_features``
+          an ``(S, extra_features)`` float vector
         - output: ``(S, out_features)`` in [0, 1]
     """
 
     def __init__(
-        self, height: int, width: int, channels: Sequence[int] = (8, 16, 16), out_features: int = 20
+        self, height: int, width: int, channels: Sequence[int] = (8, 16, 16), out_features: int = 20,
+        extra_features: int = 0,
     ) -> None:
         super().__init__()
         self.height, self.width, self.out_features = height, width, out_features
+        if extra_features < 0:
+            raise ValueError(f"TrajNet: extra_features must be >= 0 (got {extra_features})")
+        self.extra_features = int(extra_features)
         self.channels = tuple(channels)
         if len(self.channels) != 3:
             raise ValueError(f"TrajNet: expected 3 channel counts (got {self.channels})")
@@ -301,7 +308,7 @@ class TrajNet(nn.Module):
         self.convs = nn.Sequential(*layers)
         with torch.no_grad():
             n = self.convs(torch.zeros(1, 1, height, width)).numel()
-        self.fc = nn.Linear(n, out_features)
+        self.fc = nn.Linear(n + self.extra_features, out_features)
         self.out_norm = nn.BatchNorm1d(out_features)
         self.reset_parameters()
 
@@ -309,14 +316,23 @@ class TrajNet(nn.Module):
         """Kaiming convolutions, default linear layer."""
         _init_weights(self)
 
-    def forward(self, trajectory: Tensor) -> Tensor:
-        """f_traj of a batch of trajectory images."""
+    def forward(self, trajectory: Tensor, extra: Tensor | None = None) -> Tensor:
+        """f_traj of a batch of trajectory images (and their extra vectors, when the net takes them)."""
         x = self.convs[0](trajectory)  # pool the binary uint8 image before converting it
-        x = self.convs[1:](x.float() if x.dtype == torch.uint8 else x)
-        return torch.sigmoid(self.out_norm(self.fc(x.flatten(1))))
+        x = self.convs[1:](x.float() if x.dtype == torch.uint8 else x).flatten(1)
+        if self.extra_features:
+            if extra is None or extra.shape != (x.shape[0], self.extra_features):
+                got = None if extra is None else tuple(extra.shape)
+                raise ValueError(
+                    f"TrajNet: expected an extra input of shape ({x.shape[0]}, {self.extra_features}) "
+                    f"(the geometric prior), got {got}"
+                )
+            x = torch.cat([x, extra.to(x.dtype)], dim=1)
+        return torch.sigmoid(self.out_norm(self.fc(x)))
 
     def __repr__(self) -> str:
+        extra = f", extra={self.extra_features}" if self.extra_features else ""
         return (
             f"{type(self).__name__}({self.height}x{self.width}, channels={self.channels}, "
-            f"out={self.out_features})"
+            f"out={self.out_features}{extra})"
         )

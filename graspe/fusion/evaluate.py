@@ -214,13 +214,15 @@ def evaluate_checkpoint(
     """
     from graspe.fusion.checkpoint import load_checkpoint
     from graspe.fusion.errors import DatasetError
-    from graspe.fusion.train import predict_split, prepare_split
+    from graspe.fusion.train import predict_split, prepare_prior, prepare_split
 
     ckpt = load_checkpoint(checkpoint)
     predictor = ckpt.predictor(best)
     data = prepare_split(data_dir, split, predictor.preprocessor, cache_dir, progress)
     if data is None:
         raise DatasetError(data_dir, "split", f"no observations in the {split} split")
+    if ckpt.prior.enabled:
+        data.prior = prepare_prior(data_dir, split, cache_dir, progress)
     e_hat = predict_split(predictor.net, predictor.rasteriser, data)
     out = evaluate_predictions(e_hat, data.labels, data.condition, e_th)
     # the reference a model must beat to be using the scene at all: slower candidates fail less often

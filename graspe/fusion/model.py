@@ -27,6 +27,7 @@ Variants (the paper's ablations): ``graspe``; ``no-reliability`` (r_ij = 1 in Eq
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -41,6 +42,7 @@ from graspe.fusion.agnn import AGNN, ConvHead
 from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet, fold_batch_norms
 from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency
 from graspe.fusion.preprocess import PreparedObservation, Preprocessor
+from graspe.fusion.prior import GeometryPriorParams, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.runtime import FrozenTraces, keep_heap_pad
@@ -92,12 +94,15 @@ class GraspeNet(nn.Module):
         variant: ``graspe``, ``no-reliability`` or ``no-agnn``.
         graph: lambda (Eq. 7) and the horizon T.
         history_steps: Steps of V_t (50).
+        prior: Whether TrajNet takes the geometric prior (:mod:`graspe.fusion.prior`; not in the
+            paper, off by default).
 
     Shapes (``B`` observations, ``S`` candidates over all of them):
         - images: ``(B, 3, h, w)`` uint8; points: ``(B, N_p, 3)``; velocity: ``(B, 50, 2)``
         - r_img, r_point: ``(B,)``
         - trajectories: ``(S, h_traj, w_traj)`` uint8 binary (the profile's ``trajectory_size``);
           obs_index: ``(S,)`` long in ``[0, B)``
+        - prior (with ``prior`` enabled): ``(S, 2 T)`` float32, :func:`~graspe.fusion.prior.geometry_prior`
         - output: ``(S, T)`` E_hat in [0, 1]
     """
 
@@ -107,11 +112,13 @@ class GraspeNet(nn.Module):
         variant: str = "graspe",
         graph: GraphParams | None = None,
         history_steps: int = 50,
+        prior: GeometryPriorParams | None = None,
     ) -> None:
         super().__init__()
         self.profile = profile
         self.variant = canonical_variant(variant)
         self.graph_params = graph or GraphParams()
+        self.prior = prior or GeometryPriorParams()
         self.layout = FeatureLayout()
         if self.layout.n != self.graph_params.n:
             raise ValueError(
@@ -122,7 +129,7 @@ class GraspeNet(nn.Module):
         self.img_net = ImgNet(p.img_width, lay.n_img, cbam=p.cbam)
         self.point_net = PointNet(p.point_widths, lay.n_point)
         tw, th = p.trajectory_size
-        self.traj_net = TrajNet(th, tw, p.traj_channels, lay.n_traj)
+        self.traj_net = TrajNet(th, tw, p.traj_channels, lay.n_traj, self.prior.features(t))
         self.vel_net = VelNet(p.vel_channels, history_steps, lay.n_vel)
         self.head: AGNN | ConvHead
         if self.variant == "no-agnn":
@@ -141,9 +148,10 @@ class GraspeNet(nn.Module):
         """``(f_img (B, 40), f_point (B, 40), f_vel (B, 20))``, once per observation."""
         return self.img_net(images), self.point_net(points), self.vel_net(velocity)
 
-    def encode_trajectories(self, trajectories: Tensor) -> Tensor:
-        """f_traj ``(S, 20)`` of the candidates' trajectory images ``(S, h, w)``."""
-        return self.traj_net(trajectories.unsqueeze(1))
+    def encode_trajectories(self, trajectories: Tensor, prior: Tensor | None = None) -> Tensor:
+        """f_traj ``(S, 20)`` of the candidates' trajectory images ``(S, h, w)`` (and their geometric
+        prior ``(S, 2 T)``, for a model that takes it)."""
+        return self.traj_net(trajectories.unsqueeze(1), prior)
 
     def graph(self, f_vec: Tensor, r_img: Tensor, r_point: Tensor) -> Tensor | None:
         """W ``(S, N, N)`` (Eq. 7); r_ij = 1 for ``no-reliability``; ``None`` for ``no-agnn``."""
@@ -176,15 +184,17 @@ class GraspeNet(nn.Module):
         r_point: Tensor,
         trajectories: Tensor,
         obs_index: Tensor,
+        prior: Tensor | None = None,
     ) -> Tensor:
         """E_hat of every candidate (see the class docstring for shapes)."""
         f_img, f_point, f_vel = self.encode_observations(images, points, velocity)
-        f_traj = self.encode_trajectories(trajectories)
+        f_traj = self.encode_trajectories(trajectories, prior)
         f_vec = torch.cat([f_img[obs_index], f_point[obs_index], f_traj, f_vel[obs_index]], dim=1)
         return self.fuse(f_vec, self.graph(f_vec, r_img[obs_index], r_point[obs_index]))
 
     def extra_repr(self) -> str:
-        return f"profile={self.profile.name}, variant={self.variant}"
+        prior = ", geometry_prior" if self.prior.enabled else ""
+        return f"profile={self.profile.name}, variant={self.variant}{prior}"
 
 
 def flush_subnormal_weights_(module: nn.Module) -> int:
@@ -279,8 +289,13 @@ class GraspePredictor:
         """The model's profile."""
         return self.net.profile
 
-    def predict_prepared(self, prepared: PreparedObservation, candidates: np.ndarray) -> Prediction:
-        """E_hat for ``candidates`` ``(K, 2)`` from an already prepared observation."""
+    def predict_prepared(
+        self, prepared: PreparedObservation, candidates: np.ndarray, prior: np.ndarray | None = None
+    ) -> Prediction:
+        """E_hat for ``candidates`` ``(K, 2)`` from an already prepared observation (and, for a
+        model that takes it, the candidates' ``(K, 2 T)`` geometric prior)."""
+        if self.net.prior.enabled and prior is None:
+            raise ValueError("predict_prepared: this model takes the geometric prior; pass prior=")
         return self._predict(
             prepared.image,
             lambda: prepared.points,
@@ -288,6 +303,7 @@ class GraspePredictor:
             lambda: (prepared.r_img, prepared.r_point),
             candidates,
             dict(prepared.timings_ms),
+            (lambda: prior) if self.net.prior.enabled else None,
         )
 
     def _predict(
@@ -298,9 +314,11 @@ class GraspePredictor:
         reliabilities: Callable[[], tuple[float, float]],
         candidates: np.ndarray,
         timings: dict[str, float],
+        prior: Callable[[], np.ndarray | None] | None = None,
     ) -> Prediction:
         """The image and velocity encoders and TrajNet, then ``points()`` and PointNet, then
-        ``reliabilities()``, W and the head (the two callables may still be computing)."""
+        ``reliabilities()``, W and the head (the callables may still be computing; ``prior()``, for
+        a model that takes the geometric prior, is awaited before TrajNet)."""
         c = np.asarray(candidates, np.float32).reshape(-1, 2)
         net, run = self.inference_net, self.traces
         with torch.inference_mode():
@@ -314,7 +332,11 @@ class GraspePredictor:
             tp = time.perf_counter()
             traj = torch.from_numpy(self.rasteriser.render(c, pts))
             t2 = time.perf_counter()
-            f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1))  # GraspeNet.encode_trajectories
+            if prior is None:
+                f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1))  # GraspeNet.encode_trajectories
+            else:
+                extra = torch.from_numpy(np.ascontiguousarray(prior(), dtype=np.float32))
+                f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1), extra)
             t3 = time.perf_counter()
             if pts is None:
                 pts = points()
@@ -369,17 +391,30 @@ class GraspePredictor:
             timings["reliability"] = (time.perf_counter() - t) * 1e3
             return r
 
+        def timed_prior() -> np.ndarray:
+            t = time.perf_counter()
+            g = self.net.graph_params
+            out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s)
+            timings["prior"] = (time.perf_counter() - t) * 1e3
+            return out
+
         points: Callable[[], np.ndarray]
         reliabilities: Callable[[], tuple[float, float]]
+        prior: Callable[[], np.ndarray] | None = None
         if self.overlap_reliability:
             pool = self.side_thread()
+            if self.net.prior.enabled:
+                prior = pool.submit(timed_prior).result
             points, reliabilities = pool.submit(timed_points).result, pool.submit(timed_reliabilities).result
         else:
             p, r = timed_points(), timed_reliabilities()
             points, reliabilities = (lambda: p), (lambda: r)
+            if self.net.prior.enabled:
+                g = timed_prior()
+                prior = functools.partial(np.asarray, g)
         t1 = time.perf_counter()
         image, velocity = pre.image_input(observation), pre.velocity_input(observation)
         timings["preprocess"] = (time.perf_counter() - t1) * 1e3
-        prediction = self._predict(image, points, velocity, reliabilities, c, timings)
+        prediction = self._predict(image, points, velocity, reliabilities, c, timings, prior)
         prediction.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
         return prediction

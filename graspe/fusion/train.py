@@ -49,6 +49,7 @@ from graspe.fusion.errors import CheckpointError, DatasetError
 from graspe.fusion.evaluate import traversability_rates
 from graspe.fusion.model import GraspeNet, SensorGeometry, canonical_variant, get_profile
 from graspe.fusion.preprocess import Preprocessor
+from graspe.fusion.prior import GeometryPriorParams
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams, TrainingParams
@@ -73,6 +74,7 @@ LR_SCHEDULES = ("constant", "cosine")
 """Learning-rate schedules of :class:`TrainConfig`."""
 
 _PREPARE_VERSION = 1  # bump when the preprocessing changes what it produces
+_PRIOR_VERSION = 1  # bump when the geometric prior changes what it produces
 
 
 @dataclass(frozen=True)
@@ -113,6 +115,8 @@ class TrainConfig:
             MSE rewards telling easy scenes from hard ones as much as telling the candidates of one
             scene apart; this term asks only for the second, which is what the planner's gate needs.
         rank_scale: Score difference at which the ranking term is about ``softplus(-1)`` (0.1).
+        geometry_prior: TrajNet takes the planner's LiDAR collision check along each candidate beside
+            its trajectory image (:mod:`graspe.fusion.prior`; not in the paper, off by default).
     """
 
     profile: str = "cpu"
@@ -129,6 +133,7 @@ class TrainConfig:
     lr_schedule: str = "constant"
     rank_weight: float = 0.0
     rank_scale: float = 0.1
+    geometry_prior: bool = False
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -165,6 +170,8 @@ class PreparedSplit:
         r_img, r_point: ``(M,)`` float32 reliabilities.
         candidates: ``(M, K, 2)``. labels: ``(M, K, T)``. condition: ``(M,)`` int8.
         meta: Geometry of the data set.
+        prior: ``(M, K, 2 T)`` uint8 geometric prior (:func:`prepare_prior`), or ``None`` when the
+            model does not take it.
     """
 
     images: np.ndarray
@@ -176,6 +183,7 @@ class PreparedSplit:
     labels: np.ndarray
     condition: np.ndarray
     meta: ShardMeta
+    prior: np.ndarray | None = None
 
     _ARRAYS = ("images", "points", "velocity", "r_img", "r_point", "candidates", "labels", "condition")
 
@@ -264,6 +272,56 @@ def prepare_split(
     return out
 
 
+def prepare_prior(
+    data_dir: str | os.PathLike[str],
+    split: str,
+    cache_dir: str | os.PathLike[str] | None = None,
+    progress: bool = True,
+) -> np.ndarray | None:
+    """The geometric prior (:func:`~graspe.fusion.prior.geometry_prior`) of every candidate of
+    ``split``: ``(M, K, 2 T)`` uint8 in the row order of :func:`prepare_split` (``None`` when the
+    split is empty). Cached beside the prepared split (``prior-SPLIT-KEY.npz``), keyed by the shards."""
+    from tqdm import tqdm
+
+    from graspe.fusion.prior import geometry_prior
+
+    data_dir = Path(data_dir)
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
+    cache = None
+    if cache_dir != "":
+        cache = Path(cache_dir) if cache_dir is not None else data_dir / ".cache"
+        manifest = read_manifest(data_dir)
+        key = {
+            "prior": _PRIOR_VERSION,
+            "schema": SCHEMA_VERSION,
+            "split": split,
+            "shards": [[s.name, (data_dir / s.name).stat().st_size, (data_dir / s.name).stat().st_mtime_ns]
+                       for s in manifest.shards],
+        }
+        digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+        cache = cache / f"prior-{split}-{digest}.npz"
+        if cache.is_file():
+            with np.load(cache, allow_pickle=False) as npz:
+                return np.asarray(npz["prior"])
+    manifest = read_manifest(data_dir)
+    total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in manifest.shards)
+    rows: list[np.ndarray] = []
+    with tqdm(total=total, desc=f"prior {split}", unit="obs", disable=not progress, file=sys.stderr) as bar:
+        for shard in iter_shards(data_dir, split):
+            t, dt = int(shard.meta.horizon), float(shard.meta.step_dt_s)
+            for i in range(len(shard)):
+                obs = observation_from_record(shard, i)
+                rows.append(geometry_prior(obs.lidar, shard.candidates[i], t, dt).astype(np.uint8))
+                bar.update(1)
+    if not rows:
+        return None
+    prior = np.stack(rows)
+    if cache is not None:
+        write_atomic(cache, lambda f: np.savez(f, prior=prior))
+    return prior
+
+
 def _batches(n: int, batch: int, order: np.ndarray | None = None) -> Iterator[np.ndarray]:
     idx = np.arange(n) if order is None else order
     for start in range(0, n, batch):
@@ -291,6 +349,8 @@ def _step_inputs(
         traj,
         obs_index,
     )
+    if data.prior is not None:
+        inputs = (*inputs, torch.from_numpy(data.prior[idx].reshape(len(idx) * k, -1).astype(np.float32)))
     labels = torch.from_numpy(data.labels[idx].reshape(-1, data.labels.shape[-1]))
     return inputs, labels
 
@@ -399,6 +459,11 @@ def train(
     if train_set is None:
         raise DatasetError(data_dir, "split", "no observations in the train split")
     val_set = prepare_split(data_dir, "val", pre, cache_dir, progress)
+    prior = GeometryPriorParams(enabled=config.geometry_prior)
+    if prior.enabled:
+        train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress)
+        if val_set is not None:
+            val_set.prior = prepare_prior(data_dir, "val", cache_dir, progress)
     meta = train_set.meta
     graph = GraphParams(horizon=int(meta.horizon), step_dt_s=float(meta.step_dt_s))
     camera = SensorGeometry(meta.camera_intrinsics, meta.camera_mount)
@@ -420,7 +485,7 @@ def train(
 
     torch.manual_seed(config.seed)
     np_rng = np.random.default_rng(config.seed)
-    net = GraspeNet(profile, config.variant, graph)
+    net = GraspeNet(profile, config.variant, graph, prior=prior)
     opt = make_optimizer(config, net.parameters())
     ckpt = Checkpoint(
         profile.name,
@@ -433,6 +498,7 @@ def train(
         ImageReliabilityParams(),
         PointReliabilityParams(),
         traj_params,
+        prior=prior,
     )
     best_loss = float("inf")
     if resume and out.is_file():
@@ -445,6 +511,7 @@ def train(
             "lr_schedule": "constant",
             "rank_weight": 0.0,
             "rank_scale": 0.1,
+            "geometry_prior": False,
         }
         keys = (
             "profile",
@@ -459,6 +526,7 @@ def train(
             "lr_schedule",
             "rank_weight",
             "rank_scale",
+            "geometry_prior",
         )
         same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

@@ -27,6 +27,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lr_schedule=args.lr_schedule,
         rank_weight=args.rank_weight,
         rank_scale=args.rank_scale,
+        geometry_prior=args.geometry_prior,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -100,6 +101,12 @@ def _register_train(sub: Any) -> None:
     )
     p.add_argument(
         "--rank-scale", type=float, default=0.1, help="score difference the ranking term is scaled by (0.1)"
+    )
+    p.add_argument(
+        "--geometry-prior",
+        action="store_true",
+        help="TrajNet also takes the planner's LiDAR collision check along each candidate, against all "
+        "and against the solid returns (not in the paper; see graspe.fusion.prior)",
     )
     p.add_argument(
         "--optimizer",

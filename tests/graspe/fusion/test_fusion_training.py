@@ -82,6 +82,51 @@ def test_training_lowers_the_loss(trained: Path) -> None:
     assert all(h["val_loss"] is not None and h["val_samples"] > 0 for h in history)
 
 
+def test_training_with_the_geometric_prior(data: Path, tmp_path: Path) -> None:
+    """A model that takes the geometric prior records it, is refused a forward pass without it,
+    and its online predictor (which computes the prior from the scan) gives the batched
+    evaluation's predictions."""
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.prior import geometry_prior
+    from graspe.fusion.train import predict_split, prepare_prior, prepare_split
+
+    out = tmp_path / "prior.pt"
+    train(data, out, TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True), progress=False)
+    ckpt = load_checkpoint(out)
+    assert ckpt.prior.enabled and ckpt.config["geometry_prior"] is True
+    predictor = ckpt.predictor()
+    assert predictor.net.traj_net.extra_features == 2 * ckpt.graph.horizon
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False)
+    assert split.prior is not None and split.prior.shape == (*split.labels.shape[:2], 2 * ckpt.graph.horizon)
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(data, "test"))
+    obs = observation_from_record(shard, 0)
+    online = predictor.predict(obs, shard.candidates[0]).e_hat
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    g = geometry_prior(obs.lidar, shard.candidates[0], ckpt.graph.horizon, ckpt.graph.step_dt_s)
+    np.testing.assert_array_equal(g, split.prior[0])
+    # without the prior the model says what it misses
+    net = ckpt.build_net()
+    with pytest.raises(ValueError, match="geometric prior"):
+        net.traj_net(torch.zeros(2, 1, 24, 32))
+    r = evaluate_checkpoint(out, data, "test", progress=False)
+    assert r["samples"] == split.labels.shape[0] * split.labels.shape[1]
+    # a checkpoint written before the prior existed (no entry) loads as a model without it
+    assert not load_checkpoint(_plain_checkpoint(data, tmp_path)).prior.enabled
+
+
+def _plain_checkpoint(data: Path, tmp_path: Path) -> Path:
+    """A tiny checkpoint with its ``prior`` entry removed, as written before the prior existed."""
+    out = tmp_path / "plain.pt"
+    train(data, out, TrainConfig(profile="tiny", epochs=1, seed=0), progress=False)
+    d = torch.load(out, weights_only=True)
+    del d["prior"]
+    torch.save(d, out)
+    return out
+
+
 def test_checkpoint_round_trip_reproduces_predictions(trained: Path, data: Path) -> None:
     """A loaded checkpoint records what was trained and predicts the same as the saved model's weights."""
     ckpt = load_checkpoint(trained)

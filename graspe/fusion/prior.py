@@ -1,0 +1,81 @@
+"""The geometric prior: the planner's LiDAR collision check along each candidate, as model input.
+
+Not in the paper. :func:`geometry_prior` runs the check of the LiDAR-only DWA
+(:func:`~graspe.planner.dwa.collision_index` over the footprint and its margin) along a candidate's
+T labelled poses twice, once against every obstacle return of the scan
+(:func:`~graspe.planner.dwa.obstacle_points`: pliable vegetation counts as a wall) and once against
+the solid returns alone (:func:`~graspe.planner.dwa.solid_returns`: scattered grass and jittering
+foliage left out), and gives, per check and step t, 1 where the footprint is still free of the
+check's points through step t and 0 from the first contact on: two label-like vectors of length T.
+
+With :class:`GeometryPriorParams` ``enabled``, TrajNet takes these ``2 T`` values beside its
+trajectory image (:class:`~graspe.fusion.encoders.TrajNet`'s ``extra_features``), so f_traj carries
+what the geometry says about the candidate and the graph weighs it against the camera's features and
+the reliabilities. What the two checks can reach with a perfect classification of the points is
+``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from graspe.interfaces import LidarScan
+    from graspe.planner.dwa import DWAConfig
+
+__all__ = ["PRIOR_CHECKS", "GeometryPriorParams", "geometry_prior"]
+
+PRIOR_CHECKS: tuple[str, ...] = ("all_returns", "solid_returns")
+"""The checks of the prior, in the order of its rows."""
+
+
+@dataclass(frozen=True)
+class GeometryPriorParams:
+    """Whether the model takes the geometric prior (recorded in checkpoints; off: the paper's model).
+
+    Attributes:
+        enabled: TrajNet takes :func:`geometry_prior`'s ``2 T`` values beside the trajectory image.
+    """
+
+    enabled: bool = False
+
+    def features(self, horizon: int) -> int:
+        """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off)."""
+        return len(PRIOR_CHECKS) * int(horizon) if self.enabled else 0
+
+
+def geometry_prior(
+    scan: LidarScan | None,
+    candidates: np.ndarray,
+    horizon: int,
+    step_dt_s: float,
+    config: DWAConfig | None = None,
+) -> np.ndarray:
+    """``(K, 2 T)`` float32: per candidate, the all-returns check's T free flags, then the
+    solid-returns check's (1 through the last free step, 0 from the first contact on).
+
+    Args:
+        scan: The observation's scan (``None``: nothing in the way, all ones).
+        candidates: ``(K, 2)`` of (v [m/s], w [rad/s]).
+        horizon: T, label steps.
+        step_dt_s: Time between label steps [s]; step t is at ``(t + 1) step_dt_s``.
+        config: Footprint, margin and obstacle heights (``DWAConfig()``, the planner's default).
+    """
+    from graspe.planner.dwa import DWAConfig, collision_index, obstacle_returns, predict_trajectory
+
+    cfg = DWAConfig() if config is None else config
+    cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
+    t = int(horizon)
+    out = np.ones((cand.shape[0], len(PRIOR_CHECKS), t), dtype=np.float32)
+    if scan is None or cand.shape[0] == 0:
+        return out.reshape(cand.shape[0], -1)
+    points, solid, _ = obstacle_returns(scan, cfg, with_solid=True)
+    trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
+    steps = np.arange(t)
+    for row, pts in enumerate((points, points[solid])):
+        first = collision_index(trajectories, pts, cfg)
+        out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)
+    return out.reshape(cand.shape[0], -1)
