@@ -10,7 +10,7 @@ from harness.plots import save_figure_atomic
 from scenarios.sweep import record_label
 
 METHOD_COLOURS = {"dwa": "tab:orange", "graspe-no-agnn": "tab:purple",
-                  "graspe-no-reliability": "tab:cyan", "graspe": "tab:red"}
+                  "graspe-no-reliability": "tab:cyan", "graspe": "tab:red", "graspe-prior": "tab:green"}
 
 
 def plot_trajectories(scenario_id: str, records: Sequence[dict[str, Any]], out: str | Path) -> Path:

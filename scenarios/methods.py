@@ -37,12 +37,22 @@ class Method:
         variant: Model variant of the predictor (``graspe``, ``no-reliability``, ``no-agnn``), or ``None``
             for a planner without a learned predictor.
         description: One line on what it is.
+        in_paper: Whether the paper's Table I has the method (``graspe reproduce`` runs these by
+            default; the others on ``--methods``).
+        geometry_prior: Whether its model takes the geometric prior (:mod:`graspe.fusion.prior`).
     """
 
     name: str
     title: str
     variant: str | None
     description: str
+    in_paper: bool = True
+    geometry_prior: bool = False
+
+    @property
+    def train_flags(self) -> str:
+        """The ``graspe train`` options that make the method's model (variant and prior)."""
+        return f"--variant {self.variant}" + (" --geometry-prior" if self.geometry_prior else "")
 
     @property
     def uses_predictor(self) -> bool:
@@ -66,13 +76,16 @@ _METHODS: dict[str, Method] = {
         Method("graspe-no-reliability", "GrASPE without Reliability", "no-reliability",
                "the A-GNN on a graph with every r_ij = 1"),
         Method("graspe", "GrASPE (ours)", "graspe", "reliability-aware graph, A-GNN and Algorithm 1"),
+        Method("graspe-prior", "GrASPE with the geometric prior", "graspe",
+               "GrASPE whose TrajNet also takes the LiDAR collision check along each candidate "
+               "(graspe.fusion.prior; not in the paper)", in_paper=False, geometry_prior=True),
     )
 }
 
 
-def method_names() -> tuple[str, ...]:
-    """Registered method names, in table order."""
-    return tuple(_METHODS)
+def method_names(*, paper_only: bool = False) -> tuple[str, ...]:
+    """Registered method names, in table order (``paper_only``: those of the paper's Table I)."""
+    return tuple(name for name, m in _METHODS.items() if m.in_paper or not paper_only)
 
 
 def get_method(name: str) -> Method:

@@ -54,7 +54,8 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
     """The predictor of a method from its shipped checkpoint (``None`` for a method without one).
 
     Raises:
-        HarnessError: If the checkpoint file is missing (with the command that makes it).
+        HarnessError: If the checkpoint file is missing (with the command that makes it), or holds
+            another model than the method's (variant, geometric prior).
     """
     from harness.errors import HarnessError
 
@@ -64,8 +65,16 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
         return None
     if not path.exists():
         raise HarnessError(f"method {method_name!r} needs the checkpoint {path}, which is missing; "
-                           f"train it with `graspe train --variant {method.variant} --out {path}`")
-    return _cached_predictor(str(path), path.stat().st_mtime, threads)
+                           f"train it with `graspe train {method.train_flags} --out {path}`")
+    predictor = _cached_predictor(str(path), path.stat().st_mtime, threads)
+    net = getattr(predictor, "net", None)
+    if net is not None and (net.variant, net.prior.enabled) != (method.variant, method.geometry_prior):
+        raise HarnessError(
+            f"method {method_name!r} needs a {method.variant} model"
+            f"{' with' if method.geometry_prior else ' without'} the geometric prior, but {path} holds a "
+            f"{net.variant} model{' with' if net.prior.enabled else ' without'} it; train one with "
+            f"`graspe train {method.train_flags} --out {path}`")
+    return predictor
 
 
 def _round(v: float | None, nd: int = 3) -> float | None:

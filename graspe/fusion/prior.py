@@ -71,11 +71,11 @@ def geometry_prior(
     t = int(horizon)
     out = np.ones((cand.shape[0], len(PRIOR_CHECKS), t), dtype=np.float32)
     if scan is None or cand.shape[0] == 0:
-        return out.reshape(cand.shape[0], -1)
+        return out.reshape(cand.shape[0], len(PRIOR_CHECKS) * t)
     points, solid, _ = obstacle_returns(scan, cfg, with_solid=True)
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
     steps = np.arange(t)
     for row, pts in enumerate((points, points[solid])):
         first = collision_index(trajectories, pts, cfg)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)
-    return out.reshape(cand.shape[0], -1)
+    return out.reshape(cand.shape[0], len(PRIOR_CHECKS) * t)

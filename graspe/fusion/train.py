@@ -191,24 +191,33 @@ class PreparedSplit:
         return int(self.images.shape[0])
 
 
-def _fingerprint(data_dir: Path, split: str, pre: Preprocessor) -> str:
-    manifest = read_manifest(data_dir)
+def _cache_file(
+    data_dir: Path, cache_dir: str | os.PathLike[str] | None, stem: str, split: str, settings: dict[str, Any]
+) -> Path | None:
+    """``CACHE/STEM-SPLIT-KEY.npz`` (``None`` when ``cache_dir`` is ``""``), KEY a hash of the data
+    schema, the split, every shard's name, size and modification time, and ``settings``."""
+    if cache_dir == "":
+        return None
     shards = []
-    for s in manifest.shards:
+    for s in read_manifest(data_dir).shards:
         st = (data_dir / s.name).stat()
         shards.append([s.name, st.st_size, st.st_mtime_ns])
-    key = {
+    key = {"schema": SCHEMA_VERSION, "split": split, "shards": shards, **settings}
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+    root = Path(cache_dir) if cache_dir is not None else data_dir / ".cache"
+    return root / f"{stem}-{split}-{digest}.npz"
+
+
+def _prepare_settings(pre: Preprocessor) -> dict[str, Any]:
+    """What a prepared split depends on beside the shards."""
+    return {
         "prepare": _PREPARE_VERSION,
-        "schema": SCHEMA_VERSION,
-        "split": split,
-        "shards": shards,
         "size": [pre.image_w, pre.image_h, pre.n_p, pre.history_steps],
         "point_range_m": pre.point_range_m,
         "reliability": dataclasses.asdict(pre.reliability),
         "image_norm": dataclasses.asdict(pre.image_norm),
         "point_norm": dataclasses.asdict(pre.point_norm),
     }
-    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def prepare_split(
@@ -232,15 +241,12 @@ def prepare_split(
     data_dir = Path(data_dir)
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
-    cache = None
-    if cache_dir != "":
-        cache = Path(cache_dir) if cache_dir is not None else data_dir / ".cache"
-        cache = cache / f"prepared-{split}-{_fingerprint(data_dir, split, pre)}.npz"
-        if cache.is_file():
-            with np.load(cache, allow_pickle=False) as npz:
-                arrays = {k: npz[k] for k in PreparedSplit._ARRAYS}
-                cached_meta = ShardMeta.from_dict(json.loads(str(npz["meta"])))
-            return PreparedSplit(**arrays, meta=cached_meta)
+    cache = _cache_file(data_dir, cache_dir, "prepared", split, _prepare_settings(pre))
+    if cache is not None and cache.is_file():
+        with np.load(cache, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in PreparedSplit._ARRAYS}
+            cached_meta = ShardMeta.from_dict(json.loads(str(npz["meta"])))
+        return PreparedSplit(**arrays, meta=cached_meta)
     manifest = read_manifest(data_dir)
     total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in manifest.shards)
     parts: dict[str, list[Any]] = {k: [] for k in PreparedSplit._ARRAYS}
@@ -288,22 +294,10 @@ def prepare_prior(
     data_dir = Path(data_dir)
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
-    cache = None
-    if cache_dir != "":
-        cache = Path(cache_dir) if cache_dir is not None else data_dir / ".cache"
-        manifest = read_manifest(data_dir)
-        key = {
-            "prior": _PRIOR_VERSION,
-            "schema": SCHEMA_VERSION,
-            "split": split,
-            "shards": [[s.name, (data_dir / s.name).stat().st_size, (data_dir / s.name).stat().st_mtime_ns]
-                       for s in manifest.shards],
-        }
-        digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
-        cache = cache / f"prior-{split}-{digest}.npz"
-        if cache.is_file():
-            with np.load(cache, allow_pickle=False) as npz:
-                return np.asarray(npz["prior"])
+    cache = _cache_file(data_dir, cache_dir, "prior", split, {"prior": _PRIOR_VERSION})
+    if cache is not None and cache.is_file():
+        with np.load(cache, allow_pickle=False) as npz:
+            return np.asarray(npz["prior"])
     manifest = read_manifest(data_dir)
     total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in manifest.shards)
     rows: list[np.ndarray] = []
@@ -340,7 +334,7 @@ def _step_inputs(
     else:
         traj = torch.from_numpy(rasteriser.render(data.candidates[idx].reshape(-1, 2)))
     obs_index = torch.arange(len(idx)).repeat_interleave(k)
-    inputs = (
+    inputs: tuple[torch.Tensor, ...] = (
         torch.from_numpy(data.images[idx]),
         torch.from_numpy(data.points[idx]),
         torch.from_numpy(data.velocity[idx]),

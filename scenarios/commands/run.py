@@ -102,7 +102,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out)
     trials = QUICK_TRIALS if args.quick and args.trials is None else (args.trials or 20)
     scenarios = _scenarios_arg(args.scenarios) if args.scenarios else list(scenario_ids())
-    methods = _methods_arg(args.methods) if args.methods else list(method_names())
+    methods = _methods_arg(args.methods) if args.methods else list(method_names(paper_only=True))
     records = _sweep(args, scenarios, methods, trials, out)
     result = _write_tables(records, out)
     if not args.no_figures:
@@ -153,10 +153,13 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def register(sub: Any, bench: Any) -> None:
     """Add ``run`` and ``reproduce``."""
+    from scenarios.methods import method_names
+
+    paper, every = method_names(paper_only=True), method_names()
+    extra = [m for m in every if m not in paper]
     run = sub.add_parser("run", help="episodes of one method in one scenario; resumable")
     run.add_argument("--scenario", required=True, help="scenario id (graspe scenario list)")
-    run.add_argument("--method", required=True, help="method name (dwa, graspe, graspe-no-reliability, "
-                                                      "graspe-no-agnn)")
+    run.add_argument("--method", required=True, help=f"method name ({', '.join(every)})")
     run.add_argument("--trials", type=int, default=10)
     run.add_argument("--out", required=True, help="result folder (episodes.jsonl, summary.json, tables)")
     _common(run)
@@ -166,7 +169,9 @@ def register(sub: Any, bench: Any) -> None:
     rep.add_argument("--trials", type=int, default=None, help="trials per cell (default 20; --quick: 2)")
     rep.add_argument("--quick", action="store_true", help=f"{QUICK_TRIALS} trials per cell")
     rep.add_argument("--scenarios", default=None, help="comma-separated ids (default all)")
-    rep.add_argument("--methods", default=None, help="comma-separated names (default all)")
+    rep.add_argument("--methods", default=None,
+                     help=f"comma-separated names (default the paper's: {','.join(paper)}; "
+                     f"also: {','.join(extra)})")
     rep.add_argument("--out", default="results", help="result folder (default results/)")
     rep.add_argument("--no-figures", action="store_true", help="skip the trajectory figures")
     _common(rep)

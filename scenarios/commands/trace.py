@@ -81,8 +81,9 @@ def register(sub: Any, bench: Any) -> None:
     p = sub.add_parser("trace", help="one episode with every planner cycle in full (JSON lines), to read a "
                                      "failure cycle by cycle")
     p.add_argument("--scenario", required=True, help="scenario id (graspe scenario list)")
-    p.add_argument("--method", required=True, help="method name (dwa, graspe, graspe-no-reliability, "
-                                                    "graspe-no-agnn)")
+    from scenarios.methods import method_names
+
+    p.add_argument("--method", required=True, help=f"method name ({', '.join(method_names())})")
     p.add_argument("--trial", type=int, default=0, help="trial index, as in graspe run (default 0)")
     p.add_argument("--seed", type=int, default=0, help="base seed; the episode uses seed + trial (default 0)")
     p.add_argument("--mode", choices=("ideal", "legged"), default="ideal",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from scenarios.cli import main
 from scenarios.runner import run_episode
 from scenarios.sweep import EpisodeTask
@@ -110,3 +112,22 @@ def test_trace_refuses_a_negative_trial(tmp_path: Path, capsys) -> None:  # type
     assert main(args) == 2
     assert "--trial" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> None:
+    """``graspe-prior`` is registered beside the paper's four (not in reproduce's default), and its
+    checkpoint must hold a model with the geometric prior: a missing one names the training options,
+    a model without the prior is refused naming both."""
+    import shutil
+
+    from harness.errors import HarnessError
+    from scenarios.methods import MODELS_DIR, get_method, method_names
+    from scenarios.runner import load_predictor
+
+    assert method_names(paper_only=True) == ("dwa", "graspe-no-agnn", "graspe-no-reliability", "graspe")
+    assert "graspe-prior" in method_names() and get_method("graspe-prior").geometry_prior
+    with pytest.raises(HarnessError, match="--variant graspe --geometry-prior"):
+        load_predictor("graspe-prior", tmp_path)
+    shutil.copy(MODELS_DIR / "graspe.pt", tmp_path / "graspe-prior.pt")
+    with pytest.raises(HarnessError, match=r"with the geometric prior, but .* without it"):
+        load_predictor("graspe-prior", tmp_path)
