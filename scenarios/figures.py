@@ -10,7 +10,9 @@ from harness.plots import save_figure_atomic
 from scenarios.sweep import record_label
 
 METHOD_COLOURS = {"dwa": "tab:orange", "graspe-no-agnn": "tab:purple",
-                  "graspe-no-reliability": "tab:cyan", "graspe": "tab:red", "graspe-prior": "tab:green"}
+                  "graspe-no-reliability": "tab:cyan", "graspe": "tab:red",
+                  "graspe-prior-no-agnn": "tab:olive", "graspe-prior-no-reliability": "tab:brown",
+                  "graspe-prior": "tab:green"}
 
 
 def plot_trajectories(scenario_id: str, records: Sequence[dict[str, Any]], out: str | Path) -> Path:

@@ -76,6 +76,12 @@ _METHODS: dict[str, Method] = {
         Method("graspe-no-reliability", "GrASPE without Reliability", "no-reliability",
                "the A-GNN on a graph with every r_ij = 1"),
         Method("graspe", "GrASPE (ours)", "graspe", "reliability-aware graph, A-GNN and Algorithm 1"),
+        Method("graspe-prior-no-agnn", "GrASPE with the geometric prior, without A-GNN", "no-agnn",
+               "the no-agnn ablation with the geometric prior (not in the paper)", in_paper=False,
+               geometry_prior=True),
+        Method("graspe-prior-no-reliability", "GrASPE with the geometric prior, without Reliability",
+               "no-reliability", "the no-reliability ablation with the geometric prior (not in the paper)",
+               in_paper=False, geometry_prior=True),
         Method("graspe-prior", "GrASPE with the geometric prior", "graspe",
                "GrASPE whose TrajNet also takes the LiDAR collision check along each candidate "
                "(graspe.fusion.prior; not in the paper)", in_paper=False, geometry_prior=True),

@@ -131,3 +131,14 @@ def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> 
     shutil.copy(MODELS_DIR / "graspe.pt", tmp_path / "graspe-prior.pt")
     with pytest.raises(HarnessError, match=r"with the geometric prior, but .* without it"):
         load_predictor("graspe-prior", tmp_path)
+
+
+def test_every_method_with_a_predictor_ships_a_model_that_fits_it() -> None:
+    """Each registered method's checkpoint is shipped and holds the method's model (variant, prior)."""
+    from scenarios.methods import get_method, method_names
+    from scenarios.runner import load_predictor
+
+    for name in method_names():
+        method = get_method(name)
+        predictor = load_predictor(name)
+        assert (predictor is None) == (method.variant is None), name
