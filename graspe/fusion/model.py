@@ -371,6 +371,8 @@ class GraspePredictor:
         OpenCV and torch release the GIL), and awaited where PointNet and the graph need them.
         ``timings_ms``: ``points`` and ``reliability`` are then their own durations on that thread,
         ``wait`` how long the cycle waited for them; ``preprocess`` is the image and velocity input.
+        A model that takes the geometric prior has it computed from the scan first on the same
+        thread (``prior``), awaited before TrajNet.
         """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
@@ -410,8 +412,7 @@ class GraspePredictor:
             p, r = timed_points(), timed_reliabilities()
             points, reliabilities = (lambda: p), (lambda: r)
             if self.net.prior.enabled:
-                g = timed_prior()
-                prior = functools.partial(np.asarray, g)
+                prior = functools.partial(np.asarray, timed_prior())  # already computed
         t1 = time.perf_counter()
         image, velocity = pre.image_input(observation), pre.velocity_input(observation)
         timings["preprocess"] = (time.perf_counter() - t1) * 1e3
