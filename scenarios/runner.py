@@ -33,6 +33,7 @@ from scenarios.methods import get_method
 from scenarios.sweep import EpisodeTask, task_fields
 
 if TYPE_CHECKING:
+    from graspe.fusion.model import GraspePredictor
     from graspe.planner.dwa import Decision
     from harness.worlds.world import World
 
@@ -40,7 +41,7 @@ __all__ = ["cycle_trace", "load_predictor", "run_episode"]
 
 
 @lru_cache(maxsize=8)
-def _cached_predictor(path: str, mtime: float, threads: int) -> TraversabilityPredictor:
+def _cached_predictor(path: str, mtime: float, threads: int) -> GraspePredictor:
     import torch
 
     from graspe.fusion.checkpoint import load_checkpoint
@@ -67,8 +68,8 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
         raise HarnessError(f"method {method_name!r} needs the checkpoint {path}, which is missing; "
                            f"train it with `graspe train {method.train_flags} --out {path}`")
     predictor = _cached_predictor(str(path), path.stat().st_mtime, threads)
-    net = getattr(predictor, "net", None)
-    if net is not None and (net.variant, net.prior.enabled) != (method.variant, method.geometry_prior):
+    net = predictor.net
+    if (net.variant, net.prior.enabled) != (method.variant, method.geometry_prior):
         raise HarnessError(
             f"method {method_name!r} needs a {method.variant} model"
             f"{' with' if method.geometry_prior else ' without'} the geometric prior, but {path} holds a "
