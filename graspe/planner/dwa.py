@@ -49,7 +49,8 @@ One planning cycle, in the paper's steps:
    stems and leaves, whose returns jitter, do not stop the creep, a rock or a trunk does.
 10. No candidate passes (DESIGN item 9, :class:`DWAPlanner`): turn in place towards the heading with
    the best success probability (LiDAR-only DWA: the most open heading) for at most
-   ``fallback_max_cycles`` cycles, then stop.
+   ``fallback_max_cycles`` cycles, then stop. The turn is checked against the scan's returns (an
+   unreliable scan's solid ones, ``solid_turn``): when neither direction is free the robot stops.
 
 With ``predictor=None`` the planner is the LiDAR-only DWA of Fox et al. (the ``dwa`` baseline): every
 return above the ground is an obstacle, ``V_a`` and the ``dist`` term are always on, and no scan (or a
@@ -181,6 +182,13 @@ class DWAConfig:
         memory_radius_m: Remembered returns farther than this from the robot are dropped [m].
         memory_confirm_scans: Scans that must have seen a solid return in a grid cell before the
             memory uses it (2).
+        solid_turn: Whether the fallback's turn in place is checked against the *solid* returns of
+            an unreliable scan (True, the default; not in the paper, whose Algorithm 1 has no
+            fallback, DESIGN item 9). A trusted scan's turn is checked against all its returns; an
+            unreliable one's was not checked at all, and r_point falls when the robot stands next to
+            a trunk (item 6): in Scenario 4 the robot turned into the trunk beside it. A trunk, a rock
+            or a bush beside the body blocks the turn; grass and foliage, whose returns scatter, do
+            not. Without a scan the turn stays unchecked.
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
         blocked_creep_mps: Creep speed for a cycle in which the LiDAR admits no velocity but GrASPE
             passes some [m/s]: at or below it, V_a and ``dist`` are dropped for the cycle and only
@@ -236,6 +244,7 @@ class DWAConfig:
     memory_s: float = 0.0
     memory_radius_m: float = 2.5
     memory_confirm_scans: int = 2
+    solid_turn: bool = True
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
     recovery_w_radps: float = 0.5
@@ -1032,6 +1041,7 @@ class _LidarHalf(NamedTuple):
     free_d: np.ndarray  # (K,) free path against all of them [m]
     admissible: np.ndarray  # (K,) V_a against all of them
     solid_points: np.ndarray  # (M, 2) the solid ones (empty unless GrASPE with solid_va)
+    solid_mask: np.ndarray | None  # (N,) which of ``points`` are solid, when that was computed
     all_solid: bool  # every obstacle return is solid (then V_a against them is ``admissible``)
     ms: float
     speed: float  # the robot's forward speed V_a was computed at [m/s]
@@ -1101,8 +1111,10 @@ class DWAPlanner:
         if lidar is None and not has_predictor:
             admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
         solid_points = points[solid] if has_predictor and c.solid_va else points[:0]
+        computed = c.solid_va or c.solid_obstacles or c.memory_s > 0.0
         ms = (time.perf_counter() - t) * 1e3
-        return _LidarHalf(points, free_d, admissible, solid_points, bool(solid.all()), ms, speed)
+        return _LidarHalf(points, free_d, admissible, solid_points, solid if computed else None,
+                          bool(solid.all()), ms, speed)
 
     def _solid_admissible(self, cand: np.ndarray, half: _LidarHalf, timings: dict[str, float]) -> np.ndarray:
         """V_a against the solid returns alone, computed only in the cycles that use it."""
@@ -1291,7 +1303,10 @@ class DWAPlanner:
             if self._fallback_cycles <= c.fallback_max_cycles:
                 sign = self._fallback_direction(cand, traj, e_min, free_d, heading, goal_fp)
                 blind = predictor is None and lidar is None  # no scan: even a turn is unchecked
-                turn = 0.0 if blind else self._safe_turn(sign, points, lidar_trusted or solid_va)
+                checked = lidar_trusted or solid_va
+                if not checked and c.solid_turn and lidar is not None:
+                    points, checked = self._turn_obstacles(lidar, half), True
+                turn = 0.0 if blind else self._safe_turn(sign, points, checked)
                 if turn != 0.0:
                     self._fallback_sign = turn
                     mode = "fallback_turn"
@@ -1368,6 +1383,14 @@ class DWAPlanner:
             if abs(arc_bearing) >= 0.05:
                 bearing = arc_bearing
         return 1.0 if bearing >= 0.0 else -1.0
+
+    def _turn_obstacles(self, lidar: LidarScan, half: _LidarHalf) -> np.ndarray:
+        """The solid obstacle returns of ``lidar`` that the fallback's turn is checked against, with
+        the remembered ones (:class:`ObstacleMemory`), for an unreliable scan (``solid_turn``)."""
+        if half.solid_mask is not None:
+            return half.points[half.solid_mask]
+        points, solid, _ = obstacle_returns(lidar, self.config, with_solid=True)
+        return points[solid]
 
     def _safe_turn(self, sign: float, points: np.ndarray, lidar_trusted: bool) -> float:
         """The turning direction to use (``sign``, its opposite, or 0 when neither is safe)."""

@@ -518,18 +518,19 @@ def test_fallback_does_not_turn_into_an_obstacle() -> None:
 
 def test_untrusted_lidar_fallback_turn_is_checked_against_solid_returns() -> None:
     """When the point cloud is unreliable, solid returns (posts at the corners) still veto the
-    fallback turn, scattered ones (grass all round) do not (``DWAConfig.cautious``); with
-    Algorithm 1 as printed (the default) no return vetoes it."""
+    fallback turn, scattered ones (grass all round) do not, by default (``solid_turn``) and with
+    ``DWAConfig.cautious``; with ``solid_turn=False`` no return of an unreliable scan vetoes it."""
     hx, hy = SAFE.half_extent_m
     posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.22), 0.12, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
     obs = observation(v=0.0, lidar=ray_cast_scan(posts, columns=1800))
     failing = FakePredictor(constant_e(0.1), r_point=0.1)
-    d = DWAPlanner(SAFE).plan(obs, GOAL_AHEAD, failing)
-    assert d.mode == "fallback_stop" and (d.v_mps, d.w_radps) == (0.0, 0.0)
-    d = DWAPlanner(DWAConfig()).plan(obs, GOAL_AHEAD, failing)
-    assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
     grass = ray_cast_scan(grass=[Box((-3.0, -3.0, 0.0), (3.0, 3.0, 0.9))], columns=1800)
-    d = DWAPlanner(SAFE).plan(observation(v=0.0, lidar=grass), GOAL_AHEAD, failing)
+    for config in (SAFE, DWAConfig()):
+        d = DWAPlanner(config).plan(obs, GOAL_AHEAD, failing)
+        assert d.mode == "fallback_stop" and (d.v_mps, d.w_radps) == (0.0, 0.0)
+        d = DWAPlanner(config).plan(observation(v=0.0, lidar=grass), GOAL_AHEAD, failing)
+        assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
+    d = DWAPlanner(DWAConfig(solid_turn=False)).plan(obs, GOAL_AHEAD, failing)
     assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
 
 
