@@ -26,8 +26,9 @@ One planning cycle, in the paper's steps:
    dropped and ``V_r = V_s ∩ V_d``; otherwise ``V_r = V_s ∩ V_d ∩ V_a``. With ``solid_va`` (off by
    default, :meth:`DWAConfig.cautious`; not in the paper) an unreliable scan keeps a V_a against
    its *solid* returns only (:func:`solid_returns`: returns whose neighbours along the ring form a
-   consistent surface), and the fallback's turn is checked against them. What makes a scan
-   unreliable is scattering (tall grass puts each return at a random depth inside the patch), and
+   consistent surface); the fallback's turn is checked against them with or without it
+   (``solid_turn``). What makes a scan unreliable is scattering (tall grass puts each return at a
+   random depth inside the patch), and
    scattered returns are what :func:`solid_returns` leaves out; but r_point also falls when the robot
    is close to any solid object, whose returns then fill the front half-plane while the range noise
    hides their planarity from the smoothness at that range. Dropping V_a there leaves only the gate
@@ -155,8 +156,8 @@ class DWAConfig:
         r_th: Point cloud reliability threshold r_th (0.4); ``r_point <= r_th`` drops V_a and dist.
         solid_va: Whether an unreliable scan (``r_point <= r_th``) keeps V_a against its *solid*
             returns (:func:`solid_returns`) instead of dropping it (item 6 of the module docstring;
-            False, the default, is Algorithm 1 as printed). The fallback's turn in place is then
-            checked against them too, and so is the creep of item 9.
+            False, the default, is Algorithm 1 as printed). The creep of item 9 is then checked
+            against them too (the fallback's turn is, with or without it: ``solid_turn``).
         solid_obstacles: Whether every obstacle check (V_a, the distance term, the fallback's turn)
             sees the *solid* returns only (:func:`solid_returns`; False, the default, is Fox's DWA
             and Algorithm 1: every return above the ground is an obstacle). Not in the paper: the
@@ -189,6 +190,9 @@ class DWAConfig:
             a trunk (item 6): in Scenario 4 the robot turned into the trunk beside it. A trunk, a rock
             or a bush beside the body blocks the turn; grass and foliage, whose returns scatter, do
             not. Without a scan the turn stays unchecked.
+        solid_creep: Whether the creep of item 9 (``lidar_blocked``) must be admissible against the
+            solid returns, as with ``solid_va``, without ``solid_va``'s V_a for an unreliable scan
+            (False, the default; not in the paper).
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
         blocked_creep_mps: Creep speed for a cycle in which the LiDAR admits no velocity but GrASPE
             passes some [m/s]: at or below it, V_a and ``dist`` are dropped for the cycle and only
@@ -245,6 +249,7 @@ class DWAConfig:
     memory_radius_m: float = 2.5
     memory_confirm_scans: int = 2
     solid_turn: bool = True
+    solid_creep: bool = False
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
     recovery_w_radps: float = 0.5
@@ -1274,6 +1279,8 @@ class DWAPlanner:
             creep = progress & (cand[:, 0] <= c.blocked_creep_mps + 1e-12)
             if c.solid_va:  # hard surfaces still stop the creep; foliage does not
                 creep &= self._solid_admissible(cand, half, timings)
+            elif c.solid_creep and lidar is not None:
+                creep &= self._admissible(cand, self._solid_obstacles(lidar, half), half.speed)[1]
             q_creep = objective(heading, velocity, None, c.weights)
             chosen, rejected = select_candidate(q_creep, creep, e_min, c.weights.e_th)
             if chosen is not None:
@@ -1305,7 +1312,7 @@ class DWAPlanner:
                 blind = predictor is None and lidar is None  # no scan: even a turn is unchecked
                 checked = lidar_trusted or solid_va
                 if not checked and c.solid_turn and lidar is not None:
-                    points, checked = self._turn_obstacles(lidar, half), True
+                    points, checked = self._solid_obstacles(lidar, half), True
                 turn = 0.0 if blind else self._safe_turn(sign, points, checked)
                 if turn != 0.0:
                     self._fallback_sign = turn
@@ -1384,9 +1391,10 @@ class DWAPlanner:
                 bearing = arc_bearing
         return 1.0 if bearing >= 0.0 else -1.0
 
-    def _turn_obstacles(self, lidar: LidarScan, half: _LidarHalf) -> np.ndarray:
-        """The solid obstacle returns of ``lidar`` that the fallback's turn is checked against, with
-        the remembered ones (:class:`ObstacleMemory`), for an unreliable scan (``solid_turn``)."""
+    def _solid_obstacles(self, lidar: LidarScan, half: _LidarHalf) -> np.ndarray:
+        """The solid obstacle returns of ``lidar``, with the remembered ones (:class:`ObstacleMemory`),
+        that the fallback's turn of an unreliable scan (``solid_turn``) and the creep
+        (``solid_creep``) are checked against."""
         if half.solid_mask is not None:
             return half.points[half.solid_mask]
         points, solid, _ = obstacle_returns(lidar, self.config, with_solid=True)

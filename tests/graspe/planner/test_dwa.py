@@ -538,7 +538,8 @@ def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
     """A trusted scan that admits nothing (a wall of returns just ahead, jittering as pliable plants'
     do): at rest, GrASPE's gate picks a creep velocity without V_a; at speed, the robot brakes first;
     a gate that passes nothing still ends in the fallback; the LiDAR-only DWA never creeps; with the
-    safety options a hard wall (solid returns) stops the creep, the jittering one does not."""
+    safety options, or ``solid_creep`` alone, a hard wall (solid returns) stops the creep, the
+    jittering one does not."""
     hx, _ = CFG.half_extent_m
     wall = [Box((hx + 0.05, -3.0, 0.0), (hx + 0.1, 3.0, 1.0))]
     hard = ray_cast_scan(wall, columns=1800)
@@ -563,6 +564,9 @@ def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
     hard_safe = DWAPlanner(SAFE).plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing)
     assert hard_safe.mode.startswith("fallback")
     assert DWAPlanner().plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing).mode == "lidar_blocked"
+    creep_checked = DWAPlanner(DWAConfig(solid_creep=True))  # the creep's check alone, no solid V_a
+    assert creep_checked.plan(observation(v=0.0, lidar=scan), GOAL_AHEAD, passing).mode == "lidar_blocked"
+    assert creep_checked.plan(observation(v=0.0, lidar=hard), GOAL_AHEAD, passing).mode.startswith("fallback")
 
 
 # -- goal -------------------------------------------------------------------------------------------
