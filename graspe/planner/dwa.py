@@ -28,10 +28,10 @@ One planning cycle, in the paper's steps:
    its *solid* returns only (:func:`solid_returns`: returns whose neighbours along the ring form a
    consistent surface); the fallback's turn is checked against them with or without it
    (``solid_turn``). What makes a scan unreliable is scattering (tall grass puts each return at a
-   random depth inside the patch), and
-   scattered returns are what :func:`solid_returns` leaves out; but r_point also falls when the robot
-   is close to any solid object, whose returns then fill the front half-plane while the range noise
-   hides their planarity from the smoothness at that range. Dropping V_a there leaves only the gate
+   random depth inside the patch), and scattered returns are what :func:`solid_returns` leaves
+   out; but r_point also falls when the robot is close to any solid object, whose returns then fill
+   the front half-plane while the range noise hides their planarity from the smoothness at that
+   range. Dropping V_a there leaves only the gate
    between the robot and a trunk a metre away.
 7. Lines 16-24 take the best-Q velocity, ask GrASPE for its ``E_hat`` and, while ``min(E_hat) < e_th``,
    remove it and take the next. Here all K candidates are scored in **one** predictor call and the
@@ -1400,9 +1400,10 @@ class DWAPlanner:
         points, solid, _ = obstacle_returns(lidar, self.config, with_solid=True)
         return points[solid]
 
-    def _safe_turn(self, sign: float, points: np.ndarray, lidar_trusted: bool) -> float:
-        """The turning direction to use (``sign``, its opposite, or 0 when neither is safe)."""
-        if not lidar_trusted:
+    def _safe_turn(self, sign: float, points: np.ndarray, checked: bool) -> float:
+        """The turning direction to use (``sign``, its opposite, or 0 when neither is safe against
+        ``points``); ``sign`` unchecked when ``checked`` is False (no scan to check against)."""
+        if not checked:
             return sign
         c = self.config
         for s in (sign, -sign):
