@@ -1,7 +1,11 @@
 """``graspe bench sensors``: LiDAR scan time, camera frame time and real-time factor of the sensor rig.
 
 The robot walks straight ahead at 0.5 m/s (commands streamed at 20 Hz through graspe's shaper) with
-the camera at its period and the LiDAR at 10 Hz, in one process on one core (the rig's hot paths avoid
+the camera at its period and the LiDAR at 10 Hz, on the start's heading if the walk is clear of every
+non-pliable body, otherwise on the nearest heading that is (``--heading clear``, the default: a walk
+into a trunk would time a camera pressed against the bark and a body held by contacts, frames no
+episode renders, since an episode ends at the first contact; ``--heading start`` walks the start's
+heading regardless), in one process on one core (the rig's hot paths avoid
 BLAS, so numpy's thread pool stays idle; TinyRenderer, Embree's ray queries and the physics run on the
 calling thread). The world is a scenario's (``--scenario ID``) or a synthetic Scenario-3-like world
 (``--synthetic``): open ground, 200 tree trunks, and a 20 m long band of tall grass along the path.
@@ -52,6 +56,31 @@ def synthetic_world(seed: int = 0) -> Any:
     return World(tuple(objects), bounds=bounds, seed=seed)
 
 
+def clear_heading(world: Any, start: tuple[float, float, float], length_m: float,
+                  margin_m: float = 0.3, max_turn_deg: int = 90) -> float | None:
+    """The heading [rad] nearest the start's on which a straight walk of ``length_m`` keeps the robot's
+    footprint (with ``margin_m`` on every side) clear of every non-pliable body and inside the world's
+    bounds; headings are tried in 1 degree steps, left before right, up to ``max_turn_deg`` each way.
+    ``None`` when there is none."""
+    import numpy as np
+
+    from harness.worlds.ground_truth import Footprint, WorldIndex
+
+    index = WorldIndex(world, Footprint(margin_m=margin_m))
+    a, _ = index.footprint.half_extents_m
+    x0, y0, yaw0 = start
+    bx0, bx1, by0, by1 = world.bounds
+    d = np.arange(0.0, length_m + 0.05, 0.05)
+    for k in range(max_turn_deg + 1):
+        for side in ((1,) if k == 0 else (1, -1)):
+            yaw = yaw0 + side * math.radians(k)
+            x, y = x0 + d * math.cos(yaw), y0 + d * math.sin(yaw)
+            inside = x.min() - a >= bx0 and x.max() + a <= bx1 and y.min() - a >= by0 and y.max() + a <= by1
+            if inside and bool(np.all(index.first_hits(np.stack([x, y, np.full_like(d, yaw)], axis=1)) < 0)):
+                return yaw
+    return None
+
+
 def _percentile(values: list[float], q: float) -> float:
     import numpy as np
 
@@ -89,9 +118,11 @@ def bench_sensors(world: Any, start: tuple[float, float, float], mode: str, dura
         load0 = os.getloadavg()[0]
         control0 = sim.base.control_cpu_s
         wall0, cpu0 = time.perf_counter(), time.process_time()
+        touched: set[str] = set()
         for i in range(steps):
             if clock.due(command):
                 streamer.tick()
+                touched.update(tag.name.lower() for tag in sim.touching().values())
             sim.step()
             if progress is not None and i % 50 == 0:
                 progress.update(50 * clock.physics_dt_s)
@@ -133,6 +164,9 @@ def bench_sensors(world: Any, start: tuple[float, float, float], mode: str, dura
             "speed_mps": speed_mps,
             "distance_m": round(math.hypot(pose.x - start[0], pose.y - start[1]), 2),
             "falls": len(sim.base.falls),
+            "heading_deg": round(math.degrees(start[2]), 1),
+            # non-pliable classes the body touched (sampled with the commands): a clear walk touches none
+            "touched": sorted(touched),
             "objects": len(world.objects),
             "triangles": len(sim.mesh.surfaces),
             "grass_blade_triangles": len(sim.mesh.blades),
@@ -152,6 +186,12 @@ def _cmd_bench_sensors(args: argparse.Namespace) -> int:
         world = scenario.build_world()
         start = scenario.start
         label = scenario.id
+    if args.heading == "clear":
+        yaw = clear_heading(world, start, args.speed * args.duration + 1.0)
+        if yaw is None:
+            raise SystemExit(f"bench sensors: no heading within 90 degrees of the start's in {label} keeps a "
+                             f"{args.speed * args.duration + 1.0:.1f} m walk clear; use --heading start")
+        start = (start[0], start[1], yaw)
     with sim_progress(args.duration, f"bench sensors ({label}, {args.mode})", not args.json) as bar:
         result = bench_sensors(world, start, args.mode, args.duration, args.speed, args.seed, progress=bar,
                                camera_renderer=args.camera_renderer)
@@ -174,6 +214,9 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds [s]")
     p.add_argument("--speed", type=float, default=0.5, help="forward speed [m/s]")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--heading", choices=("clear", "start"), default="clear",
+                   help="clear: the start's heading, or the nearest one whose walk touches no "
+                        "non-pliable body (default); start: the start's heading regardless")
     p.add_argument("--camera-renderer", choices=RENDERERS, default=None,
                    help="the camera's renderer (default: the camera's own, embree)")
     p.add_argument("--out", default=None, help="also write the JSON object to this file")

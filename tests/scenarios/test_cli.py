@@ -67,3 +67,37 @@ def test_bench_sensors_reports_the_issue_fields(capsys: pytest.CaptureFixture[st
     assert all(v > 0.0 for v in shares.values())
     assert shares["gait_control"] < shares["physics_and_rest"]
     assert result["mode"] == "legged" and result["falls"] == 0
+    assert result["heading_deg"] == 0.0 and result["touched"] == []  # Scenario 3's start heading is clear
+
+
+def test_bench_sensors_walks_a_heading_clear_of_non_pliable_bodies() -> None:
+    """The bench keeps the start's heading when the walk is clear, turns to the nearest clear heading
+    when a trunk stands on it (Scenario 4: a tree 2 m ahead), and finds none inside a ring of trunks."""
+    import math
+
+    import numpy as np
+
+    from harness.worlds.ground_truth import Footprint, WorldIndex
+    from harness.worlds.objects import Tag, WorldObject
+    from harness.worlds.world import World
+    from scenarios.commands.bench_sensors import clear_heading
+    from scenarios.registry import get_scenario
+
+    def trunk(x: float, y: float) -> WorldObject:
+        return WorldObject(Tag.TREE, "cylinder", (x, y, 2.0), (0.2, 4.0, 0.0))
+
+    bounds = (-10.0, 20.0, -10.0, 10.0)
+    assert clear_heading(World((), bounds=bounds, seed=0), (0.0, 0.0, 0.3), 6.0) == 0.3
+    ahead = World((trunk(3.0, 0.0), WorldObject(Tag.GRASS, "box", (1.5, 0.0, 0.4), (0.5, 0.5, 0.4))),
+                  bounds=bounds, seed=0)
+    yaw = clear_heading(ahead, (0.0, 0.0, 0.0), 6.0)
+    assert yaw is not None and 0.0 < abs(yaw) < math.radians(45.0)
+    index = WorldIndex(ahead, Footprint(margin_m=0.3))
+    d = np.arange(0.0, 6.05, 0.05)
+    walk = np.stack([d * math.cos(yaw), d * math.sin(yaw), np.full_like(d, yaw)], axis=1)
+    assert np.all(index.first_hits(walk) < 0)
+    ring = World(tuple(trunk(2.0 * math.cos(a), 2.0 * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 40)),
+                 bounds=bounds, seed=0)
+    assert clear_heading(ring, (0.0, 0.0, 0.0), 6.0) is None
+    s4 = get_scenario("s4-lowlight-v1")
+    assert clear_heading(s4.build_world(), s4.start, 6.0) != s4.start[2]  # the tree at (2.0, -0.1)
