@@ -222,7 +222,7 @@ def evaluate_checkpoint(
     if data is None:
         raise DatasetError(data_dir, "split", f"no observations in the {split} split")
     if ckpt.prior.enabled:
-        data.prior = prepare_prior(data_dir, split, cache_dir, progress)
+        data.prior = prepare_prior(data_dir, split, cache_dir, progress, ckpt.prior)
     e_hat = predict_split(predictor.net, predictor.rasteriser, data)
     out = evaluate_predictions(e_hat, data.labels, data.condition, e_th)
     # the reference a model must beat to be using the scene at all: slower candidates fail less often

@@ -396,7 +396,7 @@ class GraspePredictor:
         def timed_prior() -> np.ndarray:
             t = time.perf_counter()
             g = self.net.graph_params
-            out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s)
+            out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s, params=self.net.prior)
             timings["prior"] = (time.perf_counter() - t) * 1e3
             return out
 

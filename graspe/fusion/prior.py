@@ -11,7 +11,10 @@ check's points through step t and 0 from the first contact on: two label-like ve
 With :class:`GeometryPriorParams` ``enabled``, TrajNet takes these ``2 T`` values beside its
 trajectory image (:class:`~graspe.fusion.encoders.TrajNet`'s ``extra_features``), so f_traj carries
 what the geometry says about the candidate and the graph weighs it against the camera's features and
-the reliabilities. What the two checks can reach with a perfect classification of the points is
+the reliabilities. With ``wide_margin_m`` set, a third check follows: the solid returns again, with
+that margin around the footprint instead of the planner's ``safety_margin_m`` (a LiDAR sees only the
+top of a low rock, which lies inside the return it shows; the wider margin reaches the rock's flank).
+What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
 """
 
@@ -26,10 +29,13 @@ if TYPE_CHECKING:
     from graspe.interfaces import LidarScan
     from graspe.planner.dwa import DWAConfig
 
-__all__ = ["PRIOR_CHECKS", "GeometryPriorParams", "geometry_prior"]
+__all__ = ["PRIOR_CHECKS", "WIDE_CHECK", "GeometryPriorParams", "geometry_prior"]
 
 PRIOR_CHECKS: tuple[str, ...] = ("all_returns", "solid_returns")
-"""The checks of the prior, in the order of its rows."""
+"""The checks of the prior, in the order of its rows (without ``wide_margin_m``)."""
+
+WIDE_CHECK = "solid_returns_wide"
+"""The third row's check, with ``wide_margin_m``."""
 
 
 @dataclass(frozen=True)
@@ -37,14 +43,28 @@ class GeometryPriorParams:
     """Whether the model takes the geometric prior (recorded in checkpoints; off: the paper's model).
 
     Attributes:
-        enabled: TrajNet takes :func:`geometry_prior`'s ``2 T`` values beside the trajectory image.
+        enabled: TrajNet takes :func:`geometry_prior`'s values beside the trajectory image.
+        wide_margin_m: ``None`` (checkpoints before it): two rows. A margin [m]: a third row, the
+            solid returns' check with this margin around the footprint.
     """
 
     enabled: bool = False
+    wide_margin_m: float | None = None
+
+    def __post_init__(self) -> None:
+        m = self.wide_margin_m
+        if m is not None and not (isinstance(m, int | float) and 0.0 < m <= 1.0):
+            raise ValueError(f"GeometryPriorParams.wide_margin_m: expected None or a margin in (0, 1] m, "
+                             f"got {m!r}")
+
+    @property
+    def checks(self) -> tuple[str, ...]:
+        """The checks, in the order of the rows."""
+        return PRIOR_CHECKS + ((WIDE_CHECK,) if self.wide_margin_m is not None else ())
 
     def features(self, horizon: int) -> int:
         """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off)."""
-        return len(PRIOR_CHECKS) * int(horizon) if self.enabled else 0
+        return len(self.checks) * int(horizon) if self.enabled else 0
 
 
 def geometry_prior(
@@ -53,9 +73,11 @@ def geometry_prior(
     horizon: int,
     step_dt_s: float,
     config: DWAConfig | None = None,
+    params: GeometryPriorParams | None = None,
 ) -> np.ndarray:
-    """``(K, 2 T)`` float32: per candidate, the all-returns check's T free flags, then the
-    solid-returns check's (1 through the last free step, 0 from the first contact on).
+    """``(K, C T)`` float32: per candidate, the all-returns check's T free flags, then the
+    solid-returns check's (1 through the last free step, 0 from the first contact on), then, with
+    ``params.wide_margin_m``, the solid-returns check's with that margin (C = 2 or 3).
 
     Args:
         scan: The observation's scan (``None``: nothing in the way, all ones).
@@ -63,19 +85,27 @@ def geometry_prior(
         horizon: T, label steps.
         step_dt_s: Time between label steps [s]; step t is at ``(t + 1) step_dt_s``.
         config: Footprint, margin and obstacle heights (``DWAConfig()``, the planner's default).
+        params: Which rows (``None``: the two of :data:`PRIOR_CHECKS`).
     """
+    from dataclasses import replace
+
     from graspe.planner.dwa import DWAConfig, collision_index, obstacle_returns, predict_trajectory
 
     cfg = DWAConfig() if config is None else config
+    wide = None if params is None else params.wide_margin_m
+    rows = len(PRIOR_CHECKS) + (wide is not None)
     cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
     t = int(horizon)
-    out = np.ones((cand.shape[0], len(PRIOR_CHECKS), t), dtype=np.float32)
+    out = np.ones((cand.shape[0], rows, t), dtype=np.float32)
     if scan is None or cand.shape[0] == 0:
-        return out.reshape(cand.shape[0], len(PRIOR_CHECKS) * t)
+        return out.reshape(cand.shape[0], rows * t)
     points, solid, _ = obstacle_returns(scan, cfg, with_solid=True)
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
     steps = np.arange(t)
-    for row, pts in enumerate((points, points[solid])):
-        first = collision_index(trajectories, pts, cfg)
+    checks = [(points, cfg), (points[solid], cfg)]
+    if wide is not None:
+        checks.append((checks[1][0], replace(cfg, safety_margin_m=float(wide))))
+    for row, (pts, check) in enumerate(checks):
+        first = collision_index(trajectories, pts, check)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)
-    return out.reshape(cand.shape[0], len(PRIOR_CHECKS) * t)
+    return out.reshape(cand.shape[0], rows * t)

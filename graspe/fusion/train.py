@@ -117,6 +117,8 @@ class TrainConfig:
         rank_scale: Score difference at which the ranking term is about ``softplus(-1)`` (0.1).
         geometry_prior: TrajNet takes the planner's LiDAR collision check along each candidate beside
             its trajectory image (:mod:`graspe.fusion.prior`; not in the paper, off by default).
+        geometry_prior_wide_m: With the prior, a third row: the solid returns' check with this
+            margin around the footprint [m] (``None``, the default: the two rows).
     """
 
     profile: str = "cpu"
@@ -134,9 +136,14 @@ class TrainConfig:
     rank_weight: float = 0.0
     rank_scale: float = 0.1
     geometry_prior: bool = False
+    geometry_prior_wide_m: float | None = None
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        if self.geometry_prior_wide_m is not None and not self.geometry_prior:
+            raise ValueError("TrainConfig.geometry_prior_wide_m: the wide row is a row of the geometric "
+                             "prior; set geometry_prior too")
+        GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.geometry_prior_wide_m)
         if not (math.isfinite(self.rank_weight) and self.rank_weight >= 0.0):
             raise ParameterError(
                 "TrainConfig", "rank_weight", self.rank_weight, "expected a finite value >= 0"
@@ -283,10 +290,12 @@ def prepare_prior(
     split: str,
     cache_dir: str | os.PathLike[str] | None = None,
     progress: bool = True,
+    params: GeometryPriorParams | None = None,
 ) -> np.ndarray | None:
-    """The geometric prior (:func:`~graspe.fusion.prior.geometry_prior`) of every candidate of
-    ``split``: ``(M, K, 2 T)`` uint8 in the row order of :func:`prepare_split` (``None`` when the
-    split is empty). Cached beside the prepared split (``prior-SPLIT-KEY.npz``), keyed by the shards."""
+    """The geometric prior (:func:`~graspe.fusion.prior.geometry_prior`, the rows of ``params``) of
+    every candidate of ``split``: ``(M, K, C T)`` uint8 in the row order of :func:`prepare_split`
+    (``None`` when the split is empty). Cached beside the prepared split (``prior-SPLIT-KEY.npz``),
+    keyed by the shards and the rows."""
     from tqdm import tqdm
 
     from graspe.fusion.prior import geometry_prior
@@ -294,7 +303,11 @@ def prepare_prior(
     data_dir = Path(data_dir)
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
-    cache = _cache_file(data_dir, cache_dir, "prior", split, {"prior": _PRIOR_VERSION})
+    key: dict[str, Any] = {"prior": _PRIOR_VERSION}
+    wide = None if params is None else params.wide_margin_m
+    if wide is not None:  # the two-row prior keeps its cache key
+        key["wide_margin_m"] = wide
+    cache = _cache_file(data_dir, cache_dir, "prior", split, key)
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as npz:
             return np.asarray(npz["prior"])
@@ -306,7 +319,8 @@ def prepare_prior(
             t, dt = int(shard.meta.horizon), float(shard.meta.step_dt_s)
             for i in range(len(shard)):
                 obs = observation_from_record(shard, i)
-                rows.append(geometry_prior(obs.lidar, shard.candidates[i], t, dt).astype(np.uint8))
+                g = geometry_prior(obs.lidar, shard.candidates[i], t, dt, params=params)
+                rows.append(g.astype(np.uint8))
                 bar.update(1)
     if not rows:
         return None
@@ -453,11 +467,11 @@ def train(
     if train_set is None:
         raise DatasetError(data_dir, "split", "no observations in the train split")
     val_set = prepare_split(data_dir, "val", pre, cache_dir, progress)
-    prior = GeometryPriorParams(enabled=config.geometry_prior)
+    prior = GeometryPriorParams(enabled=config.geometry_prior, wide_margin_m=config.geometry_prior_wide_m)
     if prior.enabled:
-        train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress)
+        train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior)
         if val_set is not None:
-            val_set.prior = prepare_prior(data_dir, "val", cache_dir, progress)
+            val_set.prior = prepare_prior(data_dir, "val", cache_dir, progress, prior)
     meta = train_set.meta
     graph = GraphParams(horizon=int(meta.horizon), step_dt_s=float(meta.step_dt_s))
     camera = SensorGeometry(meta.camera_intrinsics, meta.camera_mount)
@@ -506,6 +520,7 @@ def train(
             "rank_weight": 0.0,
             "rank_scale": 0.1,
             "geometry_prior": False,
+            "geometry_prior_wide_m": None,
         }
         keys = (
             "profile",
@@ -521,6 +536,7 @@ def train(
             "rank_weight",
             "rank_scale",
             "geometry_prior",
+            "geometry_prior_wide_m",
         )
         same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

@@ -27,7 +27,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lr_schedule=args.lr_schedule,
         rank_weight=args.rank_weight,
         rank_scale=args.rank_scale,
-        geometry_prior=args.geometry_prior,
+        geometry_prior=args.geometry_prior or args.geometry_prior_wide is not None,
+        geometry_prior_wide_m=args.geometry_prior_wide,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -107,6 +108,14 @@ def _register_train(sub: Any) -> None:
         action="store_true",
         help="TrajNet also takes the planner's LiDAR collision check along each candidate, against all "
         "and against the solid returns (not in the paper; see graspe.fusion.prior)",
+    )
+    p.add_argument(
+        "--geometry-prior-wide",
+        type=float,
+        default=None,
+        metavar="M",
+        help="the geometric prior with a third row: the solid returns' check with M m of margin around "
+        "the footprint instead of the planner's 0.1 (implies --geometry-prior)",
     )
     p.add_argument(
         "--optimizer",

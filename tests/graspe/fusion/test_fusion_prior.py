@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graspe.fusion.prior import PRIOR_CHECKS, GeometryPriorParams, geometry_prior
+from graspe.fusion.prior import PRIOR_CHECKS, WIDE_CHECK, GeometryPriorParams, geometry_prior
 from graspe.fusion.synthetic import Cylinder, GrassVolume, synthetic_scan_with_tags
 from graspe.planner.dwa import DWAConfig, collision_index, obstacle_points, predict_trajectory
 
@@ -53,3 +53,27 @@ def test_an_open_scan_is_free_everywhere(columns: int) -> None:
     scan, _ = synthetic_scan_with_tags(np.random.default_rng(2), columns=columns)
     g = geometry_prior(scan, np.array([[0.5, 0.3], [1.0, -0.2], [0.2, 0.0]]), T, DT)
     assert g.all()
+
+
+def test_the_wide_row_checks_the_solid_returns_with_its_own_margin() -> None:
+    """A trunk whose surface passes 0.40 m beside a straight candidate (the footprint's half width
+    with the planner's margin is 0.35 m) is out of reach of the two rows and in reach of a third with
+    a 0.25 m margin; the first two rows are those of the two-row prior, and bad margins are refused."""
+    scan, _ = synthetic_scan_with_tags(np.random.default_rng(3), cylinders=(Cylinder(3.0, 0.6, 0.2, 3.0),))
+    params = GeometryPriorParams(enabled=True, wide_margin_m=0.25)
+    assert params.checks == (*PRIOR_CHECKS, WIDE_CHECK) and params.features(T) == 3 * T
+    g = geometry_prior(scan, AHEAD, T, DT, params=params)  # type: ignore[arg-type]
+    assert g.shape == (2, 3 * T)
+    np.testing.assert_array_equal(g[:, : 2 * T], geometry_prior(scan, AHEAD, T, DT))  # type: ignore[arg-type]
+    assert g[0, : 2 * T].all()  # the narrow checks pass beside the trunk
+    wide = g[0, 2 * T :]
+    first = int(np.argmin(wide))
+    assert 0 < first < T and wide[:first].all() and not wide[first:].any()
+    assert g[1].all()  # standing still
+    cfg = DWAConfig(safety_margin_m=0.25)
+    poses = predict_trajectory(AHEAD, np.arange(1, T + 1) * DT)
+    assert first == int(collision_index(poses, obstacle_points(scan, cfg), cfg)[0])
+    assert geometry_prior(None, AHEAD, T, DT, params=params).shape == (2, 3 * T)
+    for bad in (0.0, -0.1, 2.0, float("nan")):
+        with pytest.raises(ValueError, match="wide_margin_m"):
+            GeometryPriorParams(enabled=True, wide_margin_m=bad)

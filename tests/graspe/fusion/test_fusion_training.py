@@ -115,6 +115,38 @@ def test_training_with_the_geometric_prior(data: Path, tmp_path: Path) -> None:
     assert r["samples"] == split.labels.shape[0] * split.labels.shape[1]
     # a checkpoint written before the prior existed (no entry) loads as a model without it
     assert not load_checkpoint(_plain_checkpoint(data, tmp_path)).prior.enabled
+    # one written before the wide row (no wide_margin_m) loads as the two-row prior
+    d = torch.load(out, weights_only=True)
+    del d["prior"]["wide_margin_m"]
+    torch.save(d, tmp_path / "two-rows.pt")
+    assert load_checkpoint(tmp_path / "two-rows.pt").prior == ckpt.prior
+
+
+def test_training_with_the_wide_prior_row(data: Path, tmp_path: Path) -> None:
+    """With a wide row the model takes 3 T prior values, records the margin, and its online
+    predictor computes the same rows as the batched evaluation; the row needs the prior."""
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.train import predict_split, prepare_prior, prepare_split
+
+    out = tmp_path / "wide.pt"
+    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, geometry_prior_wide_m=0.25)
+    train(data, out, cfg, progress=False)
+    ckpt = load_checkpoint(out)
+    assert ckpt.prior.wide_margin_m == 0.25 and ckpt.config["geometry_prior_wide_m"] == 0.25
+    predictor = ckpt.predictor()
+    assert predictor.net.traj_net.extra_features == 3 * ckpt.graph.horizon
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior)
+    assert split.prior is not None and split.prior.shape[2] == 3 * ckpt.graph.horizon
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(data, "test"))
+    online = predictor.predict(observation_from_record(shard, 0), shard.candidates[0]).e_hat
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    samples = split.labels.shape[0] * split.labels.shape[1]
+    assert evaluate_checkpoint(out, data, "test", progress=False)["samples"] == samples
+    with pytest.raises(ValueError, match="geometry_prior"):
+        TrainConfig(profile="tiny", geometry_prior_wide_m=0.25)
 
 
 def _plain_checkpoint(data: Path, tmp_path: Path) -> Path:
