@@ -12,7 +12,7 @@ from scenarios.sweep import record_label
 METHOD_COLOURS = {"dwa": "tab:orange", "graspe-no-agnn": "tab:purple",
                   "graspe-no-reliability": "tab:cyan", "graspe": "tab:red",
                   "graspe-prior-no-agnn": "tab:olive", "graspe-prior-no-reliability": "tab:brown",
-                  "graspe-prior": "tab:green"}
+                  "graspe-prior": "tab:green", "graspe-prior-wide": "tab:pink"}
 
 
 def plot_trajectories(scenario_id: str, records: Sequence[dict[str, Any]], out: str | Path) -> Path:

@@ -40,6 +40,7 @@ class Method:
         in_paper: Whether the paper's Table I has the method (``graspe reproduce`` runs these by
             default; the others on ``--methods``).
         geometry_prior: Whether its model takes the geometric prior (:mod:`graspe.fusion.prior`).
+        prior_wide_m: The margin of the prior's wide row [m] (``None``: the two-row prior, or none).
     """
 
     name: str
@@ -48,11 +49,15 @@ class Method:
     description: str
     in_paper: bool = True
     geometry_prior: bool = False
+    prior_wide_m: float | None = None
 
     @property
     def train_flags(self) -> str:
         """The ``graspe train`` options that make the method's model (variant and prior)."""
-        return f"--variant {self.variant}" + (" --geometry-prior" if self.geometry_prior else "")
+        flags = f"--variant {self.variant}" + (" --geometry-prior" if self.geometry_prior else "")
+        if self.prior_wide_m is not None:
+            flags += f" --geometry-prior-wide {self.prior_wide_m:g}"
+        return flags
 
     @property
     def uses_predictor(self) -> bool:
@@ -85,6 +90,9 @@ _METHODS: dict[str, Method] = {
         Method("graspe-prior", "GrASPE with the geometric prior", "graspe",
                "GrASPE whose TrajNet also takes the LiDAR collision check along each candidate "
                "(graspe.fusion.prior; not in the paper)", in_paper=False, geometry_prior=True),
+        Method("graspe-prior-wide", "GrASPE with the geometric prior and its wide row", "graspe",
+               "graspe-prior whose prior also checks the solid returns with a 0.2 m margin (not in the "
+               "paper)", in_paper=False, geometry_prior=True, prior_wide_m=0.2),
     )
 }
 

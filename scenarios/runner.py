@@ -69,11 +69,16 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
                            f"train it with `graspe train {method.train_flags} --out {path}`")
     predictor = _cached_predictor(str(path), path.stat().st_mtime, threads)
     net = predictor.net
-    if (net.variant, net.prior.enabled) != (method.variant, method.geometry_prior):
+    def prior(enabled: bool, wide: float | None) -> str:
+        return (" without the geometric prior" if not enabled else " with the geometric prior"
+                + (f" and a {wide:g} m wide row" if wide is not None else " of two rows"))
+
+    want = (method.variant, method.geometry_prior, method.prior_wide_m)
+    have = (net.variant, net.prior.enabled, net.prior.wide_margin_m if net.prior.enabled else None)
+    if have != want:
         raise HarnessError(
-            f"method {method_name!r} needs a {method.variant} model"
-            f"{' with' if method.geometry_prior else ' without'} the geometric prior, but {path} holds a "
-            f"{net.variant} model{' with' if net.prior.enabled else ' without'} it; train one with "
+            f"method {method_name!r} needs a {method.variant} model{prior(*want[1:])}, but {path} holds a "
+            f"{net.variant} model{prior(*have[1:])}; train one with "
             f"`graspe train {method.train_flags} --out {path}`")
     return predictor
 

@@ -129,8 +129,13 @@ def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> 
     with pytest.raises(HarnessError, match="--variant graspe --geometry-prior"):
         load_predictor("graspe-prior", tmp_path)
     shutil.copy(MODELS_DIR / "graspe.pt", tmp_path / "graspe-prior.pt")
-    with pytest.raises(HarnessError, match=r"with the geometric prior, but .* without it"):
+    with pytest.raises(HarnessError, match=r"prior of two rows, but .* without the geometric prior"):
         load_predictor("graspe-prior", tmp_path)
+    # the wide row is part of what a method's model must hold
+    assert get_method("graspe-prior-wide").prior_wide_m == 0.2
+    shutil.copy(MODELS_DIR / "graspe-prior.pt", tmp_path / "graspe-prior-wide.pt")
+    with pytest.raises(HarnessError, match=r"0.2 m wide row, but .* two rows; .*--geometry-prior-wide 0.2"):
+        load_predictor("graspe-prior-wide", tmp_path)
 
 
 def test_every_method_with_a_predictor_ships_a_model_that_fits_it() -> None:
