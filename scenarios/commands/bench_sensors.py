@@ -1,14 +1,14 @@
 """``graspe bench sensors``: LiDAR scan time, camera frame time and real-time factor of the sensor rig.
 
 The robot walks straight ahead at 0.5 m/s (commands streamed at 20 Hz through graspe's shaper) with
-the camera at its period and the LiDAR at 10 Hz, on the start's heading if the walk is clear of every
-non-pliable body, otherwise on the nearest heading that is (``--heading clear``, the default: a walk
-into a trunk would time a camera pressed against the bark and a body held by contacts, frames no
-episode renders, since an episode ends at the first contact; ``--heading start`` walks the start's
-heading regardless), in one process on one core (the rig's hot paths avoid
+the camera at its period and the LiDAR at 10 Hz, in one process on one core (the rig's hot paths avoid
 BLAS, so numpy's thread pool stays idle; TinyRenderer, Embree's ray queries and the physics run on the
-calling thread). The world is a scenario's (``--scenario ID``) or a synthetic Scenario-3-like world
-(``--synthetic``): open ground, 200 tree trunks, and a 20 m long band of tall grass along the path.
+calling thread). It walks the start's heading if that walk is clear of every non-pliable body, and
+otherwise the nearest heading that is (``--heading clear``, the default: a walk into a trunk would time
+a camera pressed against the bark and a body held by contacts, frames no episode renders, since an
+episode ends at the first contact; ``--heading start`` walks the start's heading regardless). The
+world is a scenario's (``--scenario ID``) or a synthetic Scenario-3-like world (``--synthetic``): open
+ground, 200 tree trunks, and a 20 m long band of tall grass along the path.
 
 Wall-clock figures (``*_ms``, ``real_time_factor``) depend on what else the machine runs; the CPU-time
 figures (``*_cpu_ms``, ``real_time_factor_cpu``: this process's CPU time) measure what the rig itself
