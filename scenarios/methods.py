@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from graspe.fusion.prior import GeometryPriorParams
 from harness.errors import HarnessError
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -58,6 +59,11 @@ class Method:
         if self.prior_wide_m is not None:
             flags += f" --geometry-prior-wide {self.prior_wide_m:g}"
         return flags
+
+    @property
+    def prior(self) -> GeometryPriorParams:
+        """The geometric prior its model must take (rows and margin; off for the paper's models)."""
+        return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m)
 
     @property
     def uses_predictor(self) -> bool:

@@ -34,6 +34,7 @@ from scenarios.sweep import EpisodeTask, task_fields
 
 if TYPE_CHECKING:
     from graspe.fusion.model import GraspePredictor
+    from graspe.fusion.prior import GeometryPriorParams
     from graspe.planner.dwa import Decision
     from harness.worlds.world import World
 
@@ -69,16 +70,18 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
                            f"train it with `graspe train {method.train_flags} --out {path}`")
     predictor = _cached_predictor(str(path), path.stat().st_mtime, threads)
     net = predictor.net
-    def prior(enabled: bool, wide: float | None) -> str:
-        return (" without the geometric prior" if not enabled else " with the geometric prior"
-                + (f" and a {wide:g} m wide row" if wide is not None else " of two rows"))
 
-    want = (method.variant, method.geometry_prior, method.prior_wide_m)
-    have = (net.variant, net.prior.enabled, net.prior.wide_margin_m if net.prior.enabled else None)
-    if have != want:
+    def described(prior: GeometryPriorParams) -> str:
+        if not prior.enabled:
+            return " without the geometric prior"
+        wide = prior.wide_margin_m
+        rows = " of two rows" if wide is None else f" and a {wide:g} m wide row"
+        return " with the geometric prior" + rows
+
+    if (net.variant, net.prior) != (method.variant, method.prior):
         raise HarnessError(
-            f"method {method_name!r} needs a {method.variant} model{prior(*want[1:])}, but {path} holds a "
-            f"{net.variant} model{prior(*have[1:])}; train one with "
+            f"method {method_name!r} needs a {method.variant} model{described(method.prior)}, but {path} "
+            f"holds a {net.variant} model{described(net.prior)}; train one with "
             f"`graspe train {method.train_flags} --out {path}`")
     return predictor
 

@@ -93,7 +93,7 @@ def geometry_prior(
 
     cfg = DWAConfig() if config is None else config
     wide = None if params is None else params.wide_margin_m
-    rows = len(PRIOR_CHECKS) + (wide is not None)
+    rows = len(GeometryPriorParams(wide_margin_m=wide).checks)
     cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
     t = int(horizon)
     out = np.ones((cand.shape[0], rows, t), dtype=np.float32)
