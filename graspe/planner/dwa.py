@@ -91,7 +91,7 @@ DecisionMode = Literal[
 
 
 # -- configuration --------------------------------------------------------------------------------
-PLANNER_PRESETS = ("default", "cautious", "solid")
+PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn")
 """Names of :meth:`DWAConfig.preset` (``graspe run/reproduce/trace --planner``)."""
 
 
@@ -190,6 +190,18 @@ class DWAConfig:
             a trunk (item 6): in Scenario 4 the robot turned into the trunk beside it. A trunk, a rock
             or a bush beside the body blocks the turn; grass and foliage, whose returns scatter, do
             not. Without a scan the turn stays unchecked.
+        turn_memory_s: How long the solid returns that the fallback's turn of an unreliable scan is
+            checked against (``solid_turn``) are remembered [s] (0: only the current scan's; not in
+            the paper). Next to a trunk in clutter the solid test passes a different part of the
+            trunk's returns in each scan, and none in some: in Scenario 4 one scan with none let the
+            turn go on until the trunk was nearer than the turn's stopping angle. The remembered
+            returns are kept in the odometry frame and, like the current ones, left out when inside
+            the footprint's margin.
+        turn_scan_age: Whether the fallback's turn check adds the scan's age (the observation's stamp
+            less the scan's) to ``reaction_time_s`` (False, the default; not in the paper). The returns
+            show the obstacles where they were when the scan was taken, and a robot turning in place
+            has turned on since: turning at 0.5 rad/s with a scan 0.1 s old, the check granted
+            0.05 rad that was no longer free.
         solid_creep: Whether the creep of item 9 (``lidar_blocked``) must be admissible against the
             solid returns, as with ``solid_va``, without ``solid_va``'s V_a for an unreliable scan
             (False, the default; not in the paper).
@@ -249,6 +261,8 @@ class DWAConfig:
     memory_radius_m: float = 2.5
     memory_confirm_scans: int = 2
     solid_turn: bool = True
+    turn_memory_s: float = 0.0
+    turn_scan_age: bool = False
     solid_creep: bool = False
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
@@ -296,6 +310,7 @@ class DWAConfig:
         require_range(name, "solid_max_incidence_deg", self.solid_max_incidence_deg, 0.0, 89.9)
         require_range(name, "solid_range_noise_m", self.solid_range_noise_m, 0.0, 1.0)
         require_range(name, "memory_s", self.memory_s, 0.0, 600.0)
+        require_range(name, "turn_memory_s", self.turn_memory_s, 0.0, 60.0)
         if self.recovery_w_radps > self.w_max_radps:
             raise ParameterError(
                 name, "recovery_w_radps", self.recovery_w_radps,
@@ -321,7 +336,9 @@ class DWAConfig:
     @classmethod
     def preset(cls, name: str) -> DWAConfig:
         """A named configuration: ``default`` (Algorithm 1 with the parameter table), ``cautious``
-        (:meth:`cautious`) or ``solid`` (obstacles are the solid returns only, ``solid_obstacles``).
+        (:meth:`cautious`), ``solid`` (obstacles are the solid returns only, ``solid_obstacles``) or
+        ``tracked-turn`` (the fallback's turn checked against the solid returns of the last second,
+        ``turn_memory_s = 1``, and with the scan's age counted, ``turn_scan_age``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -332,6 +349,8 @@ class DWAConfig:
             return cls.cautious()
         if name == "solid":
             return cls(solid_obstacles=True)
+        if name == "tracked-turn":
+            return cls(turn_memory_s=1.0, turn_scan_age=True)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
@@ -1088,6 +1107,7 @@ class DWAPlanner:
         self.overlap = overlap
         self._side = SideThread("dwa-geometry")  # copies and forked children start their own
         self._memory = ObstacleMemory(self.config)
+        self._turn_memory: list[tuple[float, np.ndarray]] = []  # (stamp, (N, 2) odometry-frame xy)
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
         c = self.config
@@ -1156,6 +1176,7 @@ class DWAPlanner:
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
         self._memory.clear()
+        self._turn_memory.clear()
 
     def candidates(self, v_mps: float, w_radps: float) -> np.ndarray:
         """The K candidates of ``V_s ∩ V_d`` around the current ``(v, w)``."""
@@ -1313,7 +1334,10 @@ class DWAPlanner:
                 checked = lidar_trusted or solid_va
                 if not checked and c.solid_turn and lidar is not None:
                     points, checked = self._solid_obstacles(lidar, half), True
-                turn = 0.0 if blind else self._safe_turn(sign, points, checked)
+                    if c.turn_memory_s > 0.0:
+                        points = self._remember_turn(lidar.stamp_s, (pose.x, pose.y, pose.yaw), points)
+                lag = max(0.0, now - lidar.stamp_s) if c.turn_scan_age and lidar is not None else 0.0
+                turn = 0.0 if blind else self._safe_turn(sign, points, checked, _finite_or(lag, 0.0))
                 if turn != 0.0:
                     self._fallback_sign = turn
                     mode = "fallback_turn"
@@ -1400,16 +1424,36 @@ class DWAPlanner:
         points, solid, _ = obstacle_returns(lidar, self.config, with_solid=True)
         return points[solid]
 
-    def _safe_turn(self, sign: float, points: np.ndarray, checked: bool) -> float:
+    def _remember_turn(
+        self, stamp_s: float, pose: tuple[float, float, float], points: np.ndarray
+    ) -> np.ndarray:
+        """``points`` (footprint frame) with the solid returns of the turn checks of the last
+        ``turn_memory_s`` seconds brought into the current frame; ``points`` are remembered."""
+        x, y, yaw = pose
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        keep = [(t, p) for t, p in self._turn_memory if 0.0 <= stamp_s - t <= self.config.turn_memory_s]
+        if not keep or keep[0][0] != stamp_s:  # a scan already remembered adds nothing
+            world = np.stack([x + cos * points[:, 0] - sin * points[:, 1],
+                              y + sin * points[:, 0] + cos * points[:, 1]], axis=1)
+            keep.insert(0, (stamp_s, world))
+        self._turn_memory = keep
+        earlier = np.concatenate([p for _, p in keep[1:]]) if len(keep) > 1 else np.zeros((0, 2))
+        d = earlier - (x, y)
+        local = np.stack([cos * d[:, 0] + sin * d[:, 1], -sin * d[:, 0] + cos * d[:, 1]], axis=1)
+        return np.concatenate([points, local])
+
+    def _safe_turn(self, sign: float, points: np.ndarray, checked: bool, lag_s: float = 0.0) -> float:
         """The turning direction to use (``sign``, its opposite, or 0 when neither is safe against
-        ``points``); ``sign`` unchecked when ``checked`` is False (no scan to check against)."""
+        ``points``); ``sign`` unchecked when ``checked`` is False (no scan to check against).
+        ``lag_s`` is added to the reaction time (``turn_scan_age``)."""
         if not checked:
             return sign
         c = self.config
+        cfg = dataclasses.replace(c, reaction_time_s=c.reaction_time_s + lag_s) if lag_s > 0.0 else c
         for s in (sign, -sign):
             turn = np.array([[0.0, s * c.recovery_w_radps]])
             free_a = turn_clearance(turn[:, 1], points, c)
-            if admissible_velocities(turn, np.zeros(1), free_a, c)[0]:
+            if admissible_velocities(turn, np.zeros(1), free_a, cfg)[0]:
                 return s
         return 0.0
 

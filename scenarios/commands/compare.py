@@ -68,9 +68,9 @@ def register(sub: Any, bench: Any) -> None:
                    help="adjustment of the cells' p-values for testing many cells (default holm: the "
                         "chance of any false 'worse' stays at alpha); the total is one test")
     p.add_argument("--base-planner", default=None,
-                   help="only BASE's episodes of this planner (default, cautious)")
+                   help="only BASE's episodes of this planner (a --planner name of graspe run)")
     p.add_argument("--new-planner", default=None,
-                   help="only NEW's episodes of this planner (default, cautious)")
+                   help="only NEW's episodes of this planner (a --planner name of graspe run)")
     p.add_argument("--fail-on-regression", action="store_true",
                    help="exit 1 when a cell, or all cells together, are significantly worse")
     p.add_argument("--csv", default=None, help="also write the per-cell comparison as CSV")

@@ -130,9 +130,11 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--planner", choices=PLANNER_PRESETS, default="default",
                    help="planner configuration: default (Algorithm 1 with the parameter table), cautious "
-                        "(the safety options of the README) or solid (only the solid LiDAR returns are "
-                        "obstacles); the last two are not in the paper, and the tables name the methods "
-                        "METHOD+cautious, METHOD+solid")
+                        "(the safety options of the README), solid (only the solid LiDAR returns are "
+                        "obstacles) or tracked-turn (the fallback's turn checked against the last "
+                        "second's solid returns and the scan's age); the last three are not in the "
+                        "paper, and the tables name the methods METHOD+cautious, METHOD+solid, "
+                        "METHOD+tracked-turn")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

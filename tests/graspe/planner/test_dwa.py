@@ -31,6 +31,7 @@ from graspe.interfaces import (
 )
 from graspe.params import PlannerParams
 from graspe.planner.dwa import (
+    Decision,
     DWAConfig,
     DWAPlanner,
     ObstacleMemory,
@@ -534,6 +535,51 @@ def test_untrusted_lidar_fallback_turn_is_checked_against_solid_returns() -> Non
     assert d.mode == "fallback_turn" and abs(d.w_radps) == CFG.recovery_w_radps
 
 
+def test_fallback_turn_remembers_solid_returns_for_turn_memory_s() -> None:
+    """With ``turn_memory_s`` the solid returns that vetoed an unreliable scan's turn still veto it in
+    a later scan that shows none (the solid test passes none of a trunk's returns in some scans),
+    carried through the robot's motion in the odometry frame, until they are older than the window;
+    without it only the current scan counts."""
+    hx, hy = SAFE.half_extent_m
+    posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.22), 0.12, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
+    failing = FakePredictor(constant_e(0.1), r_point=0.1)
+    pose0, pose1 = Pose(2.0, 1.0, 0.3), Pose(2.0, 1.0, 0.34)  # turned a little between the scans
+
+    def cycle(planner: DWAPlanner, t: float, pose: Pose, shapes: list[Cylinder]) -> Decision:
+        scan = ray_cast_scan(shapes, columns=1800, stamp_s=t)
+        return planner.plan(observation(v=0.0, pose=pose, lidar=scan, stamp_s=t), (10.0, 4.0), failing)
+
+    for memory_s, vetoed in ((1.0, True), (0.0, False)):
+        planner = DWAPlanner(DWAConfig(turn_memory_s=memory_s))
+        assert cycle(planner, 0.0, pose0, posts).mode == "fallback_stop"
+        d = cycle(planner, 0.1, pose1, [])
+        assert d.mode == ("fallback_stop" if vetoed else "fallback_turn"), memory_s
+        assert cycle(planner, 1.5, pose1, []).mode == "fallback_turn"  # older than the window
+    far = DWAPlanner(DWAConfig(turn_memory_s=1.0))  # the same posts 3 m away: no veto after the move
+    assert cycle(far, 0.0, pose0, posts).mode == "fallback_stop"
+    assert cycle(far, 0.1, Pose(-1.0, 1.0, 0.3), []).mode == "fallback_turn"
+    with pytest.raises(ParameterError, match="turn_memory_s"):
+        DWAConfig(turn_memory_s=-1.0)
+
+
+def test_fallback_turn_with_turn_scan_age_counts_the_scans_age() -> None:
+    """Posts that leave an in-place turn 0.295 rad either way: enough to stop from 0.5 rad/s
+    (0.258 rad with the reaction time) with a fresh scan; with ``turn_scan_age`` a scan 0.1 s old
+    adds the 0.05 rad turned since, too much, and the robot stops; without it the age is not counted."""
+    t = math.radians(10.0)
+    posts = [Cylinder(sx * 0.85 * math.cos(t), sy * 0.85 * math.sin(t), 0.1, 1.0)
+             for sx in (-1, 1) for sy in (-1, 1)]
+    scan = ray_cast_scan(posts, columns=1800, stamp_s=0.0)
+    free = turn_clearance(np.array([-0.5, 0.5]), obstacle_points(scan, CFG), CFG)
+    assert np.allclose(free, 3 * math.pi / 32)  # the precondition: 0.295 rad each way
+    failing = FakePredictor(constant_e(0.1), r_point=0.8)  # a trusted scan: every return counts
+    for age_on, stamp, mode in ((False, 0.1, "fallback_turn"), (True, 0.0, "fallback_turn"),
+                                (True, 0.1, "fallback_stop")):
+        d = DWAPlanner(DWAConfig(turn_scan_age=age_on)).plan(
+            observation(v=0.0, lidar=scan, stamp_s=stamp), GOAL_AHEAD, failing)
+        assert d.mode == mode, (age_on, stamp)
+
+
 def test_lidar_blocked_at_a_creep_defers_to_the_gate() -> None:
     """A trusted scan that admits nothing (a wall of returns just ahead, jittering as pliable plants'
     do): at rest, GrASPE's gate picks a creep velocity without V_a; at speed, the robot brakes first;
@@ -724,16 +770,17 @@ def test_planning_bench_reports_the_cycle_and_its_stages() -> None:
         bench_planning(DWAPlanner(), None, repeats=0)
 
 
-def test_presets_name_the_default_cautious_and_solid_configurations() -> None:
-    """``DWAConfig.preset`` gives the default, cautious and solid configurations by name; an unknown
-    name is refused with the known ones listed."""
+def test_presets_name_the_default_cautious_solid_and_tracked_turn_configurations() -> None:
+    """``DWAConfig.preset`` gives the default, cautious, solid and tracked-turn configurations by
+    name; an unknown name is refused with the known ones listed."""
     from graspe.planner.dwa import PLANNER_PRESETS
 
-    assert PLANNER_PRESETS == ("default", "cautious", "solid")
+    assert PLANNER_PRESETS == ("default", "cautious", "solid", "tracked-turn")
     assert DWAConfig.preset("default") == DWAConfig()
     assert DWAConfig.preset("cautious") == DWAConfig.cautious()
     assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
-    with pytest.raises(ParameterError, match="expected one of default, cautious, solid"):
+    assert DWAConfig.preset("tracked-turn") == DWAConfig(turn_memory_s=1.0, turn_scan_age=True)
+    with pytest.raises(ParameterError, match="expected one of default, cautious, solid, tracked-turn"):
         DWAConfig.preset("bold")
 
 
