@@ -52,6 +52,9 @@ One planning cycle, in the paper's steps:
    the best success probability (LiDAR-only DWA: the most open heading) for at most
    ``fallback_max_cycles`` cycles, then stop. The turn is checked against the scan's returns (an
    unreliable scan's solid ones, ``solid_turn``): when neither direction is free the robot stops.
+   With ``turn_memory_s`` (not in the paper; the ``tracked-turn`` preset) those solid returns include
+   the last seconds', since the solid test drops a near trunk's returns in some scans; with
+   ``turn_scan_age`` the check counts the turn made since the scan was taken.
 
 With ``predictor=None`` the planner is the LiDAR-only DWA of Fox et al. (the ``dwa`` baseline): every
 return above the ground is an obstacle, ``V_a`` and the ``dist`` term are always on, and no scan (or a
@@ -85,6 +88,7 @@ DecisionMode = Literal[
     "e_th_gate",  # better-Q velocities failed min(E_hat) >= e_th; a lower-ranked one was chosen
     "lidar_blocked",  # V_a empty at a creep: GrASPE's gate chose a creep velocity without V_a
     "fallback_turn",  # nothing passed: turning in place towards the best heading
+    "fallback_backoff",  # nothing passed, neither turn is safe: backing straight up (backoff_mps)
     "fallback_stop",  # nothing passed for too long, or turning is not safe: stop
     "invalid_odometry",  # odometry missing, stale or non-finite: stop
 ]
@@ -202,6 +206,13 @@ class DWAConfig:
             show the obstacles where they were when the scan was taken, and a robot turning in place
             has turned on since: turning at 0.5 rad/s with a scan 0.1 s old, the check granted
             0.05 rad that was no longer free.
+        backoff_mps: Speed of the fallback's back-off [m/s] (0, the default: none; not in the paper):
+            when neither direction of the turn is safe the robot backs straight up, for at most
+            ``backoff_max_m`` in a run of fallback cycles, if the way back is admissible against the
+            returns the turn was checked against (the scan behind the body mirrored onto V_a's
+            forward check), instead of standing until the fallback runs out. Beside a trunk, a turn
+            that is refused both ways is often free again 0.2 m further back.
+        backoff_max_m: Longest back-off in one run of fallback cycles [m].
         solid_creep: Whether the creep of item 9 (``lidar_blocked``) must be admissible against the
             solid returns, as with ``solid_va``, without ``solid_va``'s V_a for an unreliable scan
             (False, the default; not in the paper).
@@ -263,6 +274,8 @@ class DWAConfig:
     solid_turn: bool = True
     turn_memory_s: float = 0.0
     turn_scan_age: bool = False
+    backoff_mps: float = 0.0
+    backoff_max_m: float = 0.5
     solid_creep: bool = False
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
@@ -311,6 +324,8 @@ class DWAConfig:
         require_range(name, "solid_range_noise_m", self.solid_range_noise_m, 0.0, 1.0)
         require_range(name, "memory_s", self.memory_s, 0.0, 600.0)
         require_range(name, "turn_memory_s", self.turn_memory_s, 0.0, 60.0)
+        require_range(name, "backoff_mps", self.backoff_mps, 0.0, self.v_max_mps)
+        require_range(name, "backoff_max_m", self.backoff_max_m, 0.0, 100.0)
         if self.recovery_w_radps > self.w_max_radps:
             raise ParameterError(
                 name, "recovery_w_radps", self.recovery_w_radps,
@@ -897,7 +912,8 @@ class Decision:
     """The result of one planning cycle: the command and everything behind it.
 
     Attributes:
-        v_mps, w_radps: The chosen velocity (finite, within V_s; ``(0, 0)`` for a stop).
+        v_mps, w_radps: The chosen velocity (finite, within V_s, or ``(-backoff_mps, 0)`` for the
+            back-off; ``(0, 0)`` for a stop).
         mode: Which branch produced it (:data:`DecisionMode`).
         chosen: Index of the chosen candidate in ``candidates`` (``None`` for a stop or a fallback).
         candidates: Every candidate of ``V_s ∩ V_d`` with its terms.
@@ -1110,6 +1126,7 @@ class DWAPlanner:
         self._turn_memory: list[tuple[float, np.ndarray]] = []  # (stamp, (N, 2) odometry-frame xy)
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
+        self._backoff_m = 0.0  # backed up in this run of fallback cycles [m]
         c = self.config
         n = max(1, math.ceil(c.horizon_s / c.trajectory_dt_s - 1e-9))
         self._times_s = np.linspace(0.0, c.horizon_s, n + 1)
@@ -1175,6 +1192,7 @@ class DWAPlanner:
         """Forget the fallback state and the remembered returns (call at the start of an episode)."""
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
+        self._backoff_m = 0.0
         self._memory.clear()
         self._turn_memory.clear()
 
@@ -1198,7 +1216,8 @@ class DWAPlanner:
                 DWA baseline.
 
         Returns:
-            The :class:`Decision`; its velocity is always finite and within V_s.
+            The :class:`Decision`; its velocity is always finite and within V_s (the back-off's,
+            ``fallback_backoff``, within ``[-backoff_mps, 0]``).
 
         Raises:
             ParameterError: If ``goal_xy`` is not two finite numbers.
@@ -1322,6 +1341,7 @@ class DWAPlanner:
         if chosen is not None:
             self._fallback_cycles = 0
             self._fallback_sign = 0.0
+            self._backoff_m = 0.0
             mode: DecisionMode = "lidar_blocked" if blocked else "best_q" if rejected == 0 else "e_th_gate"
             v_cmd, w_cmd = float(cand[chosen, 0]), float(cand[chosen, 1])
         else:
@@ -1342,6 +1362,10 @@ class DWAPlanner:
                     self._fallback_sign = turn
                     mode = "fallback_turn"
                     w_cmd = turn * c.recovery_w_radps
+                elif checked and lidar is not None and self._can_back_off(points, odom.twist.v_x):
+                    self._backoff_m += c.backoff_mps * c.period_s
+                    mode = "fallback_backoff"
+                    v_cmd = -c.backoff_mps
 
         v_cmd, w_cmd = self._guard(v_cmd, w_cmd)
         timings["total"] = (time.perf_counter() - t0) * 1e3
@@ -1457,12 +1481,26 @@ class DWAPlanner:
                 return s
         return 0.0
 
+    def _can_back_off(self, points: np.ndarray, v_mps: float) -> bool:
+        """Whether the back-off may go on: enabled, ``backoff_max_m`` not used up, and the straight
+        way back admissible against ``points`` (mirrored front to back, the footprint being
+        symmetric), braking from the robot's backward speed or the back-off's, whichever is faster."""
+        c = self.config
+        if c.backoff_mps <= 0.0 or self._backoff_m + c.backoff_mps * c.period_s > c.backoff_max_m + 1e-9:
+            return False
+        speed = max(c.backoff_mps, -_finite_or(v_mps, 0.0))
+        back = np.array([[speed, 0.0]])
+        free = obstacle_distance(back, points * np.array([-1.0, 1.0]), c)
+        return bool(admissible_velocities(back, free, np.full(1, np.inf), c)[0])
+
     def _guard(self, v: float, w: float) -> tuple[float, float]:
-        """Last line of defence: a finite velocity within V_s (a non-finite one becomes a stop)."""
+        """Last line of defence: a finite velocity within V_s, or the back-off's (a non-finite one
+        becomes a stop)."""
         c = self.config
         if not (math.isfinite(v) and math.isfinite(w)):
             return 0.0, 0.0
-        v = 0.0 if v == 0.0 else min(max(v, c.v_min_mps), c.v_max_mps)
+        lo = -c.backoff_mps if v < 0.0 and c.backoff_mps > 0.0 else c.v_min_mps
+        v = 0.0 if v == 0.0 else min(max(v, lo), c.v_max_mps)
         return float(v), float(min(max(w, -c.w_max_radps), c.w_max_radps))
 
 

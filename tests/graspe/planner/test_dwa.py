@@ -517,6 +517,30 @@ def test_fallback_does_not_turn_into_an_obstacle() -> None:
     assert d.mode == "fallback_stop" and (d.v_mps, d.w_radps) == (0.0, 0.0)
 
 
+def test_fallback_backs_off_when_neither_turn_is_safe() -> None:
+    """Boxed in so that neither turn is safe, with ``backoff_mps`` the robot backs straight up while
+    the way back is admissible, for at most ``backoff_max_m``, then stops; a wall behind it stops it
+    at once; off by default; a passing candidate ends the run and restores the budget."""
+    hx, hy = CFG.half_extent_m
+    posts = [Cylinder(sx * (hx - 0.05), sy * (hy + 0.12), 0.04, 1.0) for sx in (-1, 1) for sy in (-1, 1)]
+    posts.append(Cylinder(hx + 0.1, 0.0, 0.04, 1.0))
+    boxed = observation(v=0.0, lidar=ray_cast_scan(posts, columns=1440))
+    config = DWAConfig(backoff_mps=0.2, backoff_max_m=0.1)  # 0.02 m a cycle: five cycles
+    planner = DWAPlanner(config)
+    decisions = [planner.plan(boxed, GOAL_AHEAD) for _ in range(7)]
+    assert [d.mode for d in decisions] == ["fallback_backoff"] * 5 + ["fallback_stop"] * 2
+    assert all((d.v_mps, d.w_radps) == (-0.2, 0.0) for d in decisions[:5])
+    wall = Box((-hx - 0.15, -2.0, 0.0), (-hx - 0.1, 2.0, 1.0))
+    walled = observation(v=0.0, lidar=ray_cast_scan([*posts, wall], columns=1440))
+    assert DWAPlanner(config).plan(walled, GOAL_AHEAD).mode == "fallback_stop"
+    assert DWAPlanner().plan(boxed, GOAL_AHEAD).mode == "fallback_stop"
+    free = observation(v=0.0, lidar=empty_scan())
+    assert planner.plan(free, GOAL_AHEAD, FakePredictor(constant_e(0.9))).mode == "best_q"
+    assert planner.plan(boxed, GOAL_AHEAD).mode == "fallback_backoff"
+    with pytest.raises(ParameterError, match="backoff_mps"):
+        DWAConfig(backoff_mps=2.0)
+
+
 def test_untrusted_lidar_fallback_turn_is_checked_against_solid_returns() -> None:
     """When the point cloud is unreliable, solid returns (posts at the corners) still veto the
     fallback turn, scattered ones (grass all round) do not, by default (``solid_turn``) and with
