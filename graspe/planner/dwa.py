@@ -54,7 +54,9 @@ One planning cycle, in the paper's steps:
    unreliable scan's solid ones, ``solid_turn``): when neither direction is free the robot stops.
    With ``turn_memory_s`` (not in the paper; the ``tracked-turn`` preset) those solid returns include
    the last seconds', since the solid test drops a near trunk's returns in some scans; with
-   ``turn_scan_age`` the check counts the turn made since the scan was taken.
+   ``turn_scan_age`` the check counts the turn made since the scan was taken. With ``backoff_mps``
+   (not in the paper, in no preset) a robot that may turn neither way backs straight up instead of
+   standing, while the way back is admissible, for at most ``backoff_max_m``.
 
 With ``predictor=None`` the planner is the LiDAR-only DWA of Fox et al. (the ``dwa`` baseline): every
 return above the ground is an obstacle, ``V_a`` and the ``dist`` term are always on, and no scan (or a
@@ -1451,8 +1453,9 @@ class DWAPlanner:
     def _remember_turn(
         self, stamp_s: float, pose: tuple[float, float, float], points: np.ndarray
     ) -> np.ndarray:
-        """``points`` (footprint frame) with the solid returns of the turn checks of the last
-        ``turn_memory_s`` seconds brought into the current frame; ``points`` are remembered."""
+        """``points`` (footprint frame, this cycle's solid returns) joined by those of the turn checks
+        of the last ``turn_memory_s`` seconds, brought from the odometry frame into the current
+        footprint frame; ``points`` are remembered for the next cycles (once per scan stamp)."""
         x, y, yaw = pose
         cos, sin = math.cos(yaw), math.sin(yaw)
         keep = [(t, p) for t, p in self._turn_memory if 0.0 <= stamp_s - t <= self.config.turn_memory_s]
