@@ -982,6 +982,21 @@ class Decision:
 
 
 # -- the planner ----------------------------------------------------------------------------------
+def _to_odometry(pose: tuple[float, float, float], xy: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` points in the footprint frame at ``pose`` -> the odometry frame."""
+    x, y, yaw = pose
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    return np.stack([x + cos * xy[:, 0] - sin * xy[:, 1], y + sin * xy[:, 0] + cos * xy[:, 1]], axis=1)
+
+
+def _to_footprint(pose: tuple[float, float, float], xy: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` points in the odometry frame -> the footprint frame at ``pose``."""
+    x, y, yaw = pose
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    d = xy - (x, y)
+    return np.stack([cos * d[:, 0] + sin * d[:, 1], -sin * d[:, 0] + cos * d[:, 1]], axis=1)
+
+
 def _fresh(stamp_s: float, now_s: float, max_age_s: float) -> bool:
     return math.isfinite(stamp_s) and math.isfinite(now_s) and abs(now_s - stamp_s) <= max_age_s
 
@@ -1038,12 +1053,7 @@ class ObstacleMemory:
             ``(M, 2)`` remembered returns out of the scan's view, footprint frame [m].
         """
         c = self.config
-        x, y, yaw = pose
-        cos, sin = math.cos(yaw), math.sin(yaw)
-        d = self._xyz[:, :2] - (x, y)
-        local = np.stack(
-            [cos * d[:, 0] + sin * d[:, 1], -sin * d[:, 0] + cos * d[:, 1], self._xyz[:, 2]], axis=1
-        )
+        local = np.column_stack([_to_footprint(pose, self._xyz[:, :2]), self._xyz[:, 2]])
         keep = (now_s - self._stamp <= c.memory_s) & (np.hypot(local[:, 0], local[:, 1]) <= c.memory_radius_m)
         self._xyz, self._stamp, self._seen = self._xyz[keep], self._stamp[keep], self._seen[keep]
         local = local[keep]
@@ -1063,9 +1073,7 @@ class ObstacleMemory:
             self._last_scan_s = scan.stamp_s
             near = solid & (np.hypot(points[:, 0], points[:, 1]) <= c.memory_radius_m)
             new, z = points[near], height[near]
-            world = np.stack(
-                [x + cos * new[:, 0] - sin * new[:, 1], y + sin * new[:, 0] + cos * new[:, 1], z], axis=1
-            )
+            world = np.column_stack([_to_odometry(pose, new), z])
             _, one = np.unique(np.floor(world / c.grid_cell_m).astype(np.int64), axis=0, return_index=True)
             world = world[one]  # one return per cell and scan
             xyz = np.concatenate([world, self._xyz])
@@ -1359,7 +1367,7 @@ class DWAPlanner:
                     if c.turn_memory_s > 0.0:
                         points = self._remember_turn(lidar.stamp_s, (pose.x, pose.y, pose.yaw), points)
                 lag = max(0.0, now - lidar.stamp_s) if c.turn_scan_age and lidar is not None else 0.0
-                turn = 0.0 if blind else self._safe_turn(sign, points, checked, _finite_or(lag, 0.0))
+                turn = 0.0 if blind else self._safe_turn(sign, points, checked, lag)
                 if turn != 0.0:
                     self._fallback_sign = turn
                     mode = "fallback_turn"
@@ -1456,18 +1464,12 @@ class DWAPlanner:
         """``points`` (footprint frame, this cycle's solid returns) joined by those of the turn checks
         of the last ``turn_memory_s`` seconds, brought from the odometry frame into the current
         footprint frame; ``points`` are remembered for the next cycles (once per scan stamp)."""
-        x, y, yaw = pose
-        cos, sin = math.cos(yaw), math.sin(yaw)
         keep = [(t, p) for t, p in self._turn_memory if 0.0 <= stamp_s - t <= self.config.turn_memory_s]
         if not keep or keep[0][0] != stamp_s:  # a scan already remembered adds nothing
-            world = np.stack([x + cos * points[:, 0] - sin * points[:, 1],
-                              y + sin * points[:, 0] + cos * points[:, 1]], axis=1)
-            keep.insert(0, (stamp_s, world))
+            keep.insert(0, (stamp_s, _to_odometry(pose, points)))
         self._turn_memory = keep
         earlier = np.concatenate([p for _, p in keep[1:]]) if len(keep) > 1 else np.zeros((0, 2))
-        d = earlier - (x, y)
-        local = np.stack([cos * d[:, 0] + sin * d[:, 1], -sin * d[:, 0] + cos * d[:, 1]], axis=1)
-        return np.concatenate([points, local])
+        return np.concatenate([points, _to_footprint(pose, earlier)])
 
     def _safe_turn(self, sign: float, points: np.ndarray, checked: bool, lag_s: float = 0.0) -> float:
         """The turning direction to use (``sign``, its opposite, or 0 when neither is safe against
