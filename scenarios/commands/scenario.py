@@ -50,13 +50,14 @@ def _cmd_show(args: argparse.Namespace) -> int:
     index = WorldIndex(world)
     n = max(2, math.ceil(scenario.goal_distance_m / 0.1))
     line = np.linspace((scenario.start[0], scenario.start[1]), scenario.goal, n)
+    objects = world.tag_counts()
     result = _summary(scenario) | {
         "description": scenario.description,
         "seed": world.seed,
         "bounds": list(world.bounds),
         "lighting": {"level": world.lighting.level, "sun_elevation_rad": world.lighting.sun_elevation_rad,
                      "sun_azimuth_rad": world.lighting.sun_azimuth_rad, "ambient": world.lighting.ambient},
-        "objects": world.tag_counts(),
+        "objects": objects,
         "n_objects": len(world.objects),
         "n_obstacle_outlines": index.n_obstacles,
         "start_collision": None if (tag := collides(index, *scenario.start)) is None else tag.name,
@@ -66,7 +67,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        counts = ", ".join(f"{k.lower()} {v}" for k, v in result["objects"].items() if v)
+        counts = ", ".join(f"{k.lower()} {v}" for k, v in objects.items() if v)
         print(f"{scenario.id}: {scenario.title}\n  goal {scenario.goal_distance_m:.1f} m, "
               f"light {world.lighting.level:g}; objects: {counts}\n  plot: {out}")
     return 0
