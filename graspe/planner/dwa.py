@@ -10,8 +10,8 @@ One planning cycle, in the paper's steps:
 4. ``V_a`` (line 12, :func:`admissible_velocities`): velocities from which the robot can stop before the
    nearest obstacle on its curve (Fox et al., 1997), with the obstacles the LiDAR returns above the
    ground (:func:`obstacle_points`) and, with ``memory_s`` (off by default; not in the paper), the
-   remembered solid returns that the scan can no longer see (:class:`ObstacleMemory`: a low rock
-   under the lowest ring, within 1.5 m). The
+   remembered solid returns that no beam of the scan has since seen through (:class:`ObstacleMemory`:
+   a low rock that the body hides from the rings once it is within about 2.5 m). The
    free path is measured along the curve of curvature ``w / v`` for a fixed length
    (:func:`predict_path`, :func:`obstacle_distance`), as Fox et al. do, so slowing down never pushes
    an obstacle past the time horizon and out of sight. The stopping distance is the candidate's own, as Fox
@@ -181,11 +181,12 @@ class DWAConfig:
             difference of two noisy returns) always pass the solid test (2.5).
         memory_s: How long the solid returns of earlier scans are remembered [s] (0, the default:
             no memory; 5 in :meth:`DWAConfig.cautious`).
-            The LiDAR on Spot's back does not see a low rock once it is within about 1.5 m (the
-            lowest ring passes over it), so the check forgets it just before the robot reaches it;
-            the remembered returns (kept in the odometry frame, :class:`ObstacleMemory`) that the
-            current scan cannot see join its obstacles. Only solid returns are kept, so that
-            scattering (tall grass) does not pile up into a wall.
+            The LiDAR on Spot's back does not see a 0.3 m rock once it is within about 2.5 m (the
+            body hides the lower rings ahead, and the others pass over it), so the check forgets it
+            before the robot reaches it; the remembered returns (kept in the odometry frame,
+            :class:`ObstacleMemory`) join its obstacles until a beam of a later scan passes under
+            them and comes back from beyond. Only solid returns are kept, so that scattering (tall
+            grass) does not pile up into a wall.
         memory_radius_m: Remembered returns farther than this from the robot are dropped [m].
         memory_confirm_scans: Scans that must have seen a solid return in a grid cell before the
             memory uses it (2).
@@ -997,6 +998,19 @@ def _to_footprint(pose: tuple[float, float, float], xy: np.ndarray) -> np.ndarra
     return np.stack([cos * d[:, 0] + sin * d[:, 1], -sin * d[:, 0] + cos * d[:, 1]], axis=1)
 
 
+def _nearest_column(azimuth_rad: np.ndarray, query_rad: np.ndarray) -> np.ndarray:
+    """Index of the column whose azimuth is nearest to each query angle (any order, wrapping)."""
+    az = np.mod(np.asarray(azimuth_rad, dtype=np.float64), 2 * math.pi)
+    order = np.argsort(az)
+    srt = az[order]
+    q = np.mod(query_rad, 2 * math.pi)
+    hi = np.searchsorted(srt, q) % srt.size
+    lo = (hi - 1) % srt.size
+    gap_lo = np.abs((srt[lo] - q + math.pi) % (2 * math.pi) - math.pi)
+    gap_hi = np.abs((srt[hi] - q + math.pi) % (2 * math.pi) - math.pi)
+    return order[np.where(gap_lo <= gap_hi, lo, hi)]
+
+
 def _fresh(stamp_s: float, now_s: float, max_age_s: float) -> bool:
     return math.isfinite(stamp_s) and math.isfinite(now_s) and abs(now_s - stamp_s) <= max_age_s
 
@@ -1009,21 +1023,24 @@ class ObstacleMemory:
     """The solid obstacle returns of recent scans, kept in the odometry frame (``DWAConfig.memory_s``),
     to fill the LiDAR's blind zone.
 
-    Only the remembered returns that the current scan cannot see join its obstacles: those below the
-    lowest ring (less half a ring spacing) as seen from the sensor now, or nearer than
-    ``min_range_m``. What the scan can see, it reports itself; so the memory never piles returns up
-    in view, and only holds what passed out of view, such as a low rock that the lowest ring passes
-    over once the robot is within about 1.5 m of it. The memory is a set of grid cells
-    (``grid_cell_m``) with the newest return of each and the number of scans that saw one there; only
-    cells seen solid in ``memory_confirm_scans`` scans count, so that the rare chance-solid return of
-    foliage does not pile up, while a rock's cells are seen by scan after scan. Cells older than
-    ``memory_s`` or farther than ``memory_radius_m`` from the robot are dropped at each update, and
-    none inside the body's outline is used (see :func:`obstacle_points`).
+    A remembered return joins the current scan's obstacles until a scan shows free space there: a
+    beam that passes its xy at or under its height and comes back beyond it (:meth:`seen_through`).
+    A low rock stays, although the rings pass over it once the robot is near: on Spot the body hides
+    the rings from -9 degrees down ahead of the sensor on its back, so a 0.3 m rock drops out of the
+    scan about 2.5 m ahead, and a beam that gives no return (the body, a dropout) or stops short
+    shows nothing. A trunk that is not there any more is cleared by the ground returns behind it.
+    Where the scan sees the obstacle itself, its returns and the remembered ones overlap. The memory
+    is a set of grid cells (``grid_cell_m``) with the newest return of each and the number of scans
+    that saw one there; only cells seen solid in ``memory_confirm_scans`` scans count, so that the
+    rare chance-solid return of foliage does not pile up, while a rock's cells are seen by scan after
+    scan. Cells older than ``memory_s``, farther than ``memory_radius_m`` from the robot or seen
+    through are dropped at each update, and none inside the body's outline is used (see
+    :func:`obstacle_points`).
     """
 
-    def __init__(self, config: DWAConfig, min_range_m: float = 0.4) -> None:
+    def __init__(self, config: DWAConfig, clear_margin_m: float = 0.1) -> None:
         self.config = config
-        self.min_range_m = min_range_m
+        self.clear_margin_m = clear_margin_m
         self.clear()
 
     def __len__(self) -> int:
@@ -1034,6 +1051,23 @@ class ObstacleMemory:
         self._xyz, self._stamp, self._seen = np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
         self._last_scan_s = math.nan
 
+    def seen_through(self, scan: LidarScan, local: np.ndarray) -> np.ndarray:
+        """``(M,)`` whether ``scan`` shows free space at each of the ``(M, 3)`` footprint-frame
+        returns ``local``: a beam of the return's azimuth column, at or below its elevation (so that
+        it passes the return's xy at or under its height), came back more than ``clear_margin_m``
+        beyond it. A beam that passes over the return (a low rock under the rings), one that gave no
+        return (blocked by the robot's own body, or a dropout) or one that stopped short (something
+        nearer hides it) shows nothing there."""
+        sensor = (local - scan.mount.translation()) @ scan.mount.rotation()  # into the sensor frame
+        dist = np.hypot(sensor[:, 0], sensor[:, 1])
+        el = np.asarray(scan.elevation_rad, dtype=np.float64)
+        col = _nearest_column(scan.azimuth_rad, np.arctan2(sensor[:, 1], sensor[:, 0]))
+        reach = np.cos(el)[:, None] * scan.ranges_m[:, col].astype(np.float64)  # (rings, M) horizontal
+        under = el[:, None] <= np.arctan2(sensor[:, 2], dist)[None, :]
+        with np.errstate(invalid="ignore"):  # NaN: no return, nothing seen
+            beyond = reach > dist[None, :] + self.clear_margin_m
+        return np.any(under & beyond, axis=0)
+
     def update(
         self, now_s: float, pose: tuple[float, float, float], scan: LidarScan | None,
         points: np.ndarray, solid: np.ndarray, height: np.ndarray,
@@ -1043,31 +1077,28 @@ class ObstacleMemory:
         Args:
             now_s: The observation's stamp [s].
             pose: The robot's odometry pose ``(x, y, yaw)`` at the observation.
-            scan: The scan (``None``: no scan, every remembered return is out of view; a scan whose
-                stamp was seen before adds nothing).
+            scan: The scan (``None``: no scan, nothing is seen through; a scan whose stamp was seen
+                before adds nothing).
             points: ``(N, 2)`` this scan's obstacle returns, footprint frame [m].
             solid: ``(N,)`` which of them are solid.
             height: ``(N,)`` their heights [m].
 
         Returns:
-            ``(M, 2)`` remembered returns out of the scan's view, footprint frame [m].
+            ``(M, 2)`` the confirmed remembered returns outside the body's outline, footprint frame
+            [m]. Those older than ``memory_s``, farther than ``memory_radius_m`` or seen through by
+            this scan are forgotten first.
         """
         c = self.config
         local = np.column_stack([_to_footprint(pose, self._xyz[:, :2]), self._xyz[:, 2]])
         keep = (now_s - self._stamp <= c.memory_s) & (np.hypot(local[:, 0], local[:, 1]) <= c.memory_radius_m)
+        if scan is not None and local.shape[0]:
+            keep &= ~self.seen_through(scan, local)  # seen free: forgotten
         self._xyz, self._stamp, self._seen = self._xyz[keep], self._stamp[keep], self._seen[keep]
         local = local[keep]
         outside = (np.abs(local[:, 0]) > 0.5 * c.footprint_length_m) | (
             np.abs(local[:, 1]) > 0.5 * c.footprint_width_m
         )
         use = (self._seen >= c.memory_confirm_scans) & outside
-        if scan is not None and local.shape[0]:
-            sensor = (local - scan.mount.translation()) @ scan.mount.rotation()  # into the sensor frame
-            dist = np.hypot(sensor[:, 0], sensor[:, 1])
-            el = np.sort(np.asarray(scan.elevation_rad, dtype=np.float64))
-            half_gap = 0.5 * float(np.median(np.diff(el))) if el.size > 1 else 0.0
-            below = np.arctan2(sensor[:, 2], dist) < el[0] - half_gap
-            use &= below | (np.linalg.norm(sensor, axis=1) < self.min_range_m)
         earlier = np.ascontiguousarray(local[use, :2])
         if scan is not None and scan.stamp_s != self._last_scan_s:
             self._last_scan_s = scan.stamp_s

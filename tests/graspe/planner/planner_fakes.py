@@ -57,11 +57,14 @@ def ray_cast_scan(
     grass: Sequence[Box] = (),
     free_path_m: float = 0.5,
     seed: int = 0,
+    body_shadow_deg: float | None = None,
 ) -> LidarScan:
     """An organised scan of ``shapes`` (and the ground plane) from :data:`LIDAR_MOUNT`.
 
     A ray that enters a ``grass`` box returns after an exponential free path of mean ``free_path_m``
-    inside it (seeded), or passes it to what lies behind.
+    inside it (seeded), or passes it to what lies behind. With ``body_shadow_deg``, the rays under
+    that elevation in the front half give no return, as the body ahead of a LiDAR on Spot's back
+    hides them.
     """
     el = VLP16_ELEVATIONS_RAD
     az = np.linspace(-math.pi, math.pi, columns, endpoint=False)
@@ -98,6 +101,8 @@ def ray_cast_scan(
         t = tmin + rng.exponential(free_path_m, d.shape[0])
         best = np.where((tmax >= tmin) & (t <= tmax), np.minimum(best, t), best)
     ranges = np.where(best <= max_range_m, best, np.nan).reshape(el.size, az.size)
+    if body_shadow_deg is not None:
+        ranges[np.ix_(el < math.radians(body_shadow_deg), np.abs(az) < math.pi / 2)] = np.nan
     return LidarScan(stamp_s, ranges.astype(np.float32), el, az, LIDAR_MOUNT)
 
 

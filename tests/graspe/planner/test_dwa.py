@@ -349,6 +349,34 @@ def test_memory_keeps_a_low_rock_the_lidar_no_longer_sees() -> None:
     assert all(c.admissible for c in planner.plan(near, GOAL_AHEAD).candidates)
 
 
+def test_memory_keeps_a_rock_the_body_hides_until_a_beam_sees_through() -> None:
+    """Spot's body hides the rings under about -7 degrees ahead of the LiDAR on its back, so a low
+    rock drops out of the scan well above the lowest ring's reach. Its remembered returns stay until a
+    beam passes under them and comes back from beyond (the ground behind a rock that is not there)."""
+    rock = [Box((2.2, -0.4, 0.0), (2.5, 0.4, 0.3))]
+    moved = [Box((1.8, -0.4, 0.0), (2.1, 0.4, 0.3))]  # the same rock seen from x = 0.4
+    memory = ObstacleMemory(SAFE)
+    for x, stamp in ((0.0, 0.0), (0.0, 0.1)):  # two scans confirm the rock's cells
+        scan = ray_cast_scan(rock, columns=1800, stamp_s=stamp)
+        memory.update(stamp, (x, 0.0, 0.0), scan, *obstacle_returns(scan, SAFE))
+    confirmed = int(np.sum(memory._seen >= SAFE.memory_confirm_scans))
+    assert confirmed > 10
+    hidden = ray_cast_scan(moved, columns=1800, stamp_s=0.5, body_shadow_deg=-7.0)
+    assert obstacle_points(hidden, SAFE).shape[0] == 0  # the scan shows nothing of the rock
+    kept = memory.update(0.5, (0.4, 0.0, 0.0), hidden, *obstacle_returns(hidden, SAFE))
+    assert kept.shape[0] == confirmed
+    assert np.all((kept[:, 0] > 1.7) & (kept[:, 0] < 2.2) & (np.abs(kept[:, 1]) < 0.45))
+    nothing = ray_cast_scan([], columns=1800, stamp_s=0.6, body_shadow_deg=-7.0)  # hidden, not seen free
+    still = memory.update(0.6, (0.4, 0.0, 0.0), nothing, *obstacle_returns(nothing, SAFE))
+    assert still.shape[0] == confirmed
+    over = ray_cast_scan(moved, columns=1800, stamp_s=0.7)  # every ring: they pass over it or hit it
+    assert memory.update(0.7, (0.4, 0.0, 0.0), over, *obstacle_returns(over, SAFE)).shape[0] >= confirmed
+    held = len(memory)
+    gone = ray_cast_scan([], columns=1800, stamp_s=0.8)  # the ground behind it, where the rock was
+    assert memory.update(0.8, (0.4, 0.0, 0.0), gone, *obstacle_returns(gone, SAFE)).shape[0] == 0
+    assert len(memory) < held / 2  # seen free: forgotten (not those under the lowest ring's reach)
+
+
 def test_memory_defers_to_the_scan_where_the_scan_can_see() -> None:
     """A remembered trunk that the current scan sees is gone (the scan shows free space there) does
     not block: the memory fills the blind zone only, and holds solid returns only (no grass)."""
