@@ -190,6 +190,15 @@ class DWAConfig:
         memory_radius_m: Remembered returns farther than this from the robot are dropped [m].
         memory_confirm_scans: Scans that must have seen a solid return in a grid cell before the
             memory uses it (2).
+        memory_va: Whether an unreliable scan (``r_point <= r_th``) keeps V_a against the remembered
+            returns of :class:`ObstacleMemory` (``memory_s`` > 0) alone (False, the default; not in
+            the paper; ``solid_va``, where on, takes precedence). Algorithm 1 drops V_a there; the
+            memory holds what the scan can no longer see (a low rock in the blind zone ahead), which
+            the camera, the only judge left, passed into in Scenario 1. The scan's own returns,
+            foliage and grass among them, stay out of V_a as in Algorithm 1.
+        memory_margin_m: Margin added to ``safety_margin_m`` for ``memory_va``'s check [m] (0). A
+            remembered low rock is known by the top of its far side, which the rings saw from
+            afar; its near edge, which the body hid from them, reaches about 0.1 m nearer.
         solid_turn: Whether the fallback's turn in place is checked against the *solid* returns of
             an unreliable scan (True, the default; not in the paper, whose Algorithm 1 has no
             fallback, DESIGN item 9). A trusted scan's turn is checked against all its returns; an
@@ -274,6 +283,8 @@ class DWAConfig:
     memory_s: float = 0.0
     memory_radius_m: float = 2.5
     memory_confirm_scans: int = 2
+    memory_va: bool = False
+    memory_margin_m: float = 0.0
     solid_turn: bool = True
     turn_memory_s: float = 0.0
     turn_scan_age: bool = False
@@ -326,6 +337,9 @@ class DWAConfig:
         require_range(name, "solid_max_incidence_deg", self.solid_max_incidence_deg, 0.0, 89.9)
         require_range(name, "solid_range_noise_m", self.solid_range_noise_m, 0.0, 1.0)
         require_range(name, "memory_s", self.memory_s, 0.0, 600.0)
+        if self.memory_va and self.memory_s <= 0.0:
+            raise ParameterError(name, "memory_va", self.memory_va, "expected memory_s > 0 with it")
+        require_range(name, "memory_margin_m", self.memory_margin_m, 0.0, 10.0)
         require_range(name, "turn_memory_s", self.turn_memory_s, 0.0, 60.0)
         require_range(name, "backoff_mps", self.backoff_mps, 0.0, self.v_max_mps)
         require_range(name, "backoff_max_m", self.backoff_max_m, 0.0, 100.0)
@@ -1122,6 +1136,7 @@ class _LidarHalf(NamedTuple):
     free_d: np.ndarray  # (K,) free path against all of them [m]
     admissible: np.ndarray  # (K,) V_a against all of them
     solid_points: np.ndarray  # (M, 2) the solid ones (empty unless GrASPE with solid_va)
+    remembered: np.ndarray  # (R, 2) the remembered returns among ``points`` (empty without memory_s)
     solid_mask: np.ndarray | None  # (N,) which of ``points`` are solid, when that was computed
     all_solid: bool  # every obstacle return is solid (then V_a against them is ``admissible``)
     ms: float
@@ -1164,6 +1179,9 @@ class DWAPlanner:
         self.overlap = overlap
         self._side = SideThread("dwa-geometry")  # copies and forked children start their own
         self._memory = ObstacleMemory(self.config)
+        self._memory_config = dataclasses.replace(
+            self.config, safety_margin_m=self.config.safety_margin_m + self.config.memory_margin_m
+        )
         self._turn_memory: list[tuple[float, np.ndarray]] = []  # (stamp, (N, 2) odometry-frame xy)
         self._fallback_cycles = 0
         self._fallback_sign = 0.0
@@ -1186,6 +1204,7 @@ class DWAPlanner:
         )
         if c.solid_obstacles:  # scattered returns (grass, foliage) are not obstacles
             points, height, solid = points[solid], height[solid], solid[solid]
+        earlier = np.zeros((0, 2))
         if c.memory_s > 0.0:
             earlier = self._memory.update(now_s, pose, lidar, points, solid, height)
             points = np.concatenate([points, earlier])
@@ -1196,7 +1215,7 @@ class DWAPlanner:
         solid_points = points[solid] if has_predictor and c.solid_va else points[:0]
         computed = c.solid_va or c.solid_obstacles or c.memory_s > 0.0
         ms = (time.perf_counter() - t) * 1e3
-        return _LidarHalf(points, free_d, admissible, solid_points, solid if computed else None,
+        return _LidarHalf(points, free_d, admissible, solid_points, earlier, solid if computed else None,
                           bool(solid.all()), ms, speed)
 
     def _solid_admissible(self, cand: np.ndarray, half: _LidarHalf, timings: dict[str, float]) -> np.ndarray:
@@ -1208,10 +1227,19 @@ class DWAPlanner:
         timings["obstacles_solid"] = (time.perf_counter() - t) * 1e3
         return admissible
 
-    def _admissible(self, cand: np.ndarray, points: np.ndarray,
-                    speed: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(free_d, admissible)`` of the candidates against ``points``, the robot at ``speed``."""
-        c = self.config
+    def _memory_admissible(self, cand: np.ndarray, half: _LidarHalf, timings: dict[str, float]) -> np.ndarray:
+        """V_a against the remembered returns alone, with ``memory_margin_m`` more margin
+        (``memory_va``)."""
+        t = time.perf_counter()
+        admissible = self._admissible(cand, half.remembered, half.speed, self._memory_config)[1]
+        timings["obstacles_memory"] = (time.perf_counter() - t) * 1e3
+        return admissible
+
+    def _admissible(self, cand: np.ndarray, points: np.ndarray, speed: float,
+                    config: DWAConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(free_d, admissible)`` of the candidates against ``points``, the robot at ``speed``
+        (with ``config``'s footprint and margins, the planner's own by default)."""
+        c = self.config if config is None else config
         free_d = obstacle_distance(cand, points, c)
         free_a = np.full(cand.shape[0], np.inf)
         turning = cand[:, 0] <= 0
@@ -1344,12 +1372,15 @@ class DWAPlanner:
         solid_va = c.solid_va and not lidar_trusted and lidar is not None
         if solid_va:  # an unreliable scan keeps V_a against its solid returns (item 6)
             points, admissible = half.solid_points, self._solid_admissible(cand, half, timings)
+        memory_va = c.memory_va and not lidar_trusted and lidar is not None and not solid_va
+        if memory_va:  # an unreliable scan keeps V_a against what the memory holds of the blind zone
+            admissible = self._memory_admissible(cand, half, timings)
         heading = heading_term(traj, goal_fp, c.weights.d_th)
         velocity = velocity_term(cand, c.v_max_mps)
         distance = distance_term(free_d, c.distance_cap_m)
         q = objective(heading, velocity, distance if lidar_trusted else None, c.weights)
         progress = cand[:, 0] >= c.min_speed_mps - 1e-12
-        in_vr = progress & (admissible if lidar_trusted or solid_va else True)
+        in_vr = progress & (admissible if lidar_trusted or solid_va or memory_va else True)
         chosen, rejected = select_candidate(q, in_vr, e_min, c.weights.e_th)
         blocked = False
         if (

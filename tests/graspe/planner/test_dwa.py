@@ -377,6 +377,43 @@ def test_memory_keeps_a_rock_the_body_hides_until_a_beam_sees_through() -> None:
     assert len(memory) < held / 2  # seen free: forgotten (not those under the lowest ring's reach)
 
 
+def _rock_beside(x_robot: float, stamp_s: float, y_lo: float) -> Observation:
+    """A low rock (0.3 m) 2.2 m down the x axis, from ``y_lo`` to 0.4 m further left, seen from
+    ``x_robot``; by 1.35 m the rings pass over it."""
+    rel = 2.2 - x_robot
+    scan = ray_cast_scan([Box((rel, y_lo, 0.0), (rel + 0.3, y_lo + 0.4, 0.3))], columns=1800, stamp_s=stamp_s)
+    return observation(v=0.3, pose=Pose(x=x_robot), lidar=scan, stamp_s=stamp_s)
+
+
+def test_memory_va_keeps_an_unreliable_scans_va_against_the_remembered_rock() -> None:
+    """Under an unreliable scan Algorithm 1 drops V_a, and the robot drives into the rock the rings
+    no longer see; with ``memory_va`` V_a is kept against the remembered returns alone (the scan's own
+    returns stay out), with ``memory_margin_m`` more margin."""
+    unreliable = FakePredictor(constant_e(0.9), r_point=0.2)
+    far, farther, near = _rock_ahead(0.05, 0.0), _rock_ahead(0.0, 0.1), _rock_ahead(1.35, 1.0)
+
+    def straight_on(config: DWAConfig, scans: tuple[Observation, ...]) -> bool:
+        planner = DWAPlanner(config)
+        for obs in scans[:-1]:
+            planner.plan(obs, GOAL_AHEAD, unreliable)
+        d = planner.plan(scans[-1], GOAL_AHEAD, unreliable)
+        assert not d.lidar_trusted
+        return any(c.in_search_space for c in d.candidates if c.w_radps == 0.0 and c.v_mps > 0)
+
+    assert straight_on(DWAConfig(memory_s=5.0), (far, farther, near))  # Algorithm 1: V_a dropped
+    assert not straight_on(DWAConfig(memory_s=5.0, memory_va=True), (far, farther, near))
+    assert straight_on(DWAConfig(memory_s=5.0, memory_va=True), (near,))  # nothing remembered
+    wall = observation(v=0.3, lidar=ray_cast_scan([Box((1.2, -1.0, 0.0), (1.5, 1.0, 1.0))], columns=1800))
+    assert straight_on(DWAConfig(memory_s=5.0, memory_va=True), (wall,))  # the scan's own: not in V_a
+    beside = (_rock_beside(0.05, 0.0, 0.4), _rock_beside(0.0, 0.1, 0.4), _rock_beside(1.35, 1.0, 0.4))
+    assert straight_on(DWAConfig(memory_s=5.0, memory_va=True), beside)  # 0.05 m clear of the margin
+    assert not straight_on(DWAConfig(memory_s=5.0, memory_va=True, memory_margin_m=0.1), beside)
+    with pytest.raises(ParameterError, match="memory_va"):
+        DWAConfig(memory_va=True)
+    with pytest.raises(ParameterError, match="memory_margin_m"):
+        DWAConfig(memory_margin_m=-0.1)
+
+
 def test_memory_defers_to_the_scan_where_the_scan_can_see() -> None:
     """A remembered trunk that the current scan sees is gone (the scan shows free space there) does
     not block: the memory fills the blind zone only, and holds solid returns only (no grass)."""
