@@ -97,7 +97,7 @@ DecisionMode = Literal[
 
 
 # -- configuration --------------------------------------------------------------------------------
-PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn")
+PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn", "tracked-memory")
 """Names of :meth:`DWAConfig.preset` (``graspe run/reproduce/trace --planner``)."""
 
 
@@ -368,9 +368,11 @@ class DWAConfig:
     @classmethod
     def preset(cls, name: str) -> DWAConfig:
         """A named configuration: ``default`` (Algorithm 1 with the parameter table), ``cautious``
-        (:meth:`cautious`), ``solid`` (obstacles are the solid returns only, ``solid_obstacles``) or
+        (:meth:`cautious`), ``solid`` (obstacles are the solid returns only, ``solid_obstacles``),
         ``tracked-turn`` (the fallback's turn checked against the solid returns of the last second,
-        ``turn_memory_s = 1``, and with the scan's age counted, ``turn_scan_age``).
+        ``turn_memory_s = 1``, and with the scan's age counted, ``turn_scan_age``) or
+        ``tracked-memory`` (the tracked turn, and the obstacle memory, ``memory_s = 5``, whose
+        remembered returns keep V_a under an unreliable scan with 0.1 m more margin, ``memory_va``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -383,6 +385,9 @@ class DWAConfig:
             return cls(solid_obstacles=True)
         if name == "tracked-turn":
             return cls(turn_memory_s=1.0, turn_scan_age=True)
+        if name == "tracked-memory":
+            return cls(turn_memory_s=1.0, turn_scan_age=True,
+                       memory_s=5.0, memory_va=True, memory_margin_m=0.1)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property

@@ -131,10 +131,12 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner", choices=PLANNER_PRESETS, default="default",
                    help="planner configuration: default (Algorithm 1 with the parameter table), cautious "
                         "(the safety options of the README), solid (only the solid LiDAR returns are "
-                        "obstacles) or tracked-turn (the fallback's turn checked against the last "
-                        "second's solid returns and the scan's age); the last three are not in the "
+                        "obstacles), tracked-turn (the fallback's turn checked against the last "
+                        "second's solid returns and the scan's age) or tracked-memory (the tracked "
+                        "turn, and V_a kept against the remembered obstacles, a low rock in the "
+                        "blind zone, while the scan is unreliable); the last four are not in the "
                         "paper, and the tables name the methods METHOD+cautious, METHOD+solid, "
-                        "METHOD+tracked-turn")
+                        "METHOD+tracked-turn, METHOD+tracked-memory")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -859,17 +859,21 @@ def test_planning_bench_reports_the_cycle_and_its_stages() -> None:
         bench_planning(DWAPlanner(), None, repeats=0)
 
 
-def test_presets_name_the_default_cautious_solid_and_tracked_turn_configurations() -> None:
-    """``DWAConfig.preset`` gives the default, cautious, solid and tracked-turn configurations by
-    name; an unknown name is refused with the known ones listed."""
+def test_presets_name_the_planner_configurations() -> None:
+    """``DWAConfig.preset`` gives the default, cautious, solid, tracked-turn and tracked-memory
+    configurations by name; an unknown name is refused with the known ones listed."""
     from graspe.planner.dwa import PLANNER_PRESETS
 
-    assert PLANNER_PRESETS == ("default", "cautious", "solid", "tracked-turn")
+    assert PLANNER_PRESETS == ("default", "cautious", "solid", "tracked-turn", "tracked-memory")
     assert DWAConfig.preset("default") == DWAConfig()
     assert DWAConfig.preset("cautious") == DWAConfig.cautious()
     assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
     assert DWAConfig.preset("tracked-turn") == DWAConfig(turn_memory_s=1.0, turn_scan_age=True)
-    with pytest.raises(ParameterError, match="expected one of default, cautious, solid, tracked-turn"):
+    assert DWAConfig.preset("tracked-memory") == DWAConfig(
+        turn_memory_s=1.0, turn_scan_age=True, memory_s=5.0, memory_va=True, memory_margin_m=0.1
+    )
+    known = "default, cautious, solid, tracked-turn, tracked-memory"
+    with pytest.raises(ParameterError, match=f"expected one of {known}"):
         DWAConfig.preset("bold")
 
 
