@@ -190,6 +190,10 @@ class DWAConfig:
         memory_radius_m: Remembered returns farther than this from the robot are dropped [m].
         memory_confirm_scans: Scans that must have seen a solid return in a grid cell before the
             memory uses it (2).
+        memory_trusted: Whether the remembered returns (``memory_s``) join a trusted scan's obstacles
+            (True, the default: V_a, the distance term and the turn see them). False keeps a trusted
+            scan's checks Algorithm 1's, on its own returns, and uses the memory for ``memory_va``
+            only.
         memory_va: Whether an unreliable scan (``r_point <= r_th``) keeps V_a against the remembered
             returns of :class:`ObstacleMemory` (``memory_s`` > 0) alone (False, the default; not in
             the paper; ``solid_va``, where on, takes precedence). Algorithm 1 drops V_a there; the
@@ -283,6 +287,7 @@ class DWAConfig:
     memory_s: float = 0.0
     memory_radius_m: float = 2.5
     memory_confirm_scans: int = 2
+    memory_trusted: bool = True
     memory_va: bool = False
     memory_margin_m: float = 0.0
     solid_turn: bool = True
@@ -339,6 +344,9 @@ class DWAConfig:
         require_range(name, "memory_s", self.memory_s, 0.0, 600.0)
         if self.memory_va and self.memory_s <= 0.0:
             raise ParameterError(name, "memory_va", self.memory_va, "expected memory_s > 0 with it")
+        if not self.memory_trusted and not self.memory_va:
+            raise ParameterError(name, "memory_trusted", self.memory_trusted,
+                                 "expected memory_va with it (the memory would be used nowhere)")
         require_range(name, "memory_margin_m", self.memory_margin_m, 0.0, 10.0)
         require_range(name, "turn_memory_s", self.turn_memory_s, 0.0, 60.0)
         require_range(name, "backoff_mps", self.backoff_mps, 0.0, self.v_max_mps)
@@ -372,7 +380,8 @@ class DWAConfig:
         ``tracked-turn`` (the fallback's turn checked against the solid returns of the last second,
         ``turn_memory_s = 1``, and with the scan's age counted, ``turn_scan_age``) or
         ``tracked-memory`` (the tracked turn, and the obstacle memory, ``memory_s = 5``, whose
-        remembered returns keep V_a under an unreliable scan with 0.1 m more margin, ``memory_va``).
+        remembered returns keep V_a under an unreliable scan with 0.1 m more margin, ``memory_va``,
+        and stay out of a trusted scan's checks, ``memory_trusted = False``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -387,7 +396,7 @@ class DWAConfig:
             return cls(turn_memory_s=1.0, turn_scan_age=True)
         if name == "tracked-memory":
             return cls(turn_memory_s=1.0, turn_scan_age=True,
-                       memory_s=5.0, memory_va=True, memory_margin_m=0.1)
+                       memory_s=5.0, memory_trusted=False, memory_va=True, memory_margin_m=0.1)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
@@ -1141,7 +1150,7 @@ class _LidarHalf(NamedTuple):
     free_d: np.ndarray  # (K,) free path against all of them [m]
     admissible: np.ndarray  # (K,) V_a against all of them
     solid_points: np.ndarray  # (M, 2) the solid ones (empty unless GrASPE with solid_va)
-    remembered: np.ndarray  # (R, 2) the remembered returns among ``points`` (empty without memory_s)
+    remembered: np.ndarray  # (R, 2) the remembered returns (among ``points`` with memory_trusted)
     solid_mask: np.ndarray | None  # (N,) which of ``points`` are solid, when that was computed
     all_solid: bool  # every obstacle return is solid (then V_a against them is ``admissible``)
     ms: float
@@ -1212,8 +1221,9 @@ class DWAPlanner:
         earlier = np.zeros((0, 2))
         if c.memory_s > 0.0:
             earlier = self._memory.update(now_s, pose, lidar, points, solid, height)
-            points = np.concatenate([points, earlier])
-            solid = np.concatenate([solid, np.ones(earlier.shape[0], dtype=bool)])
+            if c.memory_trusted:
+                points = np.concatenate([points, earlier])
+                solid = np.concatenate([solid, np.ones(earlier.shape[0], dtype=bool)])
         free_d, admissible = self._admissible(cand, points, speed)
         if lidar is None and not has_predictor:
             admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity

@@ -388,7 +388,8 @@ def _rock_beside(x_robot: float, stamp_s: float, y_lo: float) -> Observation:
 def test_memory_va_keeps_an_unreliable_scans_va_against_the_remembered_rock() -> None:
     """Under an unreliable scan Algorithm 1 drops V_a, and the robot drives into the rock the rings
     no longer see; with ``memory_va`` V_a is kept against the remembered returns alone (the scan's own
-    returns stay out), with ``memory_margin_m`` more margin."""
+    returns stay out), with ``memory_margin_m`` more margin; with ``memory_trusted`` False a trusted
+    scan's V_a leaves the memory out."""
     unreliable = FakePredictor(constant_e(0.9), r_point=0.2)
     far, farther, near = _rock_ahead(0.05, 0.0), _rock_ahead(0.0, 0.1), _rock_ahead(1.35, 1.0)
 
@@ -408,8 +409,22 @@ def test_memory_va_keeps_an_unreliable_scans_va_against_the_remembered_rock() ->
     beside = (_rock_beside(0.05, 0.0, 0.4), _rock_beside(0.0, 0.1, 0.4), _rock_beside(1.35, 1.0, 0.4))
     assert straight_on(DWAConfig(memory_s=5.0, memory_va=True), beside)  # 0.05 m clear of the margin
     assert not straight_on(DWAConfig(memory_s=5.0, memory_va=True, memory_margin_m=0.1), beside)
+    trusting = DWAConfig(memory_s=5.0, memory_va=True)  # a trusted scan's V_a sees the memory too
+    apart = dataclasses.replace(trusting, memory_trusted=False)  # and here it does not
+    reliable = FakePredictor(constant_e(0.9), r_point=0.8)
+    for config, blocked in ((trusting, True), (apart, False)):
+        planner = DWAPlanner(config)
+        for obs in (far, farther):
+            planner.plan(obs, GOAL_AHEAD, reliable)
+        d = planner.plan(near, GOAL_AHEAD, reliable)
+        assert d.lidar_trusted
+        straight = [c for c in d.candidates if c.w_radps == 0.0 and c.v_mps > 0]
+        assert (not any(c.admissible for c in straight)) == blocked
+    assert not straight_on(apart, (far, farther, near))  # the unreliable scan's V_a still sees it
     with pytest.raises(ParameterError, match="memory_va"):
         DWAConfig(memory_va=True)
+    with pytest.raises(ParameterError, match="memory_trusted"):
+        DWAConfig(memory_s=5.0, memory_trusted=False)
     with pytest.raises(ParameterError, match="memory_margin_m"):
         DWAConfig(memory_margin_m=-0.1)
 
@@ -870,7 +885,8 @@ def test_presets_name_the_planner_configurations() -> None:
     assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
     assert DWAConfig.preset("tracked-turn") == DWAConfig(turn_memory_s=1.0, turn_scan_age=True)
     assert DWAConfig.preset("tracked-memory") == DWAConfig(
-        turn_memory_s=1.0, turn_scan_age=True, memory_s=5.0, memory_va=True, memory_margin_m=0.1
+        turn_memory_s=1.0, turn_scan_age=True, memory_s=5.0, memory_trusted=False, memory_va=True,
+        memory_margin_m=0.1,
     )
     known = "default, cautious, solid, tracked-turn, tracked-memory"
     with pytest.raises(ParameterError, match=f"expected one of {known}"):
