@@ -380,8 +380,8 @@ class DWAConfig:
         ``tracked-turn`` (the fallback's turn checked against the solid returns of the last second,
         ``turn_memory_s = 1``, and with the scan's age counted, ``turn_scan_age``) or
         ``tracked-memory`` (the tracked turn, and the obstacle memory, ``memory_s = 5``, whose
-        remembered returns keep V_a under an unreliable scan with 0.1 m more margin, ``memory_va``,
-        and stay out of a trusted scan's checks, ``memory_trusted = False``).
+        remembered returns join a trusted scan's checks and keep V_a under an unreliable one with
+        0.1 m more margin, ``memory_va``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -396,7 +396,7 @@ class DWAConfig:
             return cls(turn_memory_s=1.0, turn_scan_age=True)
         if name == "tracked-memory":
             return cls(turn_memory_s=1.0, turn_scan_age=True,
-                       memory_s=5.0, memory_trusted=False, memory_va=True, memory_margin_m=0.1)
+                       memory_s=5.0, memory_va=True, memory_margin_m=0.1)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property

@@ -885,8 +885,7 @@ def test_presets_name_the_planner_configurations() -> None:
     assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
     assert DWAConfig.preset("tracked-turn") == DWAConfig(turn_memory_s=1.0, turn_scan_age=True)
     assert DWAConfig.preset("tracked-memory") == DWAConfig(
-        turn_memory_s=1.0, turn_scan_age=True, memory_s=5.0, memory_trusted=False, memory_va=True,
-        memory_margin_m=0.1,
+        turn_memory_s=1.0, turn_scan_age=True, memory_s=5.0, memory_va=True, memory_margin_m=0.1
     )
     known = "default, cautious, solid, tracked-turn, tracked-memory"
     with pytest.raises(ParameterError, match=f"expected one of {known}"):
