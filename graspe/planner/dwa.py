@@ -32,7 +32,10 @@ One planning cycle, in the paper's steps:
    out; but r_point also falls when the robot is close to any solid object, whose returns then fill
    the front half-plane while the range noise hides their planarity from the smoothness at that
    range. Dropping V_a there leaves only the gate
-   between the robot and a trunk a metre away.
+   between the robot and a trunk a metre away. With ``memory_va`` (off by default; not in the paper;
+   the ``tracked-memory`` preset) an unreliable scan keeps a V_a against the obstacle memory's
+   remembered returns alone (item 4), with ``memory_margin_m`` more margin: a low rock the rings no
+   longer see.
 7. Lines 16-24 take the best-Q velocity, ask GrASPE for its ``E_hat`` and, while ``min(E_hat) < e_th``,
    remove it and take the next. Here all K candidates are scored in **one** predictor call and the
    first candidate of ``V_r`` in descending-Q order that passes the gate is chosen
