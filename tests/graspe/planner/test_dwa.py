@@ -309,10 +309,12 @@ def test_unreliable_scan_keeps_va_against_a_trunk() -> None:
     assert printed.w_radps == 0.0 and printed.v_mps == v_top
 
 
-def _rock_ahead(x_robot: float, stamp_s: float, rock_x: float = 2.2) -> Observation:
-    """A low rock (0.3 m, a box 0.3 m deep) ``rock_x`` m down the x axis, seen from ``x_robot``."""
+def _rock_ahead(x_robot: float, stamp_s: float, rock_x: float = 2.2, y_lo: float = -0.4,
+                y_hi: float = 0.4) -> Observation:
+    """A low rock (0.3 m, a box 0.3 m deep, from ``y_lo`` to ``y_hi``) ``rock_x`` m down the x axis,
+    seen from ``x_robot``; by 1.35 m the rings pass over it."""
     rel = rock_x - x_robot
-    scan = ray_cast_scan([Box((rel, -0.4, 0.0), (rel + 0.3, 0.4, 0.3))], columns=1800, stamp_s=stamp_s)
+    scan = ray_cast_scan([Box((rel, y_lo, 0.0), (rel + 0.3, y_hi, 0.3))], columns=1800, stamp_s=stamp_s)
     return observation(v=0.3, pose=Pose(x=x_robot), lidar=scan, stamp_s=stamp_s)
 
 
@@ -377,14 +379,6 @@ def test_memory_keeps_a_rock_the_body_hides_until_a_beam_sees_through() -> None:
     assert len(memory) < held / 2  # seen free: forgotten (not those under the lowest ring's reach)
 
 
-def _rock_beside(x_robot: float, stamp_s: float, y_lo: float) -> Observation:
-    """A low rock (0.3 m) 2.2 m down the x axis, from ``y_lo`` to 0.4 m further left, seen from
-    ``x_robot``; by 1.35 m the rings pass over it."""
-    rel = 2.2 - x_robot
-    scan = ray_cast_scan([Box((rel, y_lo, 0.0), (rel + 0.3, y_lo + 0.4, 0.3))], columns=1800, stamp_s=stamp_s)
-    return observation(v=0.3, pose=Pose(x=x_robot), lidar=scan, stamp_s=stamp_s)
-
-
 def test_memory_va_keeps_an_unreliable_scans_va_against_the_remembered_rock() -> None:
     """Under an unreliable scan Algorithm 1 drops V_a, and the robot drives into the rock the rings
     no longer see; with ``memory_va`` V_a is kept against the remembered returns alone (the scan's own
@@ -406,7 +400,7 @@ def test_memory_va_keeps_an_unreliable_scans_va_against_the_remembered_rock() ->
     assert straight_on(DWAConfig(memory_s=5.0, memory_va=True), (near,))  # nothing remembered
     wall = observation(v=0.3, lidar=ray_cast_scan([Box((1.2, -1.0, 0.0), (1.5, 1.0, 1.0))], columns=1800))
     assert straight_on(DWAConfig(memory_s=5.0, memory_va=True), (wall,))  # the scan's own: not in V_a
-    beside = (_rock_beside(0.05, 0.0, 0.4), _rock_beside(0.0, 0.1, 0.4), _rock_beside(1.35, 1.0, 0.4))
+    beside = tuple(_rock_ahead(x, t, y_lo=0.4, y_hi=0.8) for x, t in ((0.05, 0.0), (0.0, 0.1), (1.35, 1.0)))
     assert straight_on(DWAConfig(memory_s=5.0, memory_va=True), beside)  # 0.05 m clear of the margin
     assert not straight_on(DWAConfig(memory_s=5.0, memory_va=True, memory_margin_m=0.1), beside)
     trusting = DWAConfig(memory_s=5.0, memory_va=True)  # a trusted scan's V_a sees the memory too
