@@ -22,16 +22,60 @@ import numpy as np
 import torch
 
 from graspe.fusion.model import GraspeNet, GraspePredictor, SensorGeometry, get_profile
+from graspe.fusion.runtime import cpu_bf16
 from graspe.fusion.synthetic import DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT, synthetic_observation
+from graspe.interfaces import Observation
+from graspe.params import PlannerParams
 
-__all__ = ["bench_inference", "untrained_predictor"]
+__all__ = ["bench_inference", "compare_predictors", "untrained_predictor"]
 
 
-def untrained_predictor(profile: str = "cpu", variant: str = "graspe", seed: int = 0) -> GraspePredictor:
+def untrained_predictor(
+    profile: str = "cpu", variant: str = "graspe", seed: int = 0, precision: str = "float32"
+) -> GraspePredictor:
     """A predictor with random weights (same cost as a trained one) and the default camera geometry."""
     torch.manual_seed(seed)
     net = GraspeNet(get_profile(profile), variant)
-    return GraspePredictor(net, SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT))
+    return GraspePredictor(
+        net, SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT), precision=precision
+    )
+
+
+def _observations(
+    rng: np.random.Generator, n: int, candidates: int
+) -> tuple[list[Observation], list[np.ndarray]]:
+    """``n`` synthetic observations, each with its own ``candidates`` random (v, w)."""
+    obs = [synthetic_observation(rng, stamp_s=float(i)) for i in range(n)]
+    cands = [
+        np.column_stack([rng.uniform(0.0, 1.5, candidates), rng.uniform(-1.0, 1.0, candidates)]).astype(
+            np.float32
+        )
+        for _ in range(n)
+    ]
+    return obs, cands
+
+
+def compare_predictors(
+    predictor: GraspePredictor, reference: GraspePredictor, candidates: int = 16, n: int = 8,
+    seed: int = 0, e_th: float = PlannerParams().e_th,
+) -> dict[str, Any]:
+    """How far ``predictor``'s E_hat is from ``reference``'s on the synthetic observations of
+    :func:`bench_inference` (the same seed gives the same observations): ``max_abs_diff`` and
+    ``mean_abs_diff`` of E_hat, and ``gate_flips``, the candidates whose ``min(E_hat) >= e_th``
+    differs, of ``gate_candidates``."""
+    obs, cands = _observations(np.random.default_rng(seed), n, candidates)
+    diffs, flips = [], 0
+    for o, c in zip(obs, cands, strict=True):
+        a, b = predictor.predict(o, c).e_hat, reference.predict(o, c).e_hat
+        diffs.append(np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64)))
+        flips += int(np.sum((a.min(axis=1) >= e_th) != (b.min(axis=1) >= e_th)))
+    d = np.concatenate([x.ravel() for x in diffs])
+    return {
+        "max_abs_diff": round(float(d.max()), 5),
+        "mean_abs_diff": round(float(d.mean()), 5),
+        "gate_flips": flips,
+        "gate_candidates": n * candidates,
+    }
 
 
 def bench_inference(
@@ -49,16 +93,9 @@ def bench_inference(
     Returns:
         ``cycle_ms`` (median wall time of ``predict``), ``rate_hz``, ``cycle_ms_p90``,
         ``stages_ms`` (median per stage), ``threads``, ``profile``, ``variant``, ``candidates``,
-        ``repeats``.
+        ``repeats``, ``precision`` (the encoders') and ``cpu_bf16`` (:func:`~graspe.fusion.runtime.cpu_bf16`).
     """
-    rng = np.random.default_rng(seed)
-    obs = [synthetic_observation(rng, stamp_s=float(i)) for i in range(min(repeats + warmup, 8))]
-    cands = [
-        np.column_stack([rng.uniform(0.0, 1.5, candidates), rng.uniform(-1.0, 1.0, candidates)]).astype(
-            np.float32
-        )
-        for _ in range(len(obs))
-    ]
+    obs, cands = _observations(np.random.default_rng(seed), min(repeats + warmup, 8), candidates)
     cycles, stages = [], []
     for i in range(warmup + repeats):
         o, c = obs[i % len(obs)], cands[i % len(obs)]
@@ -75,6 +112,8 @@ def bench_inference(
         "candidates": int(candidates),
         "threads": torch.get_num_threads(),
         "repeats": int(repeats),
+        "precision": predictor.precision,
+        "cpu_bf16": cpu_bf16(),
         "cycle_ms": round(cycle, 3),
         "cycle_ms_p90": round(float(np.percentile(cycles, 90)), 3),
         "rate_hz": round(1000.0 / cycle, 2),

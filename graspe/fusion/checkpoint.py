@@ -92,8 +92,9 @@ class Checkpoint:
         flush_subnormal_weights_(net)
         return net.eval()
 
-    def predictor(self, best: bool = True) -> GraspePredictor:
-        """A :class:`GraspePredictor` with this checkpoint's model and preprocessing."""
+    def predictor(self, best: bool = True, precision: str = "float32") -> GraspePredictor:
+        """A :class:`GraspePredictor` with this checkpoint's model and preprocessing, its encoders
+        run in ``precision`` (``float32`` or ``bfloat16``)."""
         return GraspePredictor(
             self.build_net(best),
             self.camera,
@@ -101,6 +102,7 @@ class Checkpoint:
             self.image_norm,
             self.point_norm,
             self.trajectory,
+            precision=precision,
         )
 
 

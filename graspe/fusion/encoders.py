@@ -136,7 +136,7 @@ class ImgNet(nn.Module):
 
     def forward(self, image: Tensor) -> Tensor:
         """f_img of a batch of images."""
-        x = image.float() / 255.0 if image.dtype == torch.uint8 else image
+        x = image.to(self.mean.dtype) / 255.0 if image.dtype == torch.uint8 else image  # float32, or bfloat16
         x = (x - self.mean) / self.std
         x = self.stages(self.stem(x))
         return torch.sigmoid(self.out_norm(self.fc(x.mean(dim=(2, 3)))))
@@ -319,7 +319,7 @@ class TrajNet(nn.Module):
     def forward(self, trajectory: Tensor, extra: Tensor | None = None) -> Tensor:
         """f_traj of a batch of trajectory images (and their extra vectors, when the net takes them)."""
         x = self.convs[0](trajectory)  # pool the binary uint8 image before converting it
-        x = self.convs[1:](x.float() if x.dtype == torch.uint8 else x).flatten(1)
+        x = self.convs[1:](x.to(self.fc.weight.dtype) if x.dtype == torch.uint8 else x).flatten(1)
         if self.extra_features:
             if extra is None or extra.shape != (x.shape[0], self.extra_features):
                 got = None if extra is None else tuple(extra.shape)

@@ -45,7 +45,7 @@ from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.prior import GeometryPriorParams, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
-from graspe.fusion.runtime import FrozenTraces, keep_heap_pad
+from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, keep_heap_pad
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
@@ -244,6 +244,11 @@ class GraspePredictor:
             (:class:`~graspe.fusion.runtime.FrozenTraces`): they run without holding the interpreter
             lock, so the second thread's work no longer stalls them. The graph and the head, whose
             GAT layer branches on W's values, run as they are.
+        precision: ``"float32"`` (the default) or ``"bfloat16"``: the four encoders of
+            ``inference_net`` run in bfloat16 (:class:`~graspe.fusion.runtime.CastEncoder`; their
+            outputs, the graph and the head stay in float32). About twice as fast for the
+            ``paper`` profile on a CPU with bfloat16 instructions; E_hat moves by up to a few
+            hundredths (README, "Model").
     """
 
     def __init__(
@@ -256,7 +261,12 @@ class GraspePredictor:
         trajectory: TrajectoryImageParams | None = None,
         overlap_reliability: bool = True,
         trace_encoders: bool = True,
+        precision: str = "float32",
     ) -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(
+                f"GraspePredictor: precision must be one of {', '.join(PRECISIONS)} (got {precision!r})"
+            )
         keep_heap_pad()  # no page faults on the cycle's megabyte tensors (graspe.fusion.runtime)
         self.net = net.eval()
         flush_subnormal_weights_(self.net)
@@ -265,6 +275,11 @@ class GraspePredictor:
         self.inference_net = fold_batch_norms(self.net)
         flush_subnormal_weights_(self.inference_net)
         self.inference_net.img_net.to(memory_format=torch.channels_last)
+        self.precision = precision
+        if precision != "float32":
+            dtype = getattr(torch, precision)
+            for name in ("img_net", "point_net", "traj_net", "vel_net"):
+                setattr(self.inference_net, name, CastEncoder(getattr(self.inference_net, name), dtype))
         self.camera = camera
         p, g = net.profile, net.graph_params
         self.preprocessor = Preprocessor.for_profile(

@@ -16,6 +16,12 @@ operations and the second thread's numpy code kept waiting for each other: the e
 6.3 ms beside the second thread against 4.9 ms alone. :class:`FrozenTraces` runs a module as a
 frozen TorchScript trace instead, whose whole forward runs in C++ with the lock released (the
 cpu-profile planning cycle: 11.3 -> 8.5 ms, with bit-identical outputs).
+
+The ``paper`` profile's encoders are bound by arithmetic (ResNet18 at full width on 320 x 240).
+:class:`CastEncoder` runs an encoder in bfloat16 (``GraspePredictor(precision="bfloat16")``): its
+weights and inputs in bfloat16, its output back in float32, so the graph and the head are unchanged.
+On a CPU with bfloat16 dot products (``avx512_bf16``, AMX; :func:`cpu_bf16`) oneDNN's kernels do
+about twice the work a second; elsewhere they are emulated and may be slower.
 """
 
 from __future__ import annotations
@@ -31,7 +37,10 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-__all__ = ["HEAP_PAD_BYTES", "FrozenTraces", "keep_heap_pad"]
+__all__ = ["HEAP_PAD_BYTES", "PRECISIONS", "CastEncoder", "FrozenTraces", "cpu_bf16", "keep_heap_pad"]
+
+PRECISIONS = ("float32", "bfloat16")
+"""The precisions an encoder can run in (:class:`CastEncoder`)."""
 
 _log = logging.getLogger(__name__)
 
@@ -121,3 +130,39 @@ class FrozenTraces:
             _log.warning("FrozenTraces: %s runs untraced: its trace's output differs", name)
             return module, expected
         return traced, expected
+
+
+class CastEncoder(nn.Module):
+    """``module`` run in ``dtype``: its weights converted once, its inputs cast on the way in and
+    its output cast back to float32 on the way out (one module, so that a trace holds the casts).
+    Inputs that are not floating point (ImgNet's uint8 image) are passed as they are: the module
+    scales them in its own dtype.
+
+    Args:
+        module: The encoder (converted in place; pass a copy to keep the original).
+        dtype: ``torch.bfloat16`` (or any floating dtype).
+    """
+
+    def __init__(self, module: nn.Module, dtype: torch.dtype) -> None:
+        super().__init__()
+        self.module = module.to(dtype)
+        self.dtype = dtype
+
+    def forward(self, *inputs: Tensor) -> Tensor:
+        out: Tensor = self.module(*(x.to(self.dtype) if x.is_floating_point() else x for x in inputs))
+        return out.float()
+
+
+@functools.cache
+def cpu_bf16() -> bool | None:
+    """Whether this CPU has bfloat16 dot-product instructions (``avx512_bf16`` or ``amx_bf16`` in
+    ``/proc/cpuinfo``); ``None`` where that file is not there to ask."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    return bool(flags & {"avx512_bf16", "amx_bf16"})
+    except OSError:
+        return None
+    return False

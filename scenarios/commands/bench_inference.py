@@ -17,11 +17,16 @@ def _cmd_bench_inference(args: argparse.Namespace) -> int:
     predictor = _predictor_from_args(args)
     result = bench_inference(predictor, args.candidates, args.repeats, args.warmup, args.seed)
     result["checkpoint"] = args.checkpoint
+    if args.precision != "float32":
+        from graspe.fusion.bench import compare_predictors
+
+        reference = _predictor_from_args(args, "float32")
+        result["against_float32"] = compare_predictors(predictor, reference, args.candidates, seed=args.seed)
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 
 
-def _predictor_from_args(args: argparse.Namespace) -> Any:
+def _predictor_from_args(args: argparse.Namespace, precision: str | None = None) -> Any:
     from graspe.fusion.bench import untrained_predictor
     from graspe.fusion.checkpoint import load_checkpoint
     from graspe.fusion.errors import CheckpointError
@@ -30,8 +35,8 @@ def _predictor_from_args(args: argparse.Namespace) -> Any:
         ckpt = load_checkpoint(args.checkpoint)
         if args.profile is not None and args.profile != ckpt.profile:
             raise CheckpointError(args.checkpoint, f"holds profile {ckpt.profile!r}, not {args.profile!r}")
-        return ckpt.predictor()
-    return untrained_predictor(args.profile or "cpu", args.variant, args.seed)
+        return ckpt.predictor(precision=precision or args.precision)
+    return untrained_predictor(args.profile or "cpu", args.variant, args.seed, precision or args.precision)
 
 
 def _cmd_bench_planning(args: argparse.Namespace) -> int:
@@ -45,7 +50,8 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
     result: dict[str, Any] = {"method": args.method}
     if predictor is not None:
         result.update(
-            profile=predictor.profile.name, variant=predictor.net.variant, checkpoint=args.checkpoint
+            profile=predictor.profile.name, variant=predictor.net.variant, checkpoint=args.checkpoint,
+            precision=predictor.precision,
         )
     result["threads"] = torch.get_num_threads()
     result["planner"] = "cautious" if args.cautious else args.planner
@@ -58,7 +64,11 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
 def register(sub: Any, bench: Any) -> None:
     """Add ``bench inference`` and ``bench planning``."""
     from graspe.fusion.profiles import PROFILES, VARIANTS
+    from graspe.fusion.runtime import PRECISIONS
     from scenarios.commands.run import planner_arg
+
+    precision_help = ("the encoders' precision (default float32; bfloat16: about twice as fast for the "
+                      "paper profile on a CPU with bfloat16 instructions, and E_hat moves a little)")
 
     p = bench.add_parser("inference", help="median cycle time of the prediction model from a raw observation")
     p.add_argument(
@@ -71,6 +81,8 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--candidates", type=int, default=16, help="K candidates per cycle (default 16)")
     p.add_argument("--checkpoint", default=None, help="a trained checkpoint (random weights otherwise)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--precision", choices=PRECISIONS, default="float32",
+                   help=precision_help + "; prints against_float32, how far E_hat moves")
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
@@ -88,6 +100,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--checkpoint", default=None, help="a trained checkpoint (random weights otherwise)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1; the cycle's own second thread uses the other core)")
+    p.add_argument("--precision", choices=PRECISIONS, default="float32", help=precision_help)
     planner_arg(p)
     p.add_argument("--cautious", action="store_true", help="the same as --planner cautious")
     p.add_argument("--repeats", type=int, default=50)

@@ -255,6 +255,50 @@ def test_traced_encoders_give_the_same_prediction(variant: str) -> None:
     np.testing.assert_array_equal(copy_.predict(obs, cands).e_hat, a.e_hat)
 
 
+@pytest.mark.parametrize("variant", ["graspe", "no-agnn"])
+def test_bfloat16_encoders_stay_near_float32_and_run_as_traces(variant: str) -> None:
+    """With ``precision="bfloat16"`` the four encoders run in bfloat16 (each as one trace, casts
+    included), their outputs and everything after them in float32; E_hat stays within a few
+    thousandths of the float32 predictor's (the trained cpu models: under 0.005), also without a
+    camera or a scan; the training net is left in float32."""
+    from graspe.fusion.bench import compare_predictors
+
+    half = untrained_predictor("tiny", variant, seed=5, precision="bfloat16")
+    full = untrained_predictor("tiny", variant, seed=5)
+    assert half.precision == "bfloat16" and full.precision == "float32"
+    rng = np.random.default_rng(6)
+    for obs in (synthetic_observation(np.random.default_rng(3)),
+                dataclasses.replace(synthetic_observation(np.random.default_rng(4)), camera=None),
+                dataclasses.replace(synthetic_observation(np.random.default_rng(5)), lidar=None)):
+        cands = rng.uniform([0, -1], [1.5, 1], (6, 2)).astype(np.float32)
+        a, b = half.predict(obs, cands), full.predict(obs, cands)
+        assert a.e_hat.dtype == b.e_hat.dtype and np.all(np.isfinite(a.e_hat))
+        assert np.abs(a.e_hat - b.e_hat).max() < 0.02
+        assert (a.r_img, a.r_point) == (b.r_img, b.r_point)
+    assert set(half.traces.traced()) == {"img_net", "vel_net", "point_net", "traj_net"}
+    assert half.inference_net.img_net.module.fc.weight.dtype == torch.bfloat16
+    assert half.net.img_net.fc.weight.dtype == torch.float32
+    d = compare_predictors(half, full, candidates=4, n=2)
+    assert 0 < d["max_abs_diff"] < 0.02 and d["mean_abs_diff"] <= d["max_abs_diff"]
+    assert 0 <= d["gate_flips"] <= d["gate_candidates"] == 8
+
+
+def test_cast_encoder_passes_integer_inputs_and_refuses_an_unknown_precision() -> None:
+    """A uint8 image reaches ImgNet as it is (ImgNet scales it in its own dtype), the output is
+    float32; an unknown precision is refused with the known ones named."""
+    from graspe.fusion.runtime import CastEncoder, cpu_bf16
+
+    net = ImgNet(width=4, out_features=5).eval()
+    image = torch.randint(0, 256, (1, 3, 24, 32), dtype=torch.uint8)
+    with torch.inference_mode():
+        ref = net(image)
+        got = CastEncoder(copy.deepcopy(net), torch.bfloat16)(image)
+    assert got.dtype == torch.float32 and torch.allclose(got, ref, atol=0.02)
+    with pytest.raises(ValueError, match="precision must be one of float32, bfloat16"):
+        untrained_predictor("tiny", precision="float16")
+    assert cpu_bf16() in (True, False, None)
+
+
 def test_frozen_traces_keep_a_module_untraced_when_its_trace_fails_or_differs() -> None:
     """A module that cannot be traced, or whose trace does not give its own output, keeps running
     as it is; past ``max_traces`` shapes, new shapes run untraced."""
@@ -407,6 +451,7 @@ def test_bench_reports_cycle_and_stages() -> None:
     r = bench_inference(untrained_predictor("tiny"), candidates=4, repeats=3, warmup=1)
     assert r["cycle_ms"] > 0 and r["rate_hz"] == pytest.approx(1000 / r["cycle_ms"], rel=0.01)
     assert r["threads"] == 1 and r["candidates"] == 4 and "gnn" in r["stages_ms"]
+    assert r["precision"] == "float32" and r["cpu_bf16"] in (True, False, None)
 
 
 def test_paper_profile_builds_and_predicts() -> None:

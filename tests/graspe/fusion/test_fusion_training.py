@@ -440,6 +440,10 @@ def test_commands_train_evaluate_bench(
     )
     bench = json.loads(capsys.readouterr().out)
     assert bench["candidates"] == 4 and bench["threads"] == 1 and bench["cycle_ms"] > 0
+    tiny = ["bench", "inference", "--profile", "tiny", "--candidates", "4", "--repeats", "2", "--warmup", "1"]
+    assert main([*tiny, "--threads", "1", "--precision", "bfloat16", "--json"]) == 0
+    bench = json.loads(capsys.readouterr().out)
+    assert bench["precision"] == "bfloat16" and bench["against_float32"]["gate_candidates"] == 8 * 4
     assert (
         main(["evaluate", "--data", str(data), "--checkpoint", f"x={tmp_path / 'missing.pt'}", "--json"]) == 2
     )
