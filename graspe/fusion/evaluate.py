@@ -201,12 +201,16 @@ def evaluate_checkpoint(
     cache_dir: str | os.PathLike[str] | None = None,
     progress: bool = True,
     best: bool = True,
+    precision: str = "float32",
 ) -> dict[str, Any]:
     """FPR and FNR of a checkpoint's model on one split of a data set (overall and by condition).
 
     The rows go through the checkpoint's own preprocessing (profile sizes, reliability settings);
     the model is the best validation epoch's unless ``best`` is False. Beside the model's scores,
-    ``slower_is_safer`` holds the two ROC areas of the score ``-v`` on the same candidates.
+    ``slower_is_safer`` holds the two ROC areas of the score ``-v`` on the same candidates. With
+    ``precision="bfloat16"`` the predictor's inference copy, its encoders in bfloat16, scores the
+    rows (:class:`~graspe.fusion.model.GraspePredictor`); ``float32`` scores them with the model as
+    trained.
 
     Raises:
         DatasetError: If the split is empty.
@@ -217,13 +221,14 @@ def evaluate_checkpoint(
     from graspe.fusion.train import predict_split, prepare_prior, prepare_split
 
     ckpt = load_checkpoint(checkpoint)
-    predictor = ckpt.predictor(best)
+    predictor = ckpt.predictor(best, precision)
     data = prepare_split(data_dir, split, predictor.preprocessor, cache_dir, progress)
     if data is None:
         raise DatasetError(data_dir, "split", f"no observations in the {split} split")
     if ckpt.prior.enabled:
         data.prior = prepare_prior(data_dir, split, cache_dir, progress, ckpt.prior)
-    e_hat = predict_split(predictor.net, predictor.rasteriser, data)
+    net = predictor.net if precision == "float32" else predictor.inference_net
+    e_hat = predict_split(net, predictor.rasteriser, data)
     out = evaluate_predictions(e_hat, data.labels, data.condition, e_th)
     # the reference a model must beat to be using the scene at all: slower candidates fail less often
     slower = np.repeat(-data.candidates[:, :, :1].astype(np.float64), data.labels.shape[2], axis=2)
@@ -238,6 +243,7 @@ def evaluate_checkpoint(
         split=split,
         epoch=ckpt.best_epoch if best else ckpt.epoch,
         mse=float(np.mean((e_hat - data.labels) ** 2)),
+        precision=precision,
     )
     return out
 

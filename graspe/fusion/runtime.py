@@ -135,8 +135,8 @@ class FrozenTraces:
 class CastEncoder(nn.Module):
     """``module`` run in ``dtype``: its weights converted once, its inputs cast on the way in and
     its output cast back to float32 on the way out (one module, so that a trace holds the casts).
-    Inputs that are not floating point (ImgNet's uint8 image) are passed as they are: the module
-    scales them in its own dtype.
+    Inputs that are not floating point (ImgNet's uint8 image) or ``None`` (TrajNet without an
+    extra input) are passed as they are: the module scales them in its own dtype.
 
     Args:
         module: The encoder (converted in place; pass a copy to keep the original).
@@ -148,8 +148,9 @@ class CastEncoder(nn.Module):
         self.module = module.to(dtype)
         self.dtype = dtype
 
-    def forward(self, *inputs: Tensor) -> Tensor:
-        out: Tensor = self.module(*(x.to(self.dtype) if x.is_floating_point() else x for x in inputs))
+    def forward(self, *inputs: Tensor | None) -> Tensor:
+        cast = (x.to(self.dtype) if x is not None and x.is_floating_point() else x for x in inputs)
+        out: Tensor = self.module(*cast)
         return out.float()
 
 

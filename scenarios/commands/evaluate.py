@@ -34,6 +34,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             args.e_th,
             cache_dir="" if args.no_cache else args.cache_dir,
             progress=not args.json,
+            precision=args.precision,
         )
     if args.lidar_reference:
         results["lidar-collision-check"] = lidar_reference(args.data, args.split, args.e_th)
@@ -74,6 +75,9 @@ def register(sub: Any, bench: Any) -> None:
     )
     p.add_argument("--e-th", type=float, default=0.56, help="success probability threshold e_th (0.56)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--precision", choices=("float32", "bfloat16"), default="float32",
+                   help="the encoders' precision (default float32; bfloat16: as `graspe bench inference "
+                        "--precision bfloat16` runs them)")
     p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")
     p.add_argument("--cache-dir", default=None, help="cache of the preprocessed data (default DATA/.cache)")
     p.add_argument(

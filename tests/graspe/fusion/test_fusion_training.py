@@ -364,6 +364,9 @@ def test_evaluate_checkpoint_by_condition(trained: Path, data: Path) -> None:
     assert r["variant"] == "graspe" and 0.0 <= r["mse"] <= 1.0
     for scores in (r, r["slower_is_safer"]):
         assert "auc_within_observation" in scores and "auc" in scores
+    half = evaluate_checkpoint(trained, data, "test", progress=False, precision="bfloat16")
+    assert half["precision"] == "bfloat16" and r["precision"] == "float32"
+    assert half["samples"] == r["samples"] and abs(half["mse"] - r["mse"]) < 0.01
 
 
 def test_commands_train_evaluate_bench(
