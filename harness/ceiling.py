@@ -30,7 +30,6 @@ check's footprint; each safety margin trades FPR for FNR.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -40,6 +39,7 @@ from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions,
 from graspe.params import GraphParams, PlannerParams
 from graspe.planner.dwa import DWAConfig, obstacle_points, obstacle_returns, predict_trajectory
 from harness.collect import CollectConfig, collect_world, world_seed
+from harness.pool import worker_pool
 from harness.worlds.ground_truth import WorldIndex, auto_substeps, extrapolate
 from harness.worlds.objects import NON_PLIABLE, PLIABLE, Tag
 
@@ -176,7 +176,7 @@ def perception_ceiling(
             if on_world is not None:
                 on_world(job[1])
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with worker_pool(workers) as pool:
             for part in pool.map(_score_one, jobs):
                 parts.append(part)
                 if on_world is not None:

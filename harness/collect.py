@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -46,6 +46,7 @@ from graspe.fusion.dataset import (
 from graspe.interfaces import VelocityCommand
 from graspe.params import GraphParams
 from harness.errors import WorldConfigError
+from harness.pool import worker_pool
 from harness.sensor_models import RENDERERS
 from harness.sim_base import SimConfig
 from harness.worlds.config import Band, WorldConfig
@@ -345,7 +346,7 @@ def collect(cfg: CollectConfig, out_dir: str | Path, workers: int = 2,
             for i in todo:
                 yield _collect_one((cfg, i, str(out)))
             return
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with worker_pool(workers) as pool:
             queue = list(todo)
             running: set[Future[dict[str, Any]]] = set()
             while queue or running:

@@ -11,11 +11,12 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from harness.pool import worker_pool
 from scenarios.io import write_bytes_atomic
 
 RESULTS_FILE = "episodes.jsonl"
@@ -169,7 +170,7 @@ def _run_local(fn: Callable[[EpisodeTask], dict[str, Any]], tasks: Sequence[Epis
         for t in tasks:
             yield fn(t)
         return
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with worker_pool(workers) as pool:
         queue = list(tasks)
         running: set[Future[dict[str, Any]]] = set()
         while queue or running:

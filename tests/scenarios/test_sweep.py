@@ -84,3 +84,25 @@ def test_resuming_with_other_settings_is_refused(tmp_path: Path) -> None:
     with pytest.raises(HarnessError, match="seed=0, and this sweep asks for seed=5"):
         run_sweep(_episode, make_tasks(["s1"], ["a"], 2, seed=5), tmp_path, workers=1)
     assert (tmp_path / RESULTS_FILE).read_bytes() == before
+
+
+def _parallel_sum(task: EpisodeTask) -> dict[str, Any]:
+    import torch
+
+    return {**task_fields(task), "success": bool(torch.ones(64, 64, 64, 64).exp().sum() > 0)}
+
+
+def test_workers_do_not_inherit_the_callers_openmp_pool(tmp_path: Path) -> None:
+    """A caller that ran a parallel torch operation (it trained a model, say) and then starts a
+    parallel sweep gets its records: the workers do not fork from it (a forked child's first
+    parallel operation would wait for the parent's OpenMP threads, which it does not have)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        assert torch.ones(64, 64, 64, 64).exp().sum() > 0
+        records = run_sweep(_parallel_sum, make_tasks(["s1"], ["a"], 2, seed=0), tmp_path, workers=2)
+    finally:
+        torch.set_num_threads(threads)
+    assert [r["success"] for r in records] == [True, True]

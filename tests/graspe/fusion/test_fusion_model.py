@@ -331,6 +331,9 @@ def test_frozen_traces_keep_a_module_untraced_when_its_trace_fails_or_differs() 
 
 
 def _predict_in_child(predictor: GraspePredictor, obs: Observation, cands: np.ndarray, conn: object) -> None:
+    # one torch thread: GNU OpenMP's pool of a parent that ran parallel operations (earlier tests) does
+    # not survive the fork, and a parallel region in the child would wait for it (harness.pool)
+    torch.set_num_threads(1)
     conn.send(predictor.predict(obs, cands).e_hat)  # type: ignore[attr-defined]
 
 
