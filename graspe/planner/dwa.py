@@ -205,7 +205,11 @@ class DWAConfig:
             foliage and grass among them, stay out of V_a as in Algorithm 1.
         memory_margin_m: Margin added to ``safety_margin_m`` for ``memory_va``'s check [m] (0). A
             remembered low rock is known by the top of its far side, which the rings saw from
-            afar; its near edge, which the body hid from them, reaches about 0.1 m nearer.
+            afar; its near edge, which the body hid from them, reaches about 0.1 m nearer. The
+            remembered returns the robot already stands within that margin of (it came there under
+            a trusted scan, with the plain margin) are checked with the plain margin, as the
+            ``contact_margin_m`` rule does (unless that is set): the robot may move along or away
+            from them, not towards them.
         solid_turn: Whether the fallback's turn in place is checked against the *solid* returns of
             an unreliable scan (True, the default; not in the paper, whose Algorithm 1 has no
             fallback, DESIGN item 9). A trusted scan's turn is checked against all its returns; an
@@ -736,8 +740,10 @@ def _contact_split(points_xy: np.ndarray, config: DWAConfig) -> tuple[np.ndarray
     """``(clear, band)``: the points outside the footprint with its margin, and those already inside
     the margin (checked with ``contact_margin_m`` only, so that a return beside or behind the robot
     that is already within the margin does not block every motion, while the body still may not
-    touch it)."""
-    hx, hy = config.half_extent_m
+    touch it). "Within" includes the grid's rounding (one cell), as :func:`collision_index` finds
+    contact to within a cell: a return just outside the margin would otherwise count as clear and
+    still be hit at the first pose."""
+    hx, hy = (h + config.grid_cell_m for h in config.half_extent_m)
     band = (np.abs(points_xy[:, 0]) <= hx) & (np.abs(points_xy[:, 1]) <= hy)
     return points_xy[~band], points_xy[band]
 
@@ -1199,6 +1205,13 @@ class DWAPlanner:
         self._memory_config = dataclasses.replace(
             self.config, safety_margin_m=self.config.safety_margin_m + self.config.memory_margin_m
         )
+        if self.config.memory_margin_m > 0.0 and self.config.contact_margin_m is None:
+            # a remembered return the robot already stands within the extra margin of is held to the
+            # plain margin, and only a motion towards it is refused: otherwise every candidate, a turn
+            # in place included, starts inside the margin and the robot is held stopped beside it
+            self._memory_config = dataclasses.replace(
+                self._memory_config, contact_margin_m=self.config.safety_margin_m
+            )
         self._turn_memory: list[tuple[float, np.ndarray]] = []  # (stamp, (N, 2) odometry-frame xy)
         self._fallback_cycles = 0
         self._fallback_sign = 0.0

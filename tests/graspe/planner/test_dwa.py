@@ -423,6 +423,21 @@ def test_memory_va_keeps_an_unreliable_scans_va_against_the_remembered_rock() ->
         DWAConfig(memory_margin_m=-0.1)
 
 
+def test_memory_va_does_not_hold_the_robot_beside_a_remembered_rock() -> None:
+    """Standing 0.23 m beside a remembered rock (outside the plain margin, inside the memory's extra
+    one, as a robot that came there under a trusted scan does), an unreliable scan's V_a still lets
+    it drive on or turn away; only the turn that swings the body towards the rock is refused."""
+    unreliable = FakePredictor(constant_e(0.9), r_point=0.2)
+    planner = DWAPlanner(DWAConfig.preset("tracked-memory"))
+    for x, t in ((0.05, 0.0), (0.0, 0.1), (1.35, 1.0), (2.0, 1.4)):
+        planner.plan(_rock_ahead(x, t, y_lo=0.4, y_hi=0.8), GOAL_AHEAD, unreliable)
+    d = planner.plan(_rock_ahead(2.35, 1.6, y_lo=0.4, y_hi=0.8), GOAL_AHEAD, unreliable)
+    assert not d.lidar_trusted and d.mode == "best_q" and d.v_mps > 0
+    moving = [c for c in d.candidates if c.v_mps > 0]
+    assert all(c.in_search_space for c in moving if c.w_radps >= 0.0)  # on, or away from the rock
+    assert not any(c.admissible for c in moving if c.w_radps < 0.0)  # the tail swings into it
+
+
 def test_memory_defers_to_the_scan_where_the_scan_can_see() -> None:
     """A remembered trunk that the current scan sees is gone (the scan shows free space there) does
     not block: the memory fills the blind zone only, and holds solid returns only (no grass)."""
