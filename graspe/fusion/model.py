@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -45,7 +46,7 @@ from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.prior import GeometryPriorParams, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
-from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, keep_heap_pad
+from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, cpu_bf16, keep_heap_pad
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
@@ -248,7 +249,8 @@ class GraspePredictor:
             ``inference_net`` run in bfloat16 (:class:`~graspe.fusion.runtime.CastEncoder`; their
             outputs, the graph and the head stay in float32). About twice as fast for the
             ``paper`` profile on a CPU with bfloat16 instructions; E_hat moves by up to a few
-            hundredths (README, "Model").
+            hundredths (README, "Model"). On a CPU without them the kernels are emulated, about ten
+            times slower, and a ``RuntimeWarning`` says so.
     """
 
     def __init__(
@@ -277,6 +279,15 @@ class GraspePredictor:
         self.inference_net.img_net.to(memory_format=torch.channels_last)
         self.precision = precision
         if precision != "float32":
+            if cpu_bf16() is False:
+                warnings.warn(
+                    f"GraspePredictor: precision={precision!r} on a CPU without bfloat16 instructions "
+                    "(no avx512_bf16 or amx_bf16 in /proc/cpuinfo): the encoders' kernels are emulated "
+                    "and slower than float32 (the paper profile's inference about ten times, README "
+                    "\"Model\"); use precision='float32' on this CPU",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
             dtype = getattr(torch, precision)
             for name in ("img_net", "point_net", "traj_net", "vel_net"):
                 setattr(self.inference_net, name, CastEncoder(getattr(self.inference_net, name), dtype))

@@ -299,6 +299,28 @@ def test_cast_encoder_passes_integer_inputs_and_refuses_an_unknown_precision() -
     assert cpu_bf16() in (True, False, None)
 
 
+@pytest.mark.parametrize(("has_bf16", "warns"), [(False, True), (True, False), (None, False)])
+def test_bfloat16_on_a_cpu_without_bfloat16_instructions_warns(
+    monkeypatch: pytest.MonkeyPatch, has_bf16: bool | None, warns: bool
+) -> None:
+    """A bfloat16 predictor on a CPU known to lack bfloat16 instructions warns that its kernels are
+    emulated (about ten times slower); a CPU with them, or one that cannot be asked, does not, and
+    float32 never does."""
+    import warnings
+
+    import graspe.fusion.model as model
+
+    monkeypatch.setattr(model, "cpu_bf16", lambda: has_bf16)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        untrained_predictor("tiny", precision="bfloat16")
+        untrained_predictor("tiny")
+    msgs = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
+    assert len([m for m in msgs if "without bfloat16 instructions" in m]) == int(warns)
+    if warns:
+        assert "precision='float32'" in msgs[0]
+
+
 def test_frozen_traces_keep_a_module_untraced_when_its_trace_fails_or_differs() -> None:
     """A module that cannot be traced, or whose trace does not give its own output, keeps running
     as it is; past ``max_traces`` shapes, new shapes run untraced."""
