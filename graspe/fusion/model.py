@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import time
 import warnings
 from collections.abc import Callable
@@ -47,6 +48,7 @@ from graspe.fusion.prior import GeometryPriorParams, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, cpu_bf16, keep_heap_pad
+from graspe.fusion.tagger import FEATURES, HIDDEN, ReturnTagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
@@ -87,6 +89,32 @@ class SensorGeometry:
         return cls(CameraIntrinsics(**d["intrinsics"]), MountPose(**d["mount"]))
 
 
+class TaggerBuffers(nn.Module):
+    """The return tagger (:class:`~graspe.fusion.tagger.ReturnTagger`) as buffers of the model, so that
+    a checkpoint carries the tagger its model was trained with. Not trained with the model: it is
+    trained first (``graspe train-tagger``) and copied in (:meth:`load_tagger_`)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        widths = [FEATURES, *HIDDEN, 1]
+        self.register_buffer("mean", torch.zeros(FEATURES))
+        self.register_buffer("std", torch.ones(FEATURES))
+        self.register_buffer("threshold", torch.tensor(0.5))
+        for i, (a, b) in enumerate(itertools.pairwise(widths)):
+            self.register_buffer(f"w{i}", torch.zeros(a, b))
+            self.register_buffer(f"b{i}", torch.zeros(b))
+
+    def load_tagger_(self, tagger: ReturnTagger) -> None:
+        """Copy ``tagger``'s arrays in."""
+        with torch.no_grad():
+            for name, value in tagger.arrays().items():
+                getattr(self, name).copy_(torch.as_tensor(np.asarray(value, np.float32)))
+
+    def tagger(self) -> ReturnTagger:
+        """The tagger these buffers hold."""
+        return ReturnTagger.from_arrays(dict(self.named_buffers()))
+
+
 class GraspeNet(nn.Module):
     """Encoders, reliability-aware graph and head: ``E_hat = psi(O_t)`` for a batch of candidates.
 
@@ -96,7 +124,8 @@ class GraspeNet(nn.Module):
         graph: lambda (Eq. 7) and the horizon T.
         history_steps: Steps of V_t (50).
         prior: Whether TrajNet takes the geometric prior (:mod:`graspe.fusion.prior`; not in the
-            paper, off by default).
+            paper, off by default). With its tagged rows the model holds the return tagger
+            (``return_tagger``, :class:`TaggerBuffers`).
 
     Shapes (``B`` observations, ``S`` candidates over all of them):
         - images: ``(B, 3, h, w)`` uint8; points: ``(B, N_p, 3)``; velocity: ``(B, 50, 2)``
@@ -132,6 +161,7 @@ class GraspeNet(nn.Module):
         tw, th = p.trajectory_size
         self.traj_net = TrajNet(th, tw, p.traj_channels, lay.n_traj, self.prior.features(t))
         self.vel_net = VelNet(p.vel_channels, history_steps, lay.n_vel)
+        self.return_tagger = TaggerBuffers() if self.prior.tagged else None
         self.head: AGNN | ConvHead
         if self.variant == "no-agnn":
             self.head = ConvHead(lay.n, t, p.gnn_channels, p.dense_hidden, p.dropout)
@@ -299,6 +329,7 @@ class GraspePredictor:
         self.rasteriser = TrajectoryRasteriser(
             camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory
         )
+        self.tagger = net.return_tagger.tagger() if net.return_tagger is not None else None
         self.overlap_reliability = overlap_reliability
         self.traces = FrozenTraces(trace_encoders)
         self._side = SideThread("graspe-side")  # copies and forked children start their own
@@ -422,7 +453,8 @@ class GraspePredictor:
         def timed_prior() -> np.ndarray:
             t = time.perf_counter()
             g = self.net.graph_params
-            out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s, params=self.net.prior)
+            out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s, params=self.net.prior,
+                                 tagger=self.tagger)
             timings["prior"] = (time.perf_counter() - t) * 1e3
             return out
 

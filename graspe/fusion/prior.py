@@ -14,6 +14,9 @@ what the geometry says about the candidate and the graph weighs it against the c
 the reliabilities. With ``wide_margin_m`` set, a third check follows: the solid returns again, with
 that margin around the footprint instead of the planner's ``safety_margin_m`` (a LiDAR sees only the
 top of a low rock, which lies inside the return it shows; the wider margin reaches the rock's flank).
+With ``tagged`` set, the same check follows against the returns the model's return tagger
+(:mod:`graspe.fusion.tagger`, learnt from the collection's ground-truth tags) takes for trees, bushes
+and rocks, and, with ``wide_margin_m`` too, once more with the wide margin.
 What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
 """
@@ -26,16 +29,21 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from graspe.fusion.tagger import ReturnTagger
     from graspe.interfaces import LidarScan
     from graspe.planner.dwa import DWAConfig
 
-__all__ = ["PRIOR_CHECKS", "WIDE_CHECK", "GeometryPriorParams", "geometry_prior"]
+__all__ = ["PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK", "GeometryPriorParams", "geometry_prior"]
 
 PRIOR_CHECKS: tuple[str, ...] = ("all_returns", "solid_returns")
 """The checks of the prior, in the order of its rows (without ``wide_margin_m``)."""
 
 WIDE_CHECK = "solid_returns_wide"
 """The third row's check, with ``wide_margin_m``."""
+
+TAGGED_CHECKS: tuple[str, str] = ("tagged_returns", "tagged_returns_wide")
+"""The tagged rows' checks: the tagger's non-pliable returns at the planner's margin, and (with
+``wide_margin_m``) at the wide margin."""
 
 
 @dataclass(frozen=True)
@@ -46,21 +54,28 @@ class GeometryPriorParams:
         enabled: TrajNet takes :func:`geometry_prior`'s values beside the trajectory image.
         wide_margin_m: ``None`` (checkpoints before it): two rows. A margin [m]: a third row, the
             solid returns' check with this margin around the footprint.
+        tagged: Rows for the returns the model's return tagger (:mod:`graspe.fusion.tagger`) takes
+            for non-pliable: at the planner's margin, and with ``wide_margin_m`` at that margin too.
     """
 
     enabled: bool = False
     wide_margin_m: float | None = None
+    tagged: bool = False
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
         if m is not None and not (isinstance(m, int | float) and 0.0 < m <= 1.0):
             raise ValueError(f"GeometryPriorParams.wide_margin_m: expected None or a margin in (0, 1] m, "
                              f"got {m!r}")
+        if self.tagged and not self.enabled:
+            raise ValueError("GeometryPriorParams.tagged: the tagged rows are rows of the prior; set enabled")
 
     @property
     def checks(self) -> tuple[str, ...]:
         """The checks, in the order of the rows."""
-        return PRIOR_CHECKS + ((WIDE_CHECK,) if self.wide_margin_m is not None else ())
+        wide = self.wide_margin_m is not None
+        tagged = TAGGED_CHECKS[: 1 + int(wide)] if self.tagged else ()
+        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged
 
     def features(self, horizon: int) -> int:
         """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off)."""
@@ -74,10 +89,12 @@ def geometry_prior(
     step_dt_s: float,
     config: DWAConfig | None = None,
     params: GeometryPriorParams | None = None,
+    tagger: ReturnTagger | None = None,
 ) -> np.ndarray:
     """``(K, C T)`` float32: per candidate, the all-returns check's T free flags, then the
     solid-returns check's (1 through the last free step, 0 from the first contact on), then, with
-    ``params.wide_margin_m``, the solid-returns check's with that margin (C = 2 or 3).
+    ``params.wide_margin_m``, the solid-returns check's with that margin, then with ``params.tagged``
+    the tagged returns' check (and with the wide margin); C is ``len(params.checks)``.
 
     Args:
         scan: The observation's scan (``None``: nothing in the way, all ones).
@@ -86,25 +103,41 @@ def geometry_prior(
         step_dt_s: Time between label steps [s]; step t is at ``(t + 1) step_dt_s``.
         config: Footprint, margin and obstacle heights (``DWAConfig()``, the planner's default).
         params: Which rows (``None``: the two of :data:`PRIOR_CHECKS`).
+        tagger: The return tagger, for ``params.tagged``.
+
+    Raises:
+        ValueError: If ``params.tagged`` is set and no ``tagger`` is given.
     """
     from dataclasses import replace
 
     from graspe.planner.dwa import DWAConfig, collision_index, obstacle_returns, predict_trajectory
 
     cfg = DWAConfig() if config is None else config
-    wide = None if params is None else params.wide_margin_m
-    rows = len(GeometryPriorParams(wide_margin_m=wide).checks)
+    p = GeometryPriorParams(enabled=True) if params is None else params
+    wide = p.wide_margin_m
+    if p.tagged and tagger is None:
+        raise ValueError("geometry_prior: the prior's tagged rows need the model's return tagger")
+    rows = len(replace(p, enabled=True).checks)
     cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
     t = int(horizon)
     out = np.ones((cand.shape[0], rows, t), dtype=np.float32)
     if scan is None or cand.shape[0] == 0:
         return out.reshape(cand.shape[0], rows * t)
-    points, solid, _ = obstacle_returns(scan, cfg, with_solid=True)
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
     steps = np.arange(t)
+    wide_cfg = None if wide is None else replace(cfg, safety_margin_m=float(wide))
+    if p.tagged:
+        assert tagger is not None
+        points, solid, tagged = tagger.tag_scan(scan, cfg)
+    else:
+        points, solid, _ = obstacle_returns(scan, cfg, with_solid=True)
     checks = [(points, cfg), (points[solid], cfg)]
-    if wide is not None:
-        checks.append((checks[1][0], replace(cfg, safety_margin_m=float(wide))))
+    if wide_cfg is not None:
+        checks.append((checks[1][0], wide_cfg))
+    if p.tagged:
+        checks.append((points[tagged], cfg))
+        if wide_cfg is not None:
+            checks.append((points[tagged], wide_cfg))
     for row, (pts, check) in enumerate(checks):
         first = collision_index(trajectories, pts, check)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)

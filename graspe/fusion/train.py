@@ -51,6 +51,7 @@ from graspe.fusion.model import GraspeNet, SensorGeometry, canonical_variant, ge
 from graspe.fusion.preprocess import Preprocessor
 from graspe.fusion.prior import GeometryPriorParams
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
+from graspe.fusion.tagger import ReturnTagger, load_tagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams, TrainingParams
 from graspe.validation import require_positive, require_positive_int
@@ -119,6 +120,9 @@ class TrainConfig:
             its trajectory image (:mod:`graspe.fusion.prior`; not in the paper, off by default).
         geometry_prior_wide_m: With the prior, a third row: the solid returns' check with this
             margin around the footprint [m] (``None``, the default: the two rows).
+        prior_tagger: With the prior, the path of a return tagger (``graspe train-tagger``): the
+            prior gains its tagged rows (:class:`~graspe.fusion.prior.GeometryPriorParams`
+            ``tagged``) and the model carries the tagger (``None``, the default: no tagged rows).
     """
 
     profile: str = "cpu"
@@ -137,9 +141,13 @@ class TrainConfig:
     rank_scale: float = 0.1
     geometry_prior: bool = False
     geometry_prior_wide_m: float | None = None
+    prior_tagger: str | None = None
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        if self.prior_tagger is not None and not self.geometry_prior:
+            raise ValueError("TrainConfig.prior_tagger: the tagged rows are rows of the geometric prior; "
+                             "set geometry_prior too")
         if self.geometry_prior_wide_m is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.geometry_prior_wide_m: the wide row is a row of the geometric "
                              "prior; set geometry_prior too")
@@ -291,11 +299,12 @@ def prepare_prior(
     cache_dir: str | os.PathLike[str] | None = None,
     progress: bool = True,
     params: GeometryPriorParams | None = None,
+    tagger: ReturnTagger | None = None,
 ) -> np.ndarray | None:
-    """The geometric prior (:func:`~graspe.fusion.prior.geometry_prior`, the rows of ``params``) of
-    every candidate of ``split``: ``(M, K, C T)`` uint8 in the row order of :func:`prepare_split`
-    (``None`` when the split is empty). Cached beside the prepared split (``prior-SPLIT-KEY.npz``),
-    keyed by the shards and the rows."""
+    """The geometric prior (:func:`~graspe.fusion.prior.geometry_prior`, the rows of ``params``, the
+    tagged ones with ``tagger``) of every candidate of ``split``: ``(M, K, C T)`` uint8 in the row
+    order of :func:`prepare_split` (``None`` when the split is empty). Cached beside the prepared
+    split (``prior-SPLIT-KEY.npz``), keyed by the shards, the rows and the tagger's weights."""
     from tqdm import tqdm
 
     from graspe.fusion.prior import geometry_prior
@@ -307,6 +316,10 @@ def prepare_prior(
     wide = None if params is None else params.wide_margin_m
     if wide is not None:  # the two-row prior keeps its cache key
         key["wide_margin_m"] = wide
+    if params is not None and params.tagged:
+        if tagger is None:
+            raise ValueError("prepare_prior: the prior's tagged rows need the return tagger")
+        key["tagger"] = tagger.digest()
     cache = _cache_file(data_dir, cache_dir, "prior", split, key)
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as npz:
@@ -319,7 +332,7 @@ def prepare_prior(
             t, dt = int(shard.meta.horizon), float(shard.meta.step_dt_s)
             for i in range(len(shard)):
                 obs = observation_from_record(shard, i)
-                g = geometry_prior(obs.lidar, shard.candidates[i], t, dt, params=params)
+                g = geometry_prior(obs.lidar, shard.candidates[i], t, dt, params=params, tagger=tagger)
                 rows.append(g.astype(np.uint8))
                 bar.update(1)
     if not rows:
@@ -467,11 +480,13 @@ def train(
     if train_set is None:
         raise DatasetError(data_dir, "split", "no observations in the train split")
     val_set = prepare_split(data_dir, "val", pre, cache_dir, progress)
-    prior = GeometryPriorParams(enabled=config.geometry_prior, wide_margin_m=config.geometry_prior_wide_m)
+    tagger = None if config.prior_tagger is None else load_tagger(config.prior_tagger)
+    prior = GeometryPriorParams(enabled=config.geometry_prior, wide_margin_m=config.geometry_prior_wide_m,
+                                tagged=tagger is not None)
     if prior.enabled:
-        train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior)
+        train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger)
         if val_set is not None:
-            val_set.prior = prepare_prior(data_dir, "val", cache_dir, progress, prior)
+            val_set.prior = prepare_prior(data_dir, "val", cache_dir, progress, prior, tagger)
     meta = train_set.meta
     graph = GraphParams(horizon=int(meta.horizon), step_dt_s=float(meta.step_dt_s))
     camera = SensorGeometry(meta.camera_intrinsics, meta.camera_mount)
@@ -489,11 +504,15 @@ def train(
         "batch_observations": config.batch,
         "threads": torch.get_num_threads(),
         "data": _data_summary(data_dir),
+        "prior_tagger_digest": None if tagger is None else tagger.digest(),
     }
 
     torch.manual_seed(config.seed)
     np_rng = np.random.default_rng(config.seed)
     net = GraspeNet(profile, config.variant, graph, prior=prior)
+    if tagger is not None:
+        assert net.return_tagger is not None
+        net.return_tagger.load_tagger_(tagger)
     opt = make_optimizer(config, net.parameters())
     ckpt = Checkpoint(
         profile.name,
@@ -521,6 +540,7 @@ def train(
             "rank_scale": 0.1,
             "geometry_prior": False,
             "geometry_prior_wide_m": None,
+            "prior_tagger_digest": None,
         }
         keys = (
             "profile",
@@ -537,6 +557,7 @@ def train(
             "rank_scale",
             "geometry_prior",
             "geometry_prior_wide_m",
+            "prior_tagger_digest",
         )
         same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

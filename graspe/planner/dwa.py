@@ -507,14 +507,26 @@ def obstacle_returns(
     """``(points, solid, height)``: the obstacle returns' ``(N, 2)`` xy [m] (:func:`obstacle_points`),
     ``(N,)`` bool, whether each lies on a locally consistent surface (:func:`solid_returns`; all
     False without ``with_solid``), and ``(N,)`` their heights z [m], all in the footprint frame.
+    Their cells of the organised scan are :func:`obstacle_cells`'.
+    """
+    if scan is None:
+        return np.zeros((0, 2)), np.zeros(0, dtype=bool), np.zeros(0)
+    rows, cols, xy, z = obstacle_cells(scan, config)
+    solid = solid_returns(scan, rows, cols, config) if with_solid else np.zeros(rows.size, dtype=bool)
+    return xy, solid, z
+
+
+def obstacle_cells(
+    scan: LidarScan, config: DWAConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(rows, cols, xy, z)`` of the obstacle returns (:func:`obstacle_points`): their ring and
+    column in the organised scan, ``(N, 2)`` xy and ``(N,)`` height z in the footprint frame [m].
 
     Only the returns that can pass both of :func:`obstacle_points`' tests are turned into points, in
     the arithmetic of :meth:`~graspe.interfaces.LidarScan.points_footprint`: a point of range r lies at
     least ``r - |t|`` from the footprint origin (t the mount's offset), so with a height of at most
     ``z_max`` in magnitude its horizontal distance is at least ``sqrt((r - |t|)^2 - z_max^2)``.
     """
-    if scan is None:
-        return np.zeros((0, 2)), np.zeros(0, dtype=bool), np.zeros(0)
     reach = config.v_max_mps * config.horizon_s + math.hypot(*config.half_extent_m) + 0.1  # [m]
     z_abs = max(abs(config.obstacle_min_height_m), abs(config.obstacle_max_height_m))
     t = scan.mount.translation()
@@ -537,11 +549,7 @@ def obstacle_returns(
             keep &= (np.abs(pts[:, 0]) > 0.5 * config.footprint_length_m) | (
                 np.abs(pts[:, 1]) > 0.5 * config.footprint_width_m
             )
-    if with_solid:
-        solid = solid_returns(scan, rows[keep], cols[keep], config)
-    else:
-        solid = np.zeros(int(keep.sum()), dtype=bool)
-    return np.ascontiguousarray(pts[keep, :2]), solid, np.ascontiguousarray(pts[keep, 2])
+    return rows[keep], cols[keep], np.ascontiguousarray(pts[keep, :2]), np.ascontiguousarray(pts[keep, 2])
 
 
 def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: DWAConfig) -> np.ndarray:
@@ -1619,6 +1627,7 @@ __all__ = [
     "footprint_samples",
     "heading_term",
     "objective",
+    "obstacle_cells",
     "obstacle_distance",
     "obstacle_points",
     "obstacle_returns",

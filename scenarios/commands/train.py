@@ -27,8 +27,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lr_schedule=args.lr_schedule,
         rank_weight=args.rank_weight,
         rank_scale=args.rank_scale,
-        geometry_prior=args.geometry_prior or args.geometry_prior_wide is not None,
+        geometry_prior=args.geometry_prior
+        or args.geometry_prior_wide is not None
+        or args.prior_tagger is not None,
         geometry_prior_wide_m=args.geometry_prior_wide,
+        prior_tagger=args.prior_tagger,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -63,9 +66,44 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any, bench: Any) -> None:
-    """Add ``train`` and ``export-model``."""
+    """Add ``train``, ``train-tagger`` and ``export-model``."""
     register_export(sub)
     _register_train(sub)
+    _register_train_tagger(sub)
+
+
+def _cmd_train_tagger(args: argparse.Namespace) -> int:
+    from graspe.fusion.tagger import TaggerConfig, save_tagger, train_tagger
+
+    config = TaggerConfig(epochs=args.epochs, returns_per_scan=args.returns_per_scan, seed=args.seed,
+                          threshold=args.threshold)
+    t0 = time.perf_counter()
+    tagger = train_tagger(args.data, config, progress=not args.quiet, threads=args.threads)
+    out = save_tagger(args.out, tagger)
+    result = {"out": str(out), "seconds": round(time.perf_counter() - t0, 1), **tagger.report}
+    print(json.dumps(result, indent=None if args.json else 2))
+    return 0
+
+
+def _register_train_tagger(sub: Any) -> None:
+    """Add ``train-tagger``."""
+    p = sub.add_parser(
+        "train-tagger",
+        help="train the return tagger (which LiDAR returns are trees, bushes, rocks) on a data set's "
+        "ground-truth lidar_tags, for the geometric prior's tagged rows (not in the paper)",
+    )
+    p.add_argument("--data", required=True, help="data set directory (graspe collect, with lidar_tags)")
+    p.add_argument("--out", required=True, help="tagger file to write (.npz)")
+    p.add_argument("--epochs", type=int, default=8, help="passes over the sampled returns (default 8)")
+    p.add_argument("--returns-per-scan", type=int, default=512,
+                   help="obstacle returns drawn from each training scan (default 512)")
+    p.add_argument("--threshold", type=float, default=0.5,
+                   help="probability from which a return counts as non-pliable (default 0.5)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--json", action="store_true", help="compact JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_train_tagger)
 
 
 def _register_train(sub: Any) -> None:
@@ -116,6 +154,14 @@ def _register_train(sub: Any) -> None:
         metavar="M",
         help="the geometric prior with a third row: the solid returns' check with M m of margin around "
         "the footprint instead of the planner's 0.1 (implies --geometry-prior)",
+    )
+    p.add_argument(
+        "--prior-tagger",
+        default=None,
+        metavar="FILE",
+        help="the geometric prior with tagged rows: the check against the returns this return tagger "
+        "(graspe train-tagger) takes for trees, bushes and rocks; the checkpoint carries the tagger "
+        "(implies --geometry-prior; not in the paper)",
     )
     p.add_argument(
         "--optimizer",

@@ -1,0 +1,508 @@
+"""The return tagger: which of a scan's obstacle returns lie on trees, bushes and rocks (not in the paper).
+
+The planner's collision check treats every return between the ground and the robot's top as an
+obstacle (:func:`~graspe.planner.dwa.obstacle_returns`), so tall grass and hanging leaves are walls
+to it; the solid-returns test (:func:`~graspe.planner.dwa.solid_returns`) is a hand-made reading of
+the scan that drops most scattered returns. ``graspe ceiling`` measures what a perfect split of the
+returns into pliable and non-pliable would give the check (the FNR of the solid check, 0.11, falls
+to 0.03 at the same margin). The tagger learns that split from the collection's ground-truth
+``lidar_tags``: a small perceptron over a neighbourhood of each obstacle return in the organised scan,
+
+- the return itself: range, height, horizontal distance, elevation, the solid test's verdict;
+- its ring: the range steps to the returns 1, 2, 3, 5, 8 and 12 columns to each side (and whether
+  they exist), and the spread and density of the returns within 6 columns;
+- its column: the range step to the return of every ring (a curtain of leaves lets the lower beams
+  through; a trunk stops all of them at the same range).
+
+It runs in numpy (a few thousand returns a scan, well under a millisecond of arithmetic) and is
+trained in seconds (:func:`train_tagger`). Its verdicts feed the geometric prior's tagged rows
+(:class:`~graspe.fusion.prior.GeometryPriorParams` ``tagged``); the weights travel inside the model's
+checkpoint (:class:`TaggerBuffers`), so a checkpoint carries the tagger it was trained with.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import math
+import os
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from graspe.atomic import write_atomic
+from graspe.validation import require_positive, require_positive_int
+
+if TYPE_CHECKING:
+    from graspe.interfaces import LidarScan
+    from graspe.planner.dwa import DWAConfig
+
+__all__ = [
+    "COLUMN_OFFSETS",
+    "FEATURES",
+    "HIDDEN",
+    "TAGGER_FORMAT",
+    "ReturnTagger",
+    "TaggerConfig",
+    "TaggerError",
+    "load_tagger",
+    "return_features",
+    "save_tagger",
+    "tagger_targets",
+    "train_tagger",
+]
+
+TAGGER_FORMAT = "graspe-return-tagger-1"
+"""Format and feature version of a saved tagger (a change of :func:`return_features` bumps it)."""
+
+COLUMN_OFFSETS: tuple[int, ...] = (1, 2, 3, 5, 8, 12)
+"""Columns to each side whose range step is a feature."""
+
+_WINDOW = 6  # columns to each side for the spread and density
+_STEP_CLIP_M = 3.0  # range steps are clipped to +-3 m; a missing return counts as +3 m
+HIDDEN: tuple[int, ...] = (64, 64)
+"""Widths of the perceptron's hidden layers."""
+
+_NON_OBSTACLE_NAMES = ("ground", "robot")
+
+
+def _n_features(rings: int) -> int:
+    return 5 + 4 * len(COLUMN_OFFSETS) + 2 + 2 * rings
+
+
+FEATURES = _n_features(16)
+"""Features of a return of a 16-ring scan (:func:`return_features`)."""
+
+
+class TaggerError(ValueError):
+    """A tagger file that is missing, malformed or made for other features."""
+
+    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
+        super().__init__(f"return tagger {path}: {reason}")
+        self.path = Path(path)
+        self.reason = reason
+
+
+def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: np.ndarray,
+                    xy: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``(N, F)`` float32 features of the returns at ``(rows, cols)`` (see the module docstring).
+
+    Args:
+        scan: The organised scan.
+        rows, cols: ``(N,)`` the returns' cells (:func:`~graspe.planner.dwa.obstacle_cells`).
+        solid: ``(N,)`` the solid test's verdicts.
+        xy, z: ``(N, 2)`` and ``(N,)`` the returns in the footprint frame [m].
+    """
+    ranges = np.asarray(scan.ranges_m, dtype=np.float32)
+    n_rings, n_cols = ranges.shape
+    rows = np.asarray(rows, dtype=np.int64)
+    cols = np.asarray(cols, dtype=np.int64)
+    n = rows.size
+    out = np.empty((n, _n_features(n_rings)), dtype=np.float32)
+    if n == 0:
+        return out
+    _, circular = scan.azimuth_step()
+    r0 = ranges[rows, cols]
+    out[:, 0] = r0
+    out[:, 1] = z
+    out[:, 2] = np.hypot(xy[:, 0], xy[:, 1])
+    out[:, 3] = np.asarray(scan.elevation_rad, dtype=np.float32)[rows]
+    out[:, 4] = solid
+
+    def at(c: np.ndarray) -> np.ndarray:
+        if circular:
+            return ranges[rows, c % n_cols]
+        r = np.full(n, np.nan, dtype=np.float32)
+        inside = (c >= 0) & (c < n_cols)
+        r[inside] = ranges[rows[inside], c[inside]]
+        return r
+
+    def steps(r: np.ndarray, into: int) -> None:
+        there = np.isfinite(r)
+        out[:, into] = np.where(there, np.clip(r - r0, -_STEP_CLIP_M, _STEP_CLIP_M), _STEP_CLIP_M)
+        out[:, into + 1] = there
+
+    k = 5
+    for o in COLUMN_OFFSETS:
+        for sign in (-1, 1):
+            steps(at(cols + sign * o), k)
+            k += 2
+    window = np.stack([at(cols + o) for o in range(-_WINDOW, _WINDOW + 1)], axis=1)
+    there = np.isfinite(window)
+    count = there.sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        mean = np.where(there, window, 0.0).sum(axis=1) / np.maximum(count, 1)
+        var = np.where(there, (window - mean[:, None]) ** 2, 0.0).sum(axis=1) / np.maximum(count, 1)
+    out[:, k] = np.minimum(np.sqrt(var), _STEP_CLIP_M)
+    out[:, k + 1] = count / window.shape[1]
+    k += 2
+    column = ranges[:, cols].T  # (N, rings)
+    there = np.isfinite(column)
+    out[:, k : k + n_rings] = np.where(there, np.clip(column - r0[:, None], -_STEP_CLIP_M, _STEP_CLIP_M),
+                                       _STEP_CLIP_M)
+    out[:, k + n_rings : k + 2 * n_rings] = there
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ReturnTagger:
+    """The trained perceptron: standardisation, then ``len(HIDDEN)`` ReLU layers and a logistic output.
+
+    Attributes:
+        mean, std: ``(F,)`` feature standardisation.
+        weights: ``(in, out)`` matrices, one per layer. biases: ``(out,)`` vectors.
+        threshold: Probability from which a return counts as non-pliable.
+        report: What training measured (plain JSON types).
+
+    Two taggers are equal when their arrays are (:meth:`digest`), whatever their reports.
+    """
+
+    mean: np.ndarray
+    std: np.ndarray
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
+    threshold: float = 0.5
+    report: dict[str, Any] = dataclasses.field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        f = int(np.asarray(self.mean).size)
+        shapes = [np.asarray(w).shape for w in self.weights]
+        expected = list(zip([f, *HIDDEN], [*HIDDEN, 1], strict=True))
+        if shapes != expected or [np.asarray(b).shape for b in self.biases] != [(o,) for _, o in expected]:
+            raise ValueError(f"ReturnTagger: layer shapes {shapes} do not fit {f} features and hidden "
+                             f"{HIDDEN}")
+        if not 0.0 < self.threshold < 1.0:
+            raise ValueError(f"ReturnTagger.threshold: expected a probability in (0, 1), "
+                             f"got {self.threshold}")
+        for name in ("mean", "std"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float32))
+        object.__setattr__(self, "weights", tuple(np.asarray(w, np.float32) for w in self.weights))
+        object.__setattr__(self, "biases", tuple(np.asarray(b, np.float32) for b in self.biases))
+
+    @property
+    def features(self) -> int:
+        """F, the features it takes."""
+        return int(self.mean.size)
+
+    def logits(self, features: np.ndarray) -> np.ndarray:
+        """``(N,)`` log-odds of non-pliable for ``(N, F)`` features."""
+        h = (np.asarray(features, np.float32) - self.mean) / self.std
+        for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
+            h = np.maximum(h @ w + b, 0.0)
+        return (h @ self.weights[-1] + self.biases[-1])[:, 0]
+
+    def non_pliable(self, features: np.ndarray) -> np.ndarray:
+        """``(N,)`` bool: the returns whose probability reaches :attr:`threshold`."""
+        return self.logits(features) >= math.log(self.threshold / (1.0 - self.threshold))
+
+    def tag_scan(self, scan: LidarScan, config: DWAConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(xy (N, 2), solid (N,), non_pliable (N,))`` of the scan's obstacle returns
+        (:func:`~graspe.planner.dwa.obstacle_returns`' points and solid verdicts, and the tags)."""
+        from graspe.planner.dwa import obstacle_cells, solid_returns
+
+        rows, cols, xy, z = obstacle_cells(scan, config)
+        solid = solid_returns(scan, rows, cols, config)
+        return xy, solid, self.non_pliable(return_features(scan, rows, cols, solid, xy, z))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays by name (as stored in a file or in :class:`TaggerBuffers`)."""
+        out = {"mean": self.mean, "std": self.std, "threshold": np.array(self.threshold, np.float32)}
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            out[f"w{i}"], out[f"b{i}"] = w, b
+        return out
+
+    @classmethod
+    def from_arrays(cls, d: Any, report: dict[str, Any] | None = None) -> ReturnTagger:
+        """The tagger of :meth:`arrays`' form (numpy arrays or tensors)."""
+        def arr(k: str) -> np.ndarray:
+            v = d[k]
+            return np.asarray(v.detach().cpu().numpy() if hasattr(v, "detach") else v, np.float32)
+
+        layers = len(HIDDEN) + 1
+        return cls(arr("mean"), arr("std"), tuple(arr(f"w{i}") for i in range(layers)),
+                   tuple(arr(f"b{i}") for i in range(layers)), float(arr("threshold")), report or {})
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, ReturnTagger) and self.digest() == other.digest()
+
+    def __hash__(self) -> int:
+        return hash(self.digest())
+
+    def digest(self) -> str:
+        """A short hash of the weights (cache keys)."""
+        h = hashlib.sha256()
+        for k, v in sorted(self.arrays().items()):
+            h.update(k.encode())
+            h.update(np.ascontiguousarray(v, np.float32).tobytes())
+        return h.hexdigest()[:16]
+
+
+def save_tagger(path: str | os.PathLike[str], tagger: ReturnTagger) -> Path:
+    """Write ``tagger`` to ``path`` (an ``.npz``) atomically."""
+    import json
+
+    arrays: dict[str, Any] = {**tagger.arrays(), "format": np.array(TAGGER_FORMAT),
+              "report": np.array(json.dumps(tagger.report, sort_keys=True))}
+    return write_atomic(Path(path), lambda f: np.savez(f, **arrays))
+
+
+def load_tagger(path: str | os.PathLike[str]) -> ReturnTagger:
+    """Read a tagger written by :func:`save_tagger`.
+
+    Raises:
+        TaggerError: If the file is missing, unreadable, of another format, or malformed.
+    """
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        raise TaggerError(path, "no such file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            d = {k: np.asarray(npz[k]) for k in npz.files}
+    except Exception as exc:
+        raise TaggerError(path, f"not a readable .npz ({type(exc).__name__}: {exc})") from exc
+    fmt = str(d.get("format", ""))
+    if fmt != TAGGER_FORMAT:
+        raise TaggerError(path, f"format {fmt!r}, this code reads {TAGGER_FORMAT!r}; retrain it "
+                                "(graspe train-tagger)")
+    try:
+        report = json.loads(str(d.get("report", "{}")))
+        tagger = ReturnTagger.from_arrays(d, report)
+    except (KeyError, ValueError, TypeError) as exc:
+        raise TaggerError(path, f"malformed ({exc})") from exc
+    if tagger.features != FEATURES:
+        raise TaggerError(path, f"takes {tagger.features} features, this code computes {FEATURES}")
+    return tagger
+
+
+def tagger_targets(tags: np.ndarray, names: tuple[str, ...], pliable: tuple[int, ...]) -> tuple[np.ndarray,
+                                                                                                np.ndarray]:
+    """``(target, usable)`` of ground-truth return tags: 1 for a non-pliable obstacle class (neither
+    pliable nor ground nor the robot), 0 for pliable vegetation and the ground; returns of the robot
+    itself and missing ones are not usable."""
+    tags = np.asarray(tags)
+    codes = np.arange(len(names))
+    obstacle = np.array([n not in _NON_OBSTACLE_NAMES and c not in pliable for c, n in zip(codes, names,
+                                                                                        strict=True)])
+    robot = np.array([n == "robot" for n in names])
+    valid = (tags >= 0) & (tags < len(names))
+    safe = np.where(valid, tags, 0)
+    return obstacle[safe] & valid, valid & ~robot[safe]
+
+
+@dataclass(frozen=True)
+class TaggerConfig:
+    """Training of the tagger.
+
+    Attributes:
+        epochs: Passes over the sampled returns.
+        returns_per_scan: At most this many obstacle returns drawn from each training scan (all of
+            each validation and test scan are scored).
+        lr: Adam's learning rate. batch: returns per step.
+        seed: Sampling, initialisation and order.
+        threshold: Probability from which a return counts as non-pliable.
+    """
+
+    epochs: int = 8
+    returns_per_scan: int = 512
+    lr: float = 2e-3
+    batch: int = 4096
+    seed: int = 0
+    threshold: float = 0.5
+
+    def __post_init__(self) -> None:
+        require_positive_int("TaggerConfig", "epochs", self.epochs)
+        require_positive_int("TaggerConfig", "returns_per_scan", self.returns_per_scan)
+        require_positive_int("TaggerConfig", "batch", self.batch)
+        require_positive("TaggerConfig", "lr", self.lr)
+        if not 0.0 < self.threshold < 1.0:
+            raise ValueError(f"TaggerConfig.threshold: expected a probability in (0, 1), "
+                             f"got {self.threshold}")
+
+
+@dataclass(frozen=True)
+class _ScanReturns:
+    """One observation's obstacle returns, with what scoring the check on it needs."""
+
+    features: np.ndarray
+    target: np.ndarray
+    usable: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+    xy: np.ndarray
+    candidates: np.ndarray
+    labels: np.ndarray
+    condition: int
+
+
+def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.random.Generator | None,
+                   progress: bool) -> Iterator[_ScanReturns]:
+    """The obstacle returns of each observation of ``split`` that has a scan (a random ``per_scan``
+    of them when given)."""
+    from tqdm import tqdm
+
+    from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record, read_manifest
+    from graspe.fusion.errors import DatasetError
+    from graspe.planner.dwa import DWAConfig, obstacle_cells, solid_returns
+
+    config = DWAConfig()
+    shards = read_manifest(data_dir).shards
+    total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in shards)
+    with tqdm(total=total, desc=f"returns {split}", unit="obs", disable=not progress, file=sys.stderr) as bar:
+        for part in iter_shards(data_dir, (split,)):
+            names = LidarTagNames.from_meta(part.meta)
+            if part.lidar_tags is None or names is None:
+                raise DatasetError(part.sources[0] if part.sources else data_dir, "lidar_tags",
+                                   "the tagger learns from the ground-truth lidar_tags (collected by this "
+                                   "version of graspe collect)")
+            for row in range(len(part)):
+                bar.update(1)
+                scan = observation_from_record(part, row).lidar
+                if scan is None:
+                    continue
+                rows, cols, xy, z = obstacle_cells(scan, config)
+                if per_scan is not None and rows.size > per_scan:
+                    assert rng is not None
+                    pick = np.sort(rng.choice(rows.size, per_scan, replace=False))
+                    rows, cols, xy, z = rows[pick], cols[pick], xy[pick], z[pick]
+                solid = solid_returns(scan, rows, cols, config)
+                target, usable = tagger_targets(part.lidar_tags[row][rows, cols], names.names, names.pliable)
+                features = return_features(scan, rows, cols, solid, xy, z)
+                yield _ScanReturns(features, target, usable, rows, cols, xy, part.candidates[row],
+                                   part.labels[row], int(part.condition[row]))
+
+
+def _check_rates(scans: list[_ScanReturns], obstacle: list[np.ndarray], step_dt_s: float) -> dict[str, Any]:
+    """FPR, FNR and ROC areas of the planner's collision check given, per observation, the returns
+    that ``obstacle`` marks (scored as :func:`~graspe.fusion.evaluate.lidar_reference` scores it)."""
+    from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions
+    from graspe.params import PlannerParams
+    from graspe.planner.dwa import DWAConfig, predict_trajectory
+
+    config = DWAConfig()
+    scores = []
+    for s, keep in zip(scans, obstacle, strict=True):
+        t = s.labels.shape[1]
+        cand = s.candidates.astype(np.float64)
+        traj = predict_trajectory(cand, np.arange(1, t + 1) * step_dt_s)
+        scores.append(collision_check_scores(traj, s.xy[keep], config, cand[:, 0], t))
+    rates = evaluate_predictions(np.stack(scores), np.stack([s.labels for s in scans]),
+                                 np.array([s.condition for s in scans]), PlannerParams().e_th)
+    keys = ("fpr", "fnr", "samples", "auc", "auc_within_observation")
+    return {k: rates.get(k) for k in keys}
+
+
+def _point_rates(predicted: np.ndarray, target: np.ndarray) -> dict[str, Any]:
+    tp = int((predicted & target).sum())
+    fp = int((predicted & ~target).sum())
+    fn = int((~predicted & target).sum())
+    return {
+        "returns": int(target.size),
+        "non_pliable": int(target.sum()),
+        "accuracy": float((predicted == target).mean()) if target.size else None,
+        "precision": tp / (tp + fp) if tp + fp else None,
+        "recall": tp / (tp + fn) if tp + fn else None,
+    }
+
+
+def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None = None,
+                 progress: bool = True, threads: int | None = None) -> ReturnTagger:
+    """Train a tagger on the ``train`` split's obstacle returns; its report scores every return of
+    the ``val`` and ``test`` splits (accuracy, precision and recall of non-pliable, and the solid
+    test's verdict as a tagger for comparison).
+
+    Raises:
+        DatasetError: If the train split is empty or a shard has no ``lidar_tags``.
+    """
+    import torch
+    from torch import nn
+
+    from graspe.fusion.errors import DatasetError
+
+    cfg = config or TaggerConfig()
+    data_dir = Path(data_dir)
+    rng = np.random.default_rng(cfg.seed)
+    xs, ys = [], []
+    for s in _split_returns(data_dir, "train", cfg.returns_per_scan, rng, progress):
+        xs.append(s.features[s.usable])
+        ys.append(s.target[s.usable])
+    if not xs or not sum(len(y) for y in ys):
+        raise DatasetError(data_dir, "split", "no obstacle returns in the train split")
+    x = np.concatenate(xs)
+    y = np.concatenate(ys).astype(np.float32)
+    mean = x.mean(axis=0)
+    std = np.maximum(x.std(axis=0), 1e-3).astype(np.float32)
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    gen = torch.Generator().manual_seed(cfg.seed)
+    widths = [x.shape[1], *HIDDEN, 1]
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(itertools.pairwise(widths)):
+        lin = nn.Linear(a, b)
+        with torch.no_grad():  # He-uniform from the run's own generator
+            lin.weight.uniform_(-math.sqrt(6.0 / a), math.sqrt(6.0 / a), generator=gen)
+            lin.bias.zero_()
+        layers.append(lin)
+        if i < len(widths) - 2:
+            layers.append(nn.ReLU())
+    net = nn.Sequential(*layers)
+    xt = torch.from_numpy((x - mean) / std)
+    yt = torch.from_numpy(y)
+    pos = float(y.mean())
+    loss_fn = nn.BCEWithLogitsLoss()
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    steps = -(-len(yt) // cfg.batch)
+    history = []
+    from tqdm import tqdm
+
+    for epoch in range(cfg.epochs):
+        order = torch.randperm(len(yt), generator=gen)
+        total = 0.0
+        for s in tqdm(range(steps), desc=f"tagger epoch {epoch + 1}/{cfg.epochs}", disable=not progress,
+                      file=sys.stderr, leave=False):
+            lr = cfg.lr * 0.5 * (1.0 + math.cos(math.pi * (epoch * steps + s) / (cfg.epochs * steps)))
+            for g in opt.param_groups:
+                g["lr"] = lr
+            idx = order[s * cfg.batch : (s + 1) * cfg.batch]
+            opt.zero_grad(set_to_none=True)
+            loss = loss_fn(net(xt[idx])[:, 0], yt[idx])
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+        history.append({"epoch": epoch + 1, "train_loss": total / len(yt)})
+    linears = [m for m in net if isinstance(m, nn.Linear)]
+    tagger = ReturnTagger(mean, std, tuple(m.weight.detach().numpy().T.copy() for m in linears),
+                          tuple(m.bias.detach().numpy().copy() for m in linears), cfg.threshold)
+    report: dict[str, Any] = {
+        "config": dataclasses.asdict(cfg),
+        "train_returns": len(y),
+        "train_non_pliable_fraction": pos,
+        "history": history,
+    }
+    from graspe.params import GraphParams
+
+    dt = GraphParams().step_dt_s
+    for split in ("val", "test"):
+        scans = list(_split_returns(data_dir, split, None, None, progress))
+        if not scans:
+            continue
+        t = np.concatenate([s.target[s.usable] for s in scans])
+        logits = [tagger.logits(s.features) for s in scans]
+        entry: dict[str, Any] = {"solid_test": _point_rates(np.concatenate([s.features[s.usable, 4] > 0.5
+                                                                           for s in scans]), t)}
+        entry["solid_test"]["check"] = _check_rates(scans, [s.features[:, 4] > 0.5 for s in scans], dt)
+        entry["every_return_check"] = _check_rates(scans, [np.ones(len(s.xy), bool) for s in scans], dt)
+        for p in (0.3, 0.5, 0.7, 0.9):
+            cut = math.log(p / (1.0 - p))
+            marked = [lg >= cut for lg in logits]
+            e = _point_rates(np.concatenate([m[s.usable] for m, s in zip(marked, scans, strict=True)]), t)
+            e["check"] = _check_rates(scans, marked, dt)
+            entry[f"tagger_at_{p}"] = e
+        report[split] = entry
+    return dataclasses.replace(tagger, report=report)

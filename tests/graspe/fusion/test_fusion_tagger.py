@@ -1,0 +1,160 @@
+"""The return tagger: features, training on ground-truth tags, its file, the prior's tagged rows."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from graspe.fusion.prior import TAGGED_CHECKS, GeometryPriorParams, geometry_prior
+from graspe.fusion.synthetic import Cylinder, GrassVolume, synthetic_dataset, synthetic_scan_with_tags
+from graspe.fusion.tagger import (
+    FEATURES,
+    HIDDEN,
+    ReturnTagger,
+    TaggerConfig,
+    TaggerError,
+    load_tagger,
+    return_features,
+    save_tagger,
+    tagger_targets,
+    train_tagger,
+)
+from graspe.planner.dwa import DWAConfig, obstacle_cells, obstacle_returns, solid_returns
+
+torch.set_num_threads(1)
+T, DT = 10, 0.3
+
+
+def _constant_tagger(non_pliable: bool) -> ReturnTagger:
+    """A tagger whose verdict is the same for every return (zero weights, a large output bias)."""
+    widths = [FEATURES, *HIDDEN, 1]
+    weights = tuple(np.zeros((a, b), np.float32) for a, b in itertools.pairwise(widths))
+    biases = [np.zeros(b, np.float32) for b in widths[1:]]
+    biases[-1][:] = 10.0 if non_pliable else -10.0
+    return ReturnTagger(np.zeros(FEATURES), np.ones(FEATURES), weights, tuple(biases))
+
+
+def _scene(rng: np.random.Generator) -> tuple[object, np.ndarray]:
+    return synthetic_scan_with_tags(rng, cylinders=(Cylinder(2.5, 0.8, 0.2, 2.0),),
+                                    grass=(GrassVolume(1.0, 4.0, -2.5, 0.0),))
+
+
+def test_features_describe_a_trunk_and_grass_apart() -> None:
+    """One row of FEATURES finite values per obstacle return; along a trunk's ring the range steps to
+    the neighbouring returns are small, through grass they are large."""
+    scan, tags = _scene(np.random.default_rng(0))
+    cfg = DWAConfig()
+    rows, cols, xy, z = obstacle_cells(scan, cfg)  # type: ignore[arg-type]
+    solid = solid_returns(scan, rows, cols, cfg)  # type: ignore[arg-type]
+    f = return_features(scan, rows, cols, solid, xy, z)  # type: ignore[arg-type]
+    assert f.shape == (rows.size, FEATURES) and f.dtype == np.float32 and np.isfinite(f).all()
+    np.testing.assert_array_equal(f[:, 4], solid)
+    # obstacle_cells gives obstacle_returns' points in the same order
+    np.testing.assert_array_equal(xy, obstacle_returns(scan, cfg, with_solid=False)[0])  # type: ignore[arg-type]
+    t = tags[rows, cols]
+    trunk, grass = t == 2, t == 3
+    assert trunk.sum() > 20 and grass.sum() > 20
+    step = np.abs(f[:, 5:7:2]).mean(axis=1)  # the range step to the next column on either side
+    assert np.median(step[trunk]) < 0.05 < np.median(step[grass])
+    assert return_features(scan, rows[:0], cols[:0], solid[:0], xy[:0], z[:0]).shape == (0, FEATURES)  # type: ignore[arg-type]
+
+
+def test_targets_are_the_non_pliable_classes() -> None:
+    names = ("ground", "rock", "trunk", "grass", "robot")
+    target, usable = tagger_targets(np.array([0, 1, 2, 3, 4, -1]), names, (3,))
+    np.testing.assert_array_equal(target, [False, True, True, False, False, False])
+    np.testing.assert_array_equal(usable, [True, True, True, True, False, False])
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("tagger-data")
+    rng = np.random.default_rng(3)
+    synthetic_dataset(str(d), rng, observations=40, candidates=6, shard_size=10, worlds=40)
+    return d
+
+
+@pytest.fixture(scope="module")
+def tagger_file(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tagger = train_tagger(data, TaggerConfig(epochs=6, returns_per_scan=400, batch=1024), progress=False)
+    return save_tagger(tmp_path_factory.mktemp("tagger") / "tagger.npz", tagger)
+
+
+def test_a_trained_tagger_tells_obstacles_from_grass(tagger_file: Path) -> None:
+    """Trained on the synthetic scans' tags it classifies the held-out returns better than the
+    majority class and finds most obstacle returns; the report scores the check with its returns."""
+    tagger = load_tagger(tagger_file)
+    r = tagger.report["test"]
+    rates = r["tagger_at_0.5"]
+    majority = max(rates["non_pliable"], rates["returns"] - rates["non_pliable"]) / rates["returns"]
+    assert rates["accuracy"] > majority and rates["recall"] > 0.8
+    assert 0.0 <= rates["check"]["fpr"] <= 1.0 and rates["check"]["samples"] > 0
+    assert tagger.report["history"][-1]["train_loss"] < tagger.report["history"][0]["train_loss"]
+
+
+def test_the_tagger_file_round_trips_and_bad_files_are_named(tagger_file: Path, tmp_path: Path) -> None:
+    tagger = load_tagger(tagger_file)
+    again = load_tagger(save_tagger(tmp_path / "again.npz", tagger))
+    assert again == tagger and again.digest() == tagger.digest() and again.report == tagger.report
+    with pytest.raises(TaggerError, match="no such file"):
+        load_tagger(tmp_path / "missing.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(TaggerError, match="not a readable"):
+        load_tagger(tmp_path / "junk.npz")
+    np.savez(tmp_path / "other.npz", format=np.array("something-else"))
+    with pytest.raises(TaggerError, match="format"):
+        load_tagger(tmp_path / "other.npz")
+
+
+def test_the_tagged_rows_check_the_returns_the_tagger_marks() -> None:
+    """A tagger that marks every return gives the all-returns row; one that marks none, a free row;
+    the rows need a tagger and the prior."""
+    scan, _ = _scene(np.random.default_rng(1))
+    ahead = np.array([[0.8, 0.0], [0.5, 0.4]])
+    params = GeometryPriorParams(enabled=True, wide_margin_m=0.2, tagged=True)
+    assert params.checks[-2:] == TAGGED_CHECKS and params.features(T) == 5 * T
+    every = geometry_prior(scan, ahead, T, DT, params=params, tagger=_constant_tagger(True))  # type: ignore[arg-type]
+    none = geometry_prior(scan, ahead, T, DT, params=params, tagger=_constant_tagger(False))  # type: ignore[arg-type]
+    assert every.shape == (2, 5 * T)
+    np.testing.assert_array_equal(every[:, 3 * T : 4 * T], every[:, :T])
+    assert not every[0, :T].all()  # the grass ahead is a wall to every return
+    assert none[:, 3 * T :].all()
+    np.testing.assert_array_equal(none[:, : 3 * T], every[:, : 3 * T])
+    with pytest.raises(ValueError, match="tagger"):
+        geometry_prior(scan, ahead, T, DT, params=params)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="enabled"):
+        GeometryPriorParams(tagged=True)
+
+
+def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Path, tmp_path: Path) -> None:
+    """The checkpoint holds the tagger it was trained with, its predictor computes the prior's rows
+    with it, and the online prediction is the batched evaluation's."""
+    from graspe.fusion.checkpoint import load_checkpoint
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.evaluate import evaluate_checkpoint
+    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
+
+    out = tmp_path / "tagged.pt"
+    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_tagger=str(tagger_file))
+    train(data, out, cfg, progress=False)
+    ckpt = load_checkpoint(out)
+    tagger = load_tagger(tagger_file)
+    assert ckpt.prior.tagged and ckpt.config["prior_tagger_digest"] == tagger.digest()
+    predictor = ckpt.predictor()
+    assert predictor.tagger == tagger and predictor.net.traj_net.extra_features == 3 * ckpt.graph.horizon
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior, tagger=tagger)
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(data, "test"))
+    online = predictor.predict(observation_from_record(shard, 0), shard.candidates[0]).e_hat
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    r = evaluate_checkpoint(out, data, "test", progress=False)
+    assert r["samples"] == split.labels.shape[0] * split.labels.shape[1] and math.isfinite(r["mse"])
+    with pytest.raises(ValueError, match="geometry_prior"):
+        TrainConfig(profile="tiny", prior_tagger=str(tagger_file))
