@@ -100,6 +100,7 @@ class TaggerBuffers(nn.Module):
         self.register_buffer("mean", torch.zeros(FEATURES))
         self.register_buffer("std", torch.ones(FEATURES))
         self.register_buffer("threshold", torch.tensor(0.5))
+        self.register_buffer("min_neighbours", torch.tensor(0.0))
         for i, (a, b) in enumerate(itertools.pairwise(widths)):
             self.register_buffer(f"w{i}", torch.zeros(a, b))
             self.register_buffer(f"b{i}", torch.zeros(b))

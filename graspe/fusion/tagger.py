@@ -64,6 +64,8 @@ COLUMN_OFFSETS: tuple[int, ...] = (1, 2, 3, 5, 8, 12)
 """Columns to each side whose range step is a feature."""
 
 _WINDOW = 6  # columns to each side for the spread and density
+RUN_COLUMNS = 2
+"""Columns to each side of a return whose marks :attr:`ReturnTagger.min_neighbours` counts."""
 _STEP_CLIP_M = 3.0  # range steps are clipped to +-3 m; a missing return counts as +3 m
 HIDDEN: tuple[int, ...] = (64, 64)
 """Widths of the perceptron's hidden layers."""
@@ -157,6 +159,10 @@ class ReturnTagger:
         mean, std: ``(F,)`` feature standardisation.
         weights: ``(in, out)`` matrices, one per layer. biases: ``(out,)`` vectors.
         threshold: Probability from which a return counts as non-pliable.
+        min_neighbours: A return counts only if at least this many of the returns within
+            :data:`RUN_COLUMNS` columns to either side on its ring count too (a trunk, a bush or a
+            rock shows as a run of returns; a lone false mark in grass is enough to block a
+            candidate's footprint, and most false marks are lone).
         report: What training measured (plain JSON types).
 
     Two taggers are equal when their arrays are (:meth:`digest`), whatever their reports.
@@ -167,6 +173,7 @@ class ReturnTagger:
     weights: tuple[np.ndarray, ...]
     biases: tuple[np.ndarray, ...]
     threshold: float = 0.5
+    min_neighbours: int = 0
     report: dict[str, Any] = dataclasses.field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -179,6 +186,12 @@ class ReturnTagger:
         if not 0.0 < self.threshold < 1.0:
             raise ValueError(f"ReturnTagger.threshold: expected a probability in (0, 1), "
                              f"got {self.threshold}")
+        if not 0 <= int(self.min_neighbours) <= 2 * RUN_COLUMNS:
+            raise ValueError(f"ReturnTagger.min_neighbours: expected 0 to {2 * RUN_COLUMNS}, "
+                             f"got {self.min_neighbours}")
+        # stored as float32: the tagger read back from a file decides as the one written
+        object.__setattr__(self, "threshold", float(np.float32(self.threshold)))
+        object.__setattr__(self, "min_neighbours", int(self.min_neighbours))
         for name in ("mean", "std"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=np.float32))
         object.__setattr__(self, "weights", tuple(np.asarray(w, np.float32) for w in self.weights))
@@ -196,9 +209,30 @@ class ReturnTagger:
             h = np.maximum(h @ w + b, 0.0)
         return (h @ self.weights[-1] + self.biases[-1])[:, 0]
 
-    def non_pliable(self, features: np.ndarray) -> np.ndarray:
-        """``(N,)`` bool: the returns whose probability reaches :attr:`threshold`."""
-        return self.logits(features) >= math.log(self.threshold / (1.0 - self.threshold))
+    def marks(self, logits: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
+              circular: bool, threshold: float | None = None,
+              min_neighbours: int | None = None) -> np.ndarray:
+        """``(N,)`` bool: the returns at ``(rows, cols)`` of a scan of ``shape`` whose ``logits`` reach
+        the threshold and that have ``min_neighbours`` such returns beside them (:attr:`threshold` and
+        :attr:`min_neighbours` unless given)."""
+        p = self.threshold if threshold is None else float(threshold)
+        need = self.min_neighbours if min_neighbours is None else int(min_neighbours)
+        marked = np.asarray(logits) >= math.log(p / (1.0 - p))
+        if need <= 0 or marked.size == 0:
+            return marked
+        grid = np.zeros(shape, dtype=bool)
+        grid[rows[marked], cols[marked]] = True
+        count = np.zeros(rows.size, dtype=np.int64)
+        for o in range(-RUN_COLUMNS, RUN_COLUMNS + 1):
+            if o == 0:
+                continue
+            c = cols + o
+            if circular:
+                count += grid[rows, c % shape[1]]
+            else:
+                inside = (c >= 0) & (c < shape[1])
+                count[inside] += grid[rows[inside], c[inside]]
+        return marked & (count >= need)
 
     def tag_scan(self, scan: LidarScan, config: DWAConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(xy (N, 2), solid (N,), non_pliable (N,))`` of the scan's obstacle returns
@@ -207,11 +241,14 @@ class ReturnTagger:
 
         rows, cols, xy, z = obstacle_cells(scan, config)
         solid = solid_returns(scan, rows, cols, config)
-        return xy, solid, self.non_pliable(return_features(scan, rows, cols, solid, xy, z))
+        logits = self.logits(return_features(scan, rows, cols, solid, xy, z))
+        shape = np.asarray(scan.ranges_m).shape
+        return xy, solid, self.marks(logits, rows, cols, (shape[0], shape[1]), scan.azimuth_step()[1])
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays by name (as stored in a file or in :class:`TaggerBuffers`)."""
-        out = {"mean": self.mean, "std": self.std, "threshold": np.array(self.threshold, np.float32)}
+        out = {"mean": self.mean, "std": self.std, "threshold": np.array(self.threshold, np.float32),
+               "min_neighbours": np.array(self.min_neighbours, np.float32)}
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             out[f"w{i}"], out[f"b{i}"] = w, b
         return out
@@ -225,7 +262,8 @@ class ReturnTagger:
 
         layers = len(HIDDEN) + 1
         return cls(arr("mean"), arr("std"), tuple(arr(f"w{i}") for i in range(layers)),
-                   tuple(arr(f"b{i}") for i in range(layers)), float(arr("threshold")), report or {})
+                   tuple(arr(f"b{i}") for i in range(layers)), float(arr("threshold")),
+                   round(float(arr("min_neighbours"))), report or {})
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, ReturnTagger) and self.digest() == other.digest()
@@ -306,7 +344,8 @@ class TaggerConfig:
             each validation and test scan are scored).
         lr: Adam's learning rate. batch: returns per step.
         seed: Sampling, initialisation and order.
-        threshold: Probability from which a return counts as non-pliable.
+        threshold: Probability from which a return counts as non-pliable (0.9).
+        min_neighbours: Marked returns it needs beside it to count (:class:`ReturnTagger`; 2).
     """
 
     epochs: int = 8
@@ -314,7 +353,8 @@ class TaggerConfig:
     lr: float = 2e-3
     batch: int = 4096
     seed: int = 0
-    threshold: float = 0.5
+    threshold: float = 0.9
+    min_neighbours: int = 2
 
     def __post_init__(self) -> None:
         require_positive_int("TaggerConfig", "epochs", self.epochs)
@@ -335,6 +375,8 @@ class _ScanReturns:
     usable: np.ndarray
     rows: np.ndarray
     cols: np.ndarray
+    shape: tuple[int, int]
+    circular: bool
     xy: np.ndarray
     candidates: np.ndarray
     labels: np.ndarray
@@ -374,8 +416,9 @@ def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.ran
                 solid = solid_returns(scan, rows, cols, config)
                 target, usable = tagger_targets(part.lidar_tags[row][rows, cols], names.names, names.pliable)
                 features = return_features(scan, rows, cols, solid, xy, z)
-                yield _ScanReturns(features, target, usable, rows, cols, xy, part.candidates[row],
-                                   part.labels[row], int(part.condition[row]))
+                r, c = np.asarray(scan.ranges_m).shape
+                yield _ScanReturns(features, target, usable, rows, cols, (r, c), scan.azimuth_step()[1], xy,
+                                   part.candidates[row], part.labels[row], int(part.condition[row]))
 
 
 def _check_rates(scans: list[_ScanReturns], obstacle: list[np.ndarray], step_dt_s: float) -> dict[str, Any]:
@@ -411,11 +454,23 @@ def _point_rates(predicted: np.ndarray, target: np.ndarray) -> dict[str, Any]:
     }
 
 
+def _tagger_rates(tagger: ReturnTagger, scans: list[_ScanReturns], logits: list[np.ndarray], step_dt_s: float,
+                  threshold: float | None = None, min_neighbours: int | None = None) -> dict[str, Any]:
+    """The tagger's point rates and its check's rates on ``scans`` (its own settings unless given)."""
+    marked = [tagger.marks(lg, s.rows, s.cols, s.shape, s.circular, threshold, min_neighbours)
+              for lg, s in zip(logits, scans, strict=True)]
+    target = np.concatenate([s.target[s.usable] for s in scans])
+    e = _point_rates(np.concatenate([m[s.usable] for m, s in zip(marked, scans, strict=True)]), target)
+    e["check"] = _check_rates(scans, marked, step_dt_s)
+    return e
+
+
 def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None = None,
                  progress: bool = True, threads: int | None = None) -> ReturnTagger:
     """Train a tagger on the ``train`` split's obstacle returns; its report scores every return of
-    the ``val`` and ``test`` splits (accuracy, precision and recall of non-pliable, and the solid
-    test's verdict as a tagger for comparison).
+    the ``val`` and ``test`` splits (accuracy, precision and recall of non-pliable, and the FPR and
+    FNR of the planner's collision check given the marked returns), with the solid test's verdict
+    and every return as references, and on ``val`` a few other thresholds and ``min_neighbours``.
 
     Raises:
         DatasetError: If the train split is empty or a shard has no ``lidar_tags``.
@@ -478,7 +533,8 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
         history.append({"epoch": epoch + 1, "train_loss": total / len(yt)})
     linears = [m for m in net if isinstance(m, nn.Linear)]
     tagger = ReturnTagger(mean, std, tuple(m.weight.detach().numpy().T.copy() for m in linears),
-                          tuple(m.bias.detach().numpy().copy() for m in linears), cfg.threshold)
+                          tuple(m.bias.detach().numpy().copy() for m in linears), cfg.threshold,
+                          cfg.min_neighbours)
     report: dict[str, Any] = {
         "config": dataclasses.asdict(cfg),
         "train_returns": len(y),
@@ -498,11 +554,10 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
                                                                            for s in scans]), t)}
         entry["solid_test"]["check"] = _check_rates(scans, [s.features[:, 4] > 0.5 for s in scans], dt)
         entry["every_return_check"] = _check_rates(scans, [np.ones(len(s.xy), bool) for s in scans], dt)
-        for p in (0.3, 0.5, 0.7, 0.9):
-            cut = math.log(p / (1.0 - p))
-            marked = [lg >= cut for lg in logits]
-            e = _point_rates(np.concatenate([m[s.usable] for m, s in zip(marked, scans, strict=True)]), t)
-            e["check"] = _check_rates(scans, marked, dt)
-            entry[f"tagger_at_{p}"] = e
+        entry["tagger"] = _tagger_rates(tagger, scans, logits, dt)
+        if split == "val":  # what other settings would give (a tagger's settings are chosen on val)
+            entry["settings"] = {f"threshold {p:g}, min_neighbours {n}": _tagger_rates(tagger, scans, logits,
+                                                                                        dt, p, n)
+                                 for p in (0.5, 0.9, 0.97, 0.99) for n in (0, 2)}
         report[split] = entry
     return dataclasses.replace(tagger, report=report)

@@ -76,7 +76,7 @@ def _cmd_train_tagger(args: argparse.Namespace) -> int:
     from graspe.fusion.tagger import TaggerConfig, save_tagger, train_tagger
 
     config = TaggerConfig(epochs=args.epochs, returns_per_scan=args.returns_per_scan, seed=args.seed,
-                          threshold=args.threshold)
+                          threshold=args.threshold, min_neighbours=args.min_neighbours)
     t0 = time.perf_counter()
     tagger = train_tagger(args.data, config, progress=not args.quiet, threads=args.threads)
     out = save_tagger(args.out, tagger)
@@ -97,8 +97,10 @@ def _register_train_tagger(sub: Any) -> None:
     p.add_argument("--epochs", type=int, default=8, help="passes over the sampled returns (default 8)")
     p.add_argument("--returns-per-scan", type=int, default=512,
                    help="obstacle returns drawn from each training scan (default 512)")
-    p.add_argument("--threshold", type=float, default=0.5,
-                   help="probability from which a return counts as non-pliable (default 0.5)")
+    p.add_argument("--threshold", type=float, default=0.9,
+                   help="probability from which a return counts as non-pliable (default 0.9)")
+    p.add_argument("--min-neighbours", type=int, default=2,
+                   help="marked returns within 2 columns on its ring a return needs to count (default 2)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--json", action="store_true", help="compact JSON")

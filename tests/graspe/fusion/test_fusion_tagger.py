@@ -90,7 +90,7 @@ def test_a_trained_tagger_tells_obstacles_from_grass(tagger_file: Path) -> None:
     majority class and finds most obstacle returns; the report scores the check with its returns."""
     tagger = load_tagger(tagger_file)
     r = tagger.report["test"]
-    rates = r["tagger_at_0.5"]
+    rates = r["tagger"]
     majority = max(rates["non_pliable"], rates["returns"] - rates["non_pliable"]) / rates["returns"]
     assert rates["accuracy"] > majority and rates["recall"] > 0.8
     assert 0.0 <= rates["check"]["fpr"] <= 1.0 and rates["check"]["samples"] > 0
@@ -158,3 +158,22 @@ def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Pat
     assert r["samples"] == split.labels.shape[0] * split.labels.shape[1] and math.isfinite(r["mse"])
     with pytest.raises(ValueError, match="geometry_prior"):
         TrainConfig(profile="tiny", prior_tagger=str(tagger_file))
+
+
+def test_a_lone_mark_does_not_count_and_a_run_does() -> None:
+    """With min_neighbours 2 a marked return counts only beside two more on its ring (within two
+    columns, across the seam of a full revolution); without, every mark counts."""
+    tagger = _constant_tagger(True)
+    rows = np.array([0, 0, 0, 0, 3, 3, 3])
+    cols = np.array([10, 11, 12, 40, 1798, 1799, 0])
+    logits = np.array([5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0])
+    runs = tagger.marks(logits, rows, cols, (16, 1800), circular=True, threshold=0.9, min_neighbours=2)
+    np.testing.assert_array_equal(runs, [True, True, True, False, True, True, True])
+    seam = tagger.marks(logits, rows, cols, (16, 1800), circular=False, threshold=0.9, min_neighbours=2)
+    assert not seam[4:].any() and seam[:3].all()  # without wrapping the three at the seam are apart
+    every = tagger.marks(logits, rows, cols, (16, 1800), circular=True, threshold=0.9, min_neighbours=0)
+    assert every.all()
+    low = tagger.marks(np.ones(7), rows, cols, (16, 1800), circular=True, threshold=0.9, min_neighbours=0)
+    assert not low.any()  # 1.0 is below the log-odds of 0.9
+    with pytest.raises(ValueError, match="min_neighbours"):
+        ReturnTagger(tagger.mean, tagger.std, tagger.weights, tagger.biases, 0.9, 5)
