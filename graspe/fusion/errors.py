@@ -36,3 +36,17 @@ class CheckpointError(GraspeError, ValueError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"checkpoint {self.path}: {reason}")
+
+
+class TaggerError(GraspeError, ValueError):
+    """A return tagger file that is missing, malformed or made for other features.
+
+    Args:
+        path: The tagger file.
+        reason: What is wrong, and what to do about it.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"return tagger {self.path}: {reason}")

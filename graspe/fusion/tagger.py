@@ -36,6 +36,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from graspe.atomic import write_atomic
+from graspe.errors import ParameterError
+from graspe.fusion.errors import TaggerError
 from graspe.validation import require_positive, require_positive_int
 
 if TYPE_CHECKING:
@@ -79,15 +81,6 @@ def _n_features(rings: int) -> int:
 
 FEATURES = _n_features(16)
 """Features of a return of a 16-ring scan (:func:`return_features`)."""
-
-
-class TaggerError(ValueError):
-    """A tagger file that is missing, malformed or made for other features."""
-
-    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
-        super().__init__(f"return tagger {path}: {reason}")
-        self.path = Path(path)
-        self.reason = reason
 
 
 def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: np.ndarray,
@@ -362,8 +355,11 @@ class TaggerConfig:
         require_positive_int("TaggerConfig", "batch", self.batch)
         require_positive("TaggerConfig", "lr", self.lr)
         if not 0.0 < self.threshold < 1.0:
-            raise ValueError(f"TaggerConfig.threshold: expected a probability in (0, 1), "
-                             f"got {self.threshold}")
+            raise ParameterError("TaggerConfig", "threshold", self.threshold,
+                                 "expected a probability in (0, 1)")
+        if not 0 <= self.min_neighbours <= 2 * RUN_COLUMNS:
+            raise ParameterError("TaggerConfig", "min_neighbours", self.min_neighbours,
+                                 f"expected 0 to {2 * RUN_COLUMNS}")
 
 
 @dataclass(frozen=True)

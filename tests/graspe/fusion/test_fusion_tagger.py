@@ -177,3 +177,24 @@ def test_a_lone_mark_does_not_count_and_a_run_does() -> None:
     assert not low.any()  # 1.0 is below the log-odds of 0.9
     with pytest.raises(ValueError, match="min_neighbours"):
         ReturnTagger(tagger.mean, tagger.std, tagger.weights, tagger.biases, 0.9, 5)
+
+
+def test_the_train_tagger_command(data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``graspe train-tagger`` writes a loadable tagger with the settings given and prints its
+    report; a bad setting is an error that names it, and nothing is written."""
+    import json
+
+    from scenarios.cli import main
+
+    out = tmp_path / "t.npz"
+    args = ["train-tagger", "--data", str(data), "--out", str(out), "--epochs", "1",
+            "--returns-per-scan", "100", "--threshold", "0.8", "--min-neighbours", "1", "--threads", "1",
+            "--quiet", "--json"]
+    assert main(args) == 0
+    printed = json.loads(capsys.readouterr().out)
+    tagger = load_tagger(out)
+    assert printed["out"] == str(out) and "check" in printed["test"]["tagger"]
+    assert tagger.min_neighbours == 1 and abs(tagger.threshold - 0.8) < 1e-6
+    bad = tmp_path / "bad.npz"
+    assert main(["train-tagger", "--data", str(data), "--out", str(bad), "--threshold", "1.5"]) == 2
+    assert "threshold" in capsys.readouterr().err and not bad.exists()
