@@ -12,7 +12,9 @@ from scenarios.sweep import record_label
 METHOD_COLOURS = {"dwa": "tab:orange", "graspe-no-agnn": "tab:purple",
                   "graspe-no-reliability": "tab:cyan", "graspe": "tab:red",
                   "graspe-prior-no-agnn": "tab:olive", "graspe-prior-no-reliability": "tab:brown",
-                  "graspe-prior": "tab:green", "graspe-prior-wide": "tab:pink"}
+                  "graspe-prior": "tab:green", "graspe-prior-wide": "tab:pink",
+                  "graspe-prior-tagged": "tab:blue", "graspe-prior-tagged-no-agnn": "tab:gray",
+                  "graspe-prior-tagged-no-reliability": "darkgoldenrod"}
 
 
 def plot_trajectories(scenario_id: str, records: Sequence[dict[str, Any]], out: str | Path) -> Path:

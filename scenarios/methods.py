@@ -42,6 +42,8 @@ class Method:
             default; the others on ``--methods``).
         geometry_prior: Whether its model takes the geometric prior (:mod:`graspe.fusion.prior`).
         prior_wide_m: The margin of the prior's wide row [m] (``None``: the two-row prior, or none).
+        prior_tagged: Whether the prior has the tagged rows (:mod:`graspe.fusion.tagger`; the model
+            carries its tagger).
     """
 
     name: str
@@ -51,6 +53,7 @@ class Method:
     in_paper: bool = True
     geometry_prior: bool = False
     prior_wide_m: float | None = None
+    prior_tagged: bool = False
 
     @property
     def train_flags(self) -> str:
@@ -58,12 +61,15 @@ class Method:
         flags = f"--variant {self.variant}" + (" --geometry-prior" if self.geometry_prior else "")
         if self.prior_wide_m is not None:
             flags += f" --geometry-prior-wide {self.prior_wide_m:g}"
+        if self.prior_tagged:
+            flags += " --prior-tagger TAGGER.npz"
         return flags
 
     @property
     def prior(self) -> GeometryPriorParams:
         """The geometric prior its model must take (rows and margin; off for the paper's models)."""
-        return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m)
+        return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m,
+                                   tagged=self.prior_tagged)
 
     @property
     def uses_predictor(self) -> bool:
@@ -99,6 +105,17 @@ _METHODS: dict[str, Method] = {
         Method("graspe-prior-wide", "GrASPE with the geometric prior and its wide row", "graspe",
                "graspe-prior whose prior also checks the solid returns with a 0.2 m margin (not in the "
                "paper)", in_paper=False, geometry_prior=True, prior_wide_m=0.2),
+        Method("graspe-prior-tagged-no-agnn", "GrASPE with the tagged geometric prior, without A-GNN",
+               "no-agnn", "the no-agnn ablation with the tagged prior (not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True),
+        Method("graspe-prior-tagged-no-reliability",
+               "GrASPE with the tagged geometric prior, without Reliability", "no-reliability",
+               "the no-reliability ablation with the tagged prior (not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True),
+        Method("graspe-prior-tagged", "GrASPE with the tagged geometric prior", "graspe",
+               "graspe-prior-wide whose prior also checks the returns its return tagger takes for trees, "
+               "bushes and rocks (graspe.fusion.tagger; not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True),
     )
 }
 

@@ -136,6 +136,11 @@ def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> 
     shutil.copy(MODELS_DIR / "graspe-prior.pt", tmp_path / "graspe-prior-wide.pt")
     with pytest.raises(HarnessError, match=r"0.2 m wide row, but .* two rows; .*--geometry-prior-wide 0.2"):
         load_predictor("graspe-prior-wide", tmp_path)
+    # so are the tagged rows
+    assert get_method("graspe-prior-tagged").prior.tagged
+    shutil.copy(MODELS_DIR / "graspe-prior-wide.pt", tmp_path / "graspe-prior-tagged.pt")
+    with pytest.raises(HarnessError, match=r"wide row and tagged rows, but .* wide row; .*--prior-tagger"):
+        load_predictor("graspe-prior-tagged", tmp_path)
 
 
 def test_every_method_with_a_predictor_ships_a_model_that_fits_it() -> None:
