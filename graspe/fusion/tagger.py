@@ -14,10 +14,11 @@ to 0.03 at the same margin). The tagger learns that split from the collection's 
 - its column: the range step to the return of every ring (a curtain of leaves lets the lower beams
   through; a trunk stops all of them at the same range).
 
-It runs in numpy (a few thousand returns a scan, well under a millisecond of arithmetic) and is
-trained in seconds (:func:`train_tagger`). Its verdicts feed the geometric prior's tagged rows
-(:class:`~graspe.fusion.prior.GeometryPriorParams` ``tagged``); the weights travel inside the model's
-checkpoint (:class:`TaggerBuffers`), so a checkpoint carries the tagger it was trained with.
+Its features are numpy arithmetic and its products run in torch on the caller's threads (a few
+thousand returns a scan); it trains in about three minutes on two cores (:func:`train_tagger`). Its
+verdicts feed the geometric prior's tagged rows (:class:`~graspe.fusion.prior.GeometryPriorParams`
+``tagged``); the weights travel inside the model's checkpoint
+(:class:`~graspe.fusion.model.TaggerBuffers`), so a checkpoint carries the tagger it was trained with.
 """
 
 from __future__ import annotations
@@ -196,11 +197,33 @@ class ReturnTagger:
         return int(self.mean.size)
 
     def logits(self, features: np.ndarray) -> np.ndarray:
-        """``(N,)`` log-odds of non-pliable for ``(N, F)`` features."""
-        h = (np.asarray(features, np.float32) - self.mean) / self.std
-        for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
-            h = np.maximum(h @ w + b, 0.0)
-        return (h @ self.weights[-1] + self.biases[-1])[:, 0]
+        """``(N,)`` log-odds of non-pliable for ``(N, F)`` features.
+
+        The products run in torch, on the caller's torch threads: numpy's BLAS would start a thread
+        pool of its own beside torch's, and on a planner's side thread or in a sweep's workers the
+        two pools fight over the cores (a scenario sweep ran at a third of its speed).
+        """
+        import torch
+
+        x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
+        mean, std, *layers = self._tensors()
+        with torch.inference_mode():
+            h = (x - mean) / std
+            for i in range(0, len(layers) - 2, 2):
+                h = torch.relu(torch.addmm(layers[i + 1], h, layers[i]))
+            return torch.addmm(layers[-1], h, layers[-2])[:, 0].numpy()
+
+    def _tensors(self) -> list[Any]:
+        """The arrays as tensors sharing their memory: mean, std, then each layer's weight and bias."""
+        cached = self.__dict__.get("_torch")
+        if cached is None:
+            import torch
+
+            cached = [torch.from_numpy(self.mean), torch.from_numpy(self.std)]
+            for w, b in zip(self.weights, self.biases, strict=True):
+                cached += [torch.from_numpy(w), torch.from_numpy(b)]
+            object.__setattr__(self, "_torch", cached)
+        return cached
 
     def marks(self, logits: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
               circular: bool, threshold: float | None = None,
