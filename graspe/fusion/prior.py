@@ -117,7 +117,7 @@ def geometry_prior(
     wide = p.wide_margin_m
     if p.tagged and tagger is None:
         raise ValueError("geometry_prior: the prior's tagged rows need the model's return tagger")
-    rows = len(replace(p, enabled=True).checks)
+    rows = len(p.checks)
     cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
     t = int(horizon)
     out = np.ones((cand.shape[0], rows, t), dtype=np.float32)

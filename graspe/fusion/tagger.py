@@ -398,6 +398,7 @@ class _ScanReturns:
     circular: bool
     xy: np.ndarray
     candidates: np.ndarray
+    trajectories: np.ndarray
     labels: np.ndarray
     condition: int
 
@@ -410,7 +411,7 @@ def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.ran
 
     from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record, read_manifest
     from graspe.fusion.errors import DatasetError
-    from graspe.planner.dwa import DWAConfig, obstacle_cells, solid_returns
+    from graspe.planner.dwa import DWAConfig, obstacle_cells, predict_trajectory, solid_returns
 
     config = DWAConfig()
     shards = read_manifest(data_dir).shards
@@ -436,24 +437,23 @@ def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.ran
                 target, usable = tagger_targets(part.lidar_tags[row][rows, cols], names.names, names.pliable)
                 features = return_features(scan, rows, cols, solid, xy, z)
                 r, c = np.asarray(scan.ranges_m).shape
+                cand = part.candidates[row].astype(np.float64)
+                times = np.arange(1, part.labels.shape[2] + 1) * float(part.meta.step_dt_s)
                 yield _ScanReturns(features, target, usable, rows, cols, (r, c), scan.azimuth_step()[1], xy,
-                                   part.candidates[row], part.labels[row], int(part.condition[row]))
+                                   cand, predict_trajectory(cand, times), part.labels[row],
+                                   int(part.condition[row]))
 
 
-def _check_rates(scans: list[_ScanReturns], obstacle: list[np.ndarray], step_dt_s: float) -> dict[str, Any]:
+def _check_rates(scans: list[_ScanReturns], obstacle: list[np.ndarray]) -> dict[str, Any]:
     """FPR, FNR and ROC areas of the planner's collision check given, per observation, the returns
     that ``obstacle`` marks (scored as :func:`~graspe.fusion.evaluate.lidar_reference` scores it)."""
     from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions
     from graspe.params import PlannerParams
-    from graspe.planner.dwa import DWAConfig, predict_trajectory
+    from graspe.planner.dwa import DWAConfig
 
     config = DWAConfig()
-    scores = []
-    for s, keep in zip(scans, obstacle, strict=True):
-        t = s.labels.shape[1]
-        cand = s.candidates.astype(np.float64)
-        traj = predict_trajectory(cand, np.arange(1, t + 1) * step_dt_s)
-        scores.append(collision_check_scores(traj, s.xy[keep], config, cand[:, 0], t))
+    scores = [collision_check_scores(s.trajectories, s.xy[keep], config, s.candidates[:, 0],
+                                     s.labels.shape[1]) for s, keep in zip(scans, obstacle, strict=True)]
     rates = evaluate_predictions(np.stack(scores), np.stack([s.labels for s in scans]),
                                  np.array([s.condition for s in scans]), PlannerParams().e_th)
     keys = ("fpr", "fnr", "samples", "auc", "auc_within_observation")
@@ -473,14 +473,15 @@ def _point_rates(predicted: np.ndarray, target: np.ndarray) -> dict[str, Any]:
     }
 
 
-def _tagger_rates(tagger: ReturnTagger, scans: list[_ScanReturns], logits: list[np.ndarray], step_dt_s: float,
-                  threshold: float | None = None, min_neighbours: int | None = None) -> dict[str, Any]:
-    """The tagger's point rates and its check's rates on ``scans`` (its own settings unless given)."""
+def _tagger_rates(tagger: ReturnTagger, scans: list[_ScanReturns], logits: list[np.ndarray],
+                  target: np.ndarray, threshold: float | None = None,
+                  min_neighbours: int | None = None) -> dict[str, Any]:
+    """The tagger's point rates against ``target`` (the usable returns' targets of ``scans`` in order)
+    and its check's rates on ``scans`` (its own settings unless given)."""
     marked = [tagger.marks(lg, s.rows, s.cols, s.shape, s.circular, threshold, min_neighbours)
               for lg, s in zip(logits, scans, strict=True)]
-    target = np.concatenate([s.target[s.usable] for s in scans])
     e = _point_rates(np.concatenate([m[s.usable] for m, s in zip(marked, scans, strict=True)]), target)
-    e["check"] = _check_rates(scans, marked, step_dt_s)
+    e["check"] = _check_rates(scans, marked)
     return e
 
 
@@ -560,9 +561,6 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
         "train_non_pliable_fraction": pos,
         "history": history,
     }
-    from graspe.params import GraphParams
-
-    dt = GraphParams().step_dt_s
     for split in ("val", "test"):
         scans = list(_split_returns(data_dir, split, None, None, progress))
         if not scans:
@@ -571,12 +569,12 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
         logits = [tagger.logits(s.features) for s in scans]
         entry: dict[str, Any] = {"solid_test": _point_rates(np.concatenate([s.features[s.usable, 4] > 0.5
                                                                            for s in scans]), t)}
-        entry["solid_test"]["check"] = _check_rates(scans, [s.features[:, 4] > 0.5 for s in scans], dt)
-        entry["every_return_check"] = _check_rates(scans, [np.ones(len(s.xy), bool) for s in scans], dt)
-        entry["tagger"] = _tagger_rates(tagger, scans, logits, dt)
+        entry["solid_test"]["check"] = _check_rates(scans, [s.features[:, 4] > 0.5 for s in scans])
+        entry["every_return_check"] = _check_rates(scans, [np.ones(len(s.xy), bool) for s in scans])
+        entry["tagger"] = _tagger_rates(tagger, scans, logits, t)
         if split == "val":  # what other settings would give (a tagger's settings are chosen on val)
             entry["settings"] = {f"threshold {p:g}, min_neighbours {n}": _tagger_rates(tagger, scans, logits,
-                                                                                        dt, p, n)
+                                                                                        t, p, n)
                                  for p in (0.5, 0.9, 0.97, 0.99) for n in (0, 2)}
         report[split] = entry
     return dataclasses.replace(tagger, report=report)
