@@ -5,7 +5,7 @@ that know every obstacle, seen or not. How far can any reading of the sensors ge
 a collection (:func:`harness.collect.collect_world`: the same worlds, observations, candidates and
 labels as ``graspe collect`` with the same settings) and scores, on each recorded observation, the
 planner's own collision check (:func:`graspe.planner.dwa.collision_index`, scored as
-:func:`graspe.fusion.evaluate.lidar_reference` scores it) given four sets of obstacle points:
+:func:`graspe.fusion.evaluate.lidar_reference` scores it) given five sets of obstacle points:
 
 ``lidar``
     every LiDAR return between the ground and the robot's top, pliable or not (the LiDAR-only DWA;
@@ -20,6 +20,10 @@ planner's own collision check (:func:`graspe.planner.dwa.collision_index`, score
     those, and the clean render's tree, bush and rock pixels back-projected with their true depth: a
     perfect classification of everything either sensor shows (the lens occlusion of Scenario 2's
     leaves is not in the clean render; hanging leaves in the scene do hide what is behind them).
+``lidar-camera-contact``
+    the non-pliable returns, and the clean render's tree, bush and rock pixels placed where each
+    column's run of them meets the ground (:func:`graspe.fusion.ground_contact.contact_points`): a
+    perfect segmentation of the image read without depth, as a learnt segmenter would be read.
 
 What the last one still passes are obstacles neither sensor shows at the observation: low rocks under
 the lowest beam and outside the camera's view, trunks behind vegetation, obstacles the candidate only
@@ -36,6 +40,7 @@ import numpy as np
 
 from graspe.fusion.dataset import CONDITIONS, SPLITS, split_for_world_seed
 from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions, scan_without
+from graspe.fusion.ground_contact import contact_points
 from graspe.params import GraphParams, PlannerParams
 from graspe.planner.dwa import DWAConfig, obstacle_points, obstacle_returns, predict_trajectory
 from harness.collect import CollectConfig, collect_world, world_seed
@@ -49,7 +54,8 @@ if TYPE_CHECKING:
 
 __all__ = ["CHECKS", "ceiling_indices", "perception_ceiling", "score_world"]
 
-CHECKS: tuple[str, ...] = ("lidar", "lidar-solid", "lidar-non-pliable", "lidar-camera-non-pliable")
+CHECKS: tuple[str, ...] = ("lidar", "lidar-solid", "lidar-non-pliable", "lidar-camera-non-pliable",
+                           "lidar-camera-contact")
 """The point sets the check is given, from the sensors as they are to perfect perception."""
 
 _PLIABLE_CODES = [int(t) for t in PLIABLE]
@@ -101,6 +107,7 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
         mount = camera.frame.mount
         cam = env.camera_model.surface_points(camera.clean, _OBSTACLE_CODES) @ mount.rotation().T
         cam += mount.translation()
+        contact = contact_points(np.isin(camera.clean.tags, _OBSTACLE_CODES), camera.frame.intrinsics, mount)
         scores: dict[tuple[float, str], np.ndarray] = {}
         for margin, config in zip(margins, configs, strict=True):
             low, high = config.obstacle_min_height_m, config.obstacle_max_height_m
@@ -112,6 +119,7 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
                 "lidar-solid": every[solid],
                 "lidar-non-pliable": truth_points,
                 "lidar-camera-non-pliable": np.concatenate([truth_points, seen]),
+                "lidar-camera-contact": np.concatenate([truth_points, contact]),
             }
             for name, p in points.items():
                 scores[(float(margin), name)] = collision_check_scores(trajectories, p, config, c[:, 0], t)
@@ -143,7 +151,7 @@ def perception_ceiling(
     workers: int = 2,
     on_world: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Rates of the four checks (:data:`CHECKS`) at each safety margin on one split of a collection.
+    """Rates of the checks (:data:`CHECKS`) at each safety margin on one split of a collection.
 
     Args:
         cfg: The collection (its seed, world count and settings pick the worlds and observations).
