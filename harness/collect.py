@@ -271,9 +271,11 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
             occlusion = 0.0 if cap is None else cap.conditions.occlusion_fraction
             cond = _condition(cfg, world, gindex, pose, occlusion)
             lid = env.latest_lidar
-            if obs.camera is not None and obs.lidar is not None and lid is not None and lid.scan is obs.lidar:
+            if (obs.camera is not None and obs.lidar is not None and lid is not None and lid.scan is obs.lidar
+                    and cap is not None and cap.frame is obs.camera):
                 rows.append(record_from_observation(obs, cand, labels, condition=cond, world_seed=wseed,
-                                                    split=split, lidar_tags=dataset_lidar_tags(lid)))
+                                                    split=split, lidar_tags=dataset_lidar_tags(lid),
+                                                    image_tags=np.asarray(cap.clean.tags, np.int8)))
                 if on_observation is not None:
                     on_observation(env, obs, cand, labels, cond)
             k = _follow(labels, cand, p.yaw, rng, cfg.p_safe)
@@ -305,7 +307,8 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
             condition=np.array([int(r.condition) for r in rows], np.int8),
             world_seed=np.full(len(rows), wseed, np.int64),
             split=np.full(len(rows), split, np.int8), meta=meta,
-            lidar_tags=np.stack([np.asarray(r.lidar_tags) for r in rows]))
+            lidar_tags=np.stack([np.asarray(r.lidar_tags) for r in rows]),
+            image_tags=np.stack([np.asarray(r.image_tags) for r in rows]))
         summary["shard"] = info.to_dict()
     return summary
 

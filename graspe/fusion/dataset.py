@@ -25,6 +25,9 @@ array               dtype, shape     meaning
 ``meta``            0-d str          JSON of :class:`ShardMeta` (sensor geometry, T, step, schema)
 ``lidar_tags``      int8 (M,R,C)     optional ground truth: the semantic class of each return, -1
                                      where there is none (see :class:`LidarTagNames`)
+``image_tags``      int8 (M,H,W)     optional ground truth: the semantic class of the surface each
+                                     pixel shows, -1 for the sky and where there is no image (the
+                                     same classes as ``lidar_tags``)
 =================== ================ ==========================================================
 
 ``lidar_tags`` is what a simulator knows and a robot does not: the class of the surface (or the
@@ -32,7 +35,9 @@ vegetation) that gave each return. A shard that has it names its classes in ``me
 (:data:`LIDAR_TAGS_KEY`, a :class:`LidarTagNames`), which also says which of them are pliable. It
 lets a reference check see what perfect point classification would give
 (:func:`~graspe.fusion.evaluate.lidar_reference` with ``pliable_returns=False``), and lets point
-segmentation be trained on the same data.
+segmentation be trained on the same data; ``image_tags`` does the same for the image (the classes of
+the scene as rendered, before the camera's corruptions: a lens covered by leaves still has the scene's
+classes behind it).
 
 A *sample* is one (observation, candidate) pair; it is *positive* when all T labels are 1 (the
 candidate is traversable over the whole horizon) and negative otherwise.
@@ -118,7 +123,9 @@ MANIFEST_NAME = "manifest.json"
 _FORMAT = "graspe-dataset"
 _LOCK_NAME = ".manifest.lock"
 LIDAR_TAGS_KEY = "lidar_tags"
-"""Key of :class:`LidarTagNames` in ``ShardMeta.extra`` of a shard with ``lidar_tags``."""
+"""Key of :class:`LidarTagNames` in ``ShardMeta.extra`` of a shard with ``lidar_tags`` or ``image_tags``."""
+TAG_NAMES: tuple[str, ...] = ("lidar_tags", "image_tags")
+"""The optional ground-truth arrays of a shard."""
 
 ARRAY_NAMES: tuple[str, ...] = (
     "image",
@@ -362,6 +369,7 @@ class ShardData:
     meta: ShardMeta
     sources: tuple[str, ...] = ()
     lidar_tags: np.ndarray | None = None
+    image_tags: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.image.shape[0])
@@ -374,8 +382,9 @@ class ShardData:
     def select(self, rows: np.ndarray) -> ShardData:
         """The rows ``rows`` (a boolean mask or integer indices)."""
         arrays = {name: getattr(self, name)[rows] for name in ARRAY_NAMES}
-        tags = None if self.lidar_tags is None else self.lidar_tags[rows]
-        return ShardData(**arrays, meta=self.meta, sources=self.sources, lidar_tags=tags)
+        tags = {name: None if getattr(self, name) is None else getattr(self, name)[rows]
+                for name in TAG_NAMES}
+        return ShardData(**arrays, meta=self.meta, sources=self.sources, **tags)
 
     @staticmethod
     def concatenate(parts: Sequence[ShardData]) -> ShardData:
@@ -397,13 +406,14 @@ class ShardData:
         arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in ARRAY_NAMES}
         # the ground-truth tags only where every part has them (and names the same classes)
         names = {repr(p.meta.extra.get(LIDAR_TAGS_KEY)) for p in parts}
-        tags = (
-            np.concatenate([p.lidar_tags for p in parts if p.lidar_tags is not None])
-            if all(p.lidar_tags is not None for p in parts) and len(names) == 1
+        tags = {
+            name: np.concatenate([getattr(p, name) for p in parts])
+            if all(getattr(p, name) is not None for p in parts) and len(names) == 1
             else None
-        )
+            for name in TAG_NAMES
+        }
         sources = tuple(s for p in parts for s in p.sources)
-        return ShardData(**arrays, meta=first.meta, sources=sources, lidar_tags=tags)
+        return ShardData(**arrays, meta=first.meta, sources=sources, **tags)
 
     def positive(self) -> np.ndarray:
         """``(M, K)`` bool: the candidate's T labels are all 1."""
@@ -461,9 +471,11 @@ def _validate(
         raise DatasetError(path, "ranges", f"expected ranges >= 0 or NaN (got {finite.min()})")
     if np.isinf(out["ranges"]).any():
         raise DatasetError(path, "ranges", "expected finite ranges or NaN for no return (got inf)")
-    if arrays.get("lidar_tags") is not None:
-        out["lidar_tags"] = _validate_lidar_tags(np.asarray(arrays["lidar_tags"]), meta, path, (m, r, c),
-                                                 strict_dtypes)
+    tag_specs = (("lidar_tags", (m, r, c), "(M, R, C)"), ("image_tags", (m, h, w), "(M, H, W)"))
+    for name, shape, symbolic in tag_specs:
+        if arrays.get(name) is not None:
+            out[name] = _validate_tags(name, np.asarray(arrays[name]), meta, path, shape, symbolic,
+                                       strict_dtypes)
     for name, names in (("condition", CONDITIONS), ("split", SPLITS)):
         v = out[name]
         if v.size and (v.min() < 0 or v.max() >= len(names)):
@@ -475,25 +487,25 @@ def _validate(
     return out
 
 
-def _validate_lidar_tags(
-    a: np.ndarray, meta: ShardMeta, path: str | os.PathLike[str], shape: tuple[int, ...], strict_dtypes: bool
+def _validate_tags(
+    name: str, a: np.ndarray, meta: ShardMeta, path: str | os.PathLike[str], shape: tuple[int, ...],
+    symbolic: str, strict_dtypes: bool,
 ) -> np.ndarray:
-    """Check the optional ``lidar_tags`` array against the shape and the classes ``meta`` names."""
+    """Check an optional tags array (``lidar_tags``, ``image_tags``) against its shape and the classes
+    ``meta`` names."""
     if not strict_dtypes and a.dtype != np.int8 and a.dtype.kind in "iu":
         a = a.astype(np.int8)
     if a.dtype != np.int8 or a.shape != shape:
-        raise DatasetError(
-            path, "lidar_tags", f"expected int8 (M, R, C) = {shape} (got {a.dtype} {a.shape})"
-        )
+        raise DatasetError(path, name, f"expected int8 {symbolic} = {shape} (got {a.dtype} {a.shape})")
     try:
         names = LidarTagNames.from_meta(meta)
     except ValueError as exc:
         raise DatasetError(path, "meta", str(exc)) from exc
     if names is None:
-        raise DatasetError(path, "meta", f"lidar_tags needs its class names in extra[{LIDAR_TAGS_KEY!r}]")
+        raise DatasetError(path, "meta", f"{name} needs its class names in extra[{LIDAR_TAGS_KEY!r}]")
     if a.size and (a.min() < -1 or a.max() >= len(names.names)):
         got = f"{int(a.min())}..{int(a.max())}"
-        raise DatasetError(path, "lidar_tags", f"expected codes -1..{len(names.names) - 1} (got {got})")
+        raise DatasetError(path, name, f"expected codes -1..{len(names.names) - 1} (got {got})")
     return a
 
 
@@ -780,12 +792,14 @@ def write_shard(
     split: np.ndarray,
     meta: ShardMeta,
     lidar_tags: np.ndarray | None = None,
+    image_tags: np.ndarray | None = None,
 ) -> ShardInfo:
     """Validate the arrays of one shard and write them atomically to ``path``.
 
     Arrays are cast to the documented dtypes where the cast is safe; rows without an image get
-    zeros and rows without a scan get NaN (and tag -1). ``lidar_tags`` is optional; with it,
-    ``meta.extra`` must name its classes (:class:`LidarTagNames`). Does not touch the manifest (see
+    zeros (and image tag -1) and rows without a scan get NaN (and tag -1). ``lidar_tags`` and
+    ``image_tags`` are optional; with either, ``meta.extra`` must name the classes
+    (:class:`LidarTagNames`). Does not touch the manifest (see
     :func:`update_manifest`, or use :class:`ShardWriter`, which does both).
 
     Returns:
@@ -804,8 +818,9 @@ def write_shard(
         world_seed=world_seed,
         split=split,
     )
-    if lidar_tags is not None:
-        given["lidar_tags"] = lidar_tags
+    for name, tags in (("lidar_tags", lidar_tags), ("image_tags", image_tags)):
+        if tags is not None:
+            given[name] = tags
     arrays = _validate(
         given,
         meta,
@@ -816,6 +831,8 @@ def write_shard(
     arrays["ranges"] = np.where(arrays["has_lidar"][:, None, None], arrays["ranges"], np.float32(np.nan))
     if "lidar_tags" in arrays:
         arrays["lidar_tags"] = np.where(arrays["has_lidar"][:, None, None], arrays["lidar_tags"], np.int8(-1))
+    if "image_tags" in arrays:
+        arrays["image_tags"] = np.where(arrays["has_image"][:, None, None], arrays["image_tags"], np.int8(-1))
     meta_json = np.array(json.dumps(meta.to_dict()))
     payload: dict[str, Any] = {**arrays, "meta": meta_json}
     _write_atomic(path, lambda f: np.savez_compressed(f, **payload))
@@ -836,6 +853,7 @@ class ObservationRecord:
         world_seed: Seed of the world.
         split: Split name or code (:data:`SPLITS`); see :func:`split_for_world_seed`.
         lidar_tags: ``(R, C)`` int8 ground-truth class of each return (-1: none), or ``None``.
+        image_tags: ``(H, W)`` int8 ground-truth class of each pixel (-1: sky), or ``None``.
     """
 
     image: np.ndarray | None
@@ -847,6 +865,7 @@ class ObservationRecord:
     world_seed: int
     split: int | str
     lidar_tags: np.ndarray | None = None
+    image_tags: np.ndarray | None = None
 
 
 def record_from_observation(
@@ -858,11 +877,15 @@ def record_from_observation(
     world_seed: int,
     split: int | str,
     lidar_tags: np.ndarray | None = None,
+    image_tags: np.ndarray | None = None,
 ) -> ObservationRecord:
     """The shard row of an :class:`~graspe.interfaces.Observation` and its labelled candidates
-    (``lidar_tags``: the ground-truth classes of the scan's returns, where a simulator knows them)."""
+    (``lidar_tags``, ``image_tags``: the ground-truth classes of the scan's returns and of the image's
+    pixels, where a simulator knows them)."""
     if lidar_tags is not None and observation.lidar is None:
         raise ValueError("record_from_observation: lidar_tags given for an observation without a scan")
+    if image_tags is not None and observation.camera is None:
+        raise ValueError("record_from_observation: image_tags given for an observation without an image")
     return ObservationRecord(
         image=None if observation.camera is None else observation.camera.image,
         ranges=None if observation.lidar is None else observation.lidar.ranges_m,
@@ -873,6 +896,7 @@ def record_from_observation(
         world_seed=int(world_seed),
         split=split,
         lidar_tags=None if lidar_tags is None else np.asarray(lidar_tags),
+        image_tags=None if image_tags is None else np.asarray(image_tags),
     )
 
 
@@ -880,9 +904,9 @@ class ShardWriter:
     """Buffers :class:`ObservationRecord` rows and writes them as shards of ``shard_size`` rows.
 
     Each flush writes ``shard-NNNNN.npz`` atomically, then records it in the manifest, which
-    :func:`init_dataset` must have created. A shard gets ``lidar_tags`` when its rows carry them
-    (every row with a scan, or none). Used as a context manager it flushes the last partial
-    shard on a normal exit and drops it on an exception (a resumed run writes it again).
+    :func:`init_dataset` must have created. A shard gets ``lidar_tags`` (``image_tags``) when its rows
+    carry them (every row with a scan (an image), or none). Used as a context manager it flushes the
+    last partial shard on a normal exit and drops it on an exception (a resumed run writes it again).
 
     Args:
         directory: The data set directory.
@@ -938,18 +962,22 @@ class ShardWriter:
         name = shard_name(self.next_index)
         image = np.zeros((len(rows), h, w, 3), np.uint8)
         ranges = np.full((len(rows), r, c), np.nan, np.float32)
-        tagged = [row.lidar_tags is not None for row in rows if row.ranges is not None]
-        if any(tagged) and not all(tagged):
-            raise DatasetError(self.directory / name, "lidar_tags",
-                               f"{tagged.count(False)} of {len(tagged)} rows with a scan have no tags")
-        tags = np.full((len(rows), r, c), -1, np.int8) if tagged and all(tagged) else None
+        tags: dict[str, np.ndarray | None] = {}
+        for what, sensor, shape in (("lidar_tags", "ranges", (r, c)), ("image_tags", "image", (h, w))):
+            data = "a scan" if sensor == "ranges" else "an image"
+            tagged = [getattr(row, what) is not None for row in rows if getattr(row, sensor) is not None]
+            if any(tagged) and not all(tagged):
+                raise DatasetError(self.directory / name, what,
+                                   f"{tagged.count(False)} of {len(tagged)} rows with {data} have no tags")
+            tags[what] = np.full((len(rows), *shape), -1, np.int8) if tagged and all(tagged) else None
         for i, row in enumerate(rows):
             fields: list[tuple[str, np.ndarray | None, np.ndarray]] = [
                 ("image", row.image, image),
                 ("ranges", row.ranges, ranges),
             ]
-            if tags is not None:
-                fields.append(("lidar_tags", row.lidar_tags, tags))
+            for what, dst in tags.items():
+                if dst is not None:
+                    fields.append((what, getattr(row, what), dst))
             for what, src, dst in fields:
                 if src is None:
                     continue
@@ -974,7 +1002,7 @@ class ShardWriter:
                 world_seed=np.array([row.world_seed for row in rows], np.int64),
                 split=np.array([_code(row.split, SPLITS, "split") for row in rows], np.int8),
                 meta=self.meta,
-                lidar_tags=tags,
+                **tags,
             )
         except ValueError as exc:
             if isinstance(exc, DatasetError):

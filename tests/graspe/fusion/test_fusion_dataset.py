@@ -296,6 +296,41 @@ def test_lidar_tags_are_refused_without_names_or_outside_them(tmp_path: Path) ->
         w.add(record_from_observation(full, np.zeros((3, 2)), labels, condition=0, world_seed=1, split=0))
 
 
+def test_image_tags_round_trip_through_the_writer_and_are_checked(tmp_path: Path) -> None:
+    """The image's ground-truth classes travel with their row (-1 where a row has no image), read back
+    bit for bit, survive select and concatenate, and are refused with the wrong shape or classes."""
+    init_dataset(tmp_path, {}, 0)
+    _, full = _observations()
+    labels = np.ones((3, 5), np.float32)
+    rng = np.random.default_rng(3)
+    pix = [rng.integers(-1, 3, (24, 32)).astype(np.int8) for _ in range(3)]
+    no_image = Observation(0.0, full.odometry, None, full.lidar, full.velocity_history)
+    with ShardWriter(tmp_path, TAGGED_META, shard_size=3) as w:
+        for i, o in enumerate((full, no_image, full)):
+            w.add(record_from_observation(o, np.zeros((3, 2)), labels, condition=0, world_seed=i, split=0,
+                                          image_tags=pix[i] if o.camera is not None else None))
+    data = read_shard(tmp_path / shard_name(0))
+    assert data.image_tags is not None and data.lidar_tags is None
+    np.testing.assert_array_equal(data.image_tags[[0, 2]], np.stack([pix[0], pix[2]]))
+    assert (data.image_tags[1] == -1).all()
+    np.testing.assert_array_equal(data.select(np.array([2])).image_tags, pix[2][None])
+    assert ShardData.concatenate([data, data]).image_tags.shape == (6, 24, 32)  # type: ignore[union-attr]
+    arrays = _arrays()
+    good = np.zeros(arrays["image"].shape[:3], np.int8)
+    with pytest.raises(DatasetError, match=r"image_tags: expected int8 \(M, H, W\)"):
+        write_shard(tmp_path / "a.npz", **arrays, meta=TAGGED_META, image_tags=good[:, :5])
+    with pytest.raises(DatasetError, match="meta: image_tags needs its class names"):
+        write_shard(tmp_path / "a.npz", **arrays, meta=META, image_tags=good)
+    with pytest.raises(ValueError, match="without an image"):
+        record_from_observation(no_image, np.zeros((3, 2)), labels, condition=0, world_seed=0, split=0,
+                                image_tags=pix[0])
+    w = ShardWriter(tmp_path, TAGGED_META, shard_size=2)
+    w.add(record_from_observation(full, np.zeros((3, 2)), labels, condition=0, world_seed=0, split=0,
+                                  image_tags=pix[0]))
+    with pytest.raises(DatasetError, match="1 of 2 rows with an image have no tags"):
+        w.add(record_from_observation(full, np.zeros((3, 2)), labels, condition=0, world_seed=1, split=0))
+
+
 def test_split_for_world_seed_is_stable_and_proportional() -> None:
     """The split of a world depends only on its seed, and the fractions hold over many worlds."""
     splits = np.array([split_for_world_seed(s) for s in range(5000)])
