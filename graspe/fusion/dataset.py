@@ -384,7 +384,8 @@ class ShardData:
         arrays = {name: getattr(self, name)[rows] for name in ARRAY_NAMES}
         tags = {name: None if getattr(self, name) is None else getattr(self, name)[rows]
                 for name in TAG_NAMES}
-        return ShardData(**arrays, meta=self.meta, sources=self.sources, **tags)
+        return ShardData(**arrays, meta=self.meta, sources=self.sources, lidar_tags=tags["lidar_tags"],
+                         image_tags=tags["image_tags"])
 
     @staticmethod
     def concatenate(parts: Sequence[ShardData]) -> ShardData:
@@ -413,7 +414,8 @@ class ShardData:
             for name in TAG_NAMES
         }
         sources = tuple(s for p in parts for s in p.sources)
-        return ShardData(**arrays, meta=first.meta, sources=sources, **tags)
+        return ShardData(**arrays, meta=first.meta, sources=sources, lidar_tags=tags["lidar_tags"],
+                         image_tags=tags["image_tags"])
 
     def positive(self) -> np.ndarray:
         """``(M, K)`` bool: the candidate's T labels are all 1."""
