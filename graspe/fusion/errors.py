@@ -50,3 +50,18 @@ class TaggerError(GraspeError, ValueError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"return tagger {self.path}: {reason}")
+
+
+class SegmenterError(GraspeError, ValueError):
+    """An obstacle segmenter file that is missing, malformed or of another format, or a data set it
+    cannot learn from.
+
+    Args:
+        path: The segmenter file or data set.
+        reason: What is wrong, and what to do about it.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"obstacle segmenter {self.path}: {reason}")

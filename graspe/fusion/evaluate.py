@@ -226,7 +226,8 @@ def evaluate_checkpoint(
     if data is None:
         raise DatasetError(data_dir, "split", f"no observations in the {split} split")
     if ckpt.prior.enabled:
-        data.prior = prepare_prior(data_dir, split, cache_dir, progress, ckpt.prior, predictor.tagger)
+        data.prior = prepare_prior(data_dir, split, cache_dir, progress, ckpt.prior, predictor.tagger,
+                                   predictor.segmenter)
     net = predictor.net if precision == "float32" else predictor.inference_net
     e_hat = predict_split(net, predictor.rasteriser, data)
     out = evaluate_predictions(e_hat, data.labels, data.condition, e_th)

@@ -48,6 +48,7 @@ from graspe.fusion.prior import GeometryPriorParams, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, cpu_bf16, keep_heap_pad
+from graspe.fusion.segmenter import SegmenterModule
 from graspe.fusion.tagger import FEATURES, HIDDEN, ReturnTagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
@@ -126,7 +127,8 @@ class GraspeNet(nn.Module):
         history_steps: Steps of V_t (50).
         prior: Whether TrajNet takes the geometric prior (:mod:`graspe.fusion.prior`; not in the
             paper, off by default). With its tagged rows the model holds the return tagger
-            (``return_tagger``, :class:`TaggerBuffers`).
+            (``return_tagger``, :class:`TaggerBuffers`), with its camera rows the obstacle segmenter
+            (``obstacle_segmenter``, :class:`~graspe.fusion.segmenter.SegmenterModule`).
 
     Shapes (``B`` observations, ``S`` candidates over all of them):
         - images: ``(B, 3, h, w)`` uint8; points: ``(B, N_p, 3)``; velocity: ``(B, 50, 2)``
@@ -163,6 +165,7 @@ class GraspeNet(nn.Module):
         self.traj_net = TrajNet(th, tw, p.traj_channels, lay.n_traj, self.prior.features(t))
         self.vel_net = VelNet(p.vel_channels, history_steps, lay.n_vel)
         self.return_tagger = TaggerBuffers() if self.prior.tagged else None
+        self.obstacle_segmenter = SegmenterModule(self.prior.camera_width) if self.prior.camera else None
         self.head: AGNN | ConvHead
         if self.variant == "no-agnn":
             self.head = ConvHead(lay.n, t, p.gnn_channels, p.dense_hidden, p.dropout)
@@ -331,6 +334,8 @@ class GraspePredictor:
             camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory
         )
         self.tagger = net.return_tagger.tagger() if net.return_tagger is not None else None
+        self.segmenter = (net.obstacle_segmenter.segmenter() if net.obstacle_segmenter is not None
+                          else None)
         self.overlap_reliability = overlap_reliability
         self.traces = FrozenTraces(trace_encoders)
         self._side = SideThread("graspe-side")  # copies and forked children start their own
@@ -455,7 +460,7 @@ class GraspePredictor:
             t = time.perf_counter()
             g = self.net.graph_params
             out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s, params=self.net.prior,
-                                 tagger=self.tagger)
+                                 tagger=self.tagger, image=observation.camera, segmenter=self.segmenter)
             timings["prior"] = (time.perf_counter() - t) * 1e3
             return out
 

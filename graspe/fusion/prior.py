@@ -16,7 +16,11 @@ that margin around the footprint instead of the planner's ``safety_margin_m`` (a
 top of a low rock, which lies inside the return it shows; the wider margin reaches the rock's flank).
 With ``tagged`` set, the same check follows against the returns the model's return tagger
 (:mod:`graspe.fusion.tagger`, learnt from the collection's ground-truth tags) takes for trees, bushes
-and rocks, and, with ``wide_margin_m`` too, once more with the wide margin.
+and rocks, and, with ``wide_margin_m`` too, once more with the wide margin. With ``camera`` set (and
+``tagged``), the tagged returns once more, joined by the points where the obstacles the model's
+obstacle segmenter (:mod:`graspe.fusion.segmenter`) finds in the camera image meet the ground
+(:func:`~graspe.fusion.ground_contact.contact_points`): a rock under the lowest beam, a trunk the
+scan sees only through leaves; at the planner's margin, and with ``wide_margin_m`` at that one too.
 What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
 """
@@ -29,11 +33,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from graspe.fusion.segmenter import ObstacleSegmenter
     from graspe.fusion.tagger import ReturnTagger
-    from graspe.interfaces import LidarScan
+    from graspe.interfaces import CameraFrame, LidarScan
     from graspe.planner.dwa import DWAConfig
 
-__all__ = ["PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK", "GeometryPriorParams", "geometry_prior"]
+__all__ = ["CAMERA_CHECKS", "PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK", "GeometryPriorParams",
+           "geometry_prior"]
 
 PRIOR_CHECKS: tuple[str, ...] = ("all_returns", "solid_returns")
 """The checks of the prior, in the order of its rows (without ``wide_margin_m``)."""
@@ -44,6 +50,10 @@ WIDE_CHECK = "solid_returns_wide"
 TAGGED_CHECKS: tuple[str, str] = ("tagged_returns", "tagged_returns_wide")
 """The tagged rows' checks: the tagger's non-pliable returns at the planner's margin, and (with
 ``wide_margin_m``) at the wide margin."""
+
+CAMERA_CHECKS: tuple[str, str] = ("camera_contact", "camera_contact_wide")
+"""The camera rows' checks: the tagged returns and the segmenter's ground contacts together, at the
+planner's margin and (with ``wide_margin_m``) at the wide margin."""
 
 
 @dataclass(frozen=True)
@@ -56,11 +66,16 @@ class GeometryPriorParams:
             solid returns' check with this margin around the footprint.
         tagged: Rows for the returns the model's return tagger (:mod:`graspe.fusion.tagger`) takes
             for non-pliable: at the planner's margin, and with ``wide_margin_m`` at that margin too.
+        camera: Rows for the tagged returns and the ground contacts of the obstacles the model's
+            obstacle segmenter (:mod:`graspe.fusion.segmenter`) finds in the image (needs ``tagged``).
+        camera_width: The segmenter's network width (its weights are the model's).
     """
 
     enabled: bool = False
     wide_margin_m: float | None = None
     tagged: bool = False
+    camera: bool = False
+    camera_width: int = 8
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
@@ -69,13 +84,20 @@ class GeometryPriorParams:
                              f"got {m!r}")
         if self.tagged and not self.enabled:
             raise ValueError("GeometryPriorParams.tagged: the tagged rows are rows of the prior; set enabled")
+        if self.camera and not self.tagged:
+            raise ValueError("GeometryPriorParams.camera: the camera rows join the tagged returns; "
+                             "set tagged")
+        if not (isinstance(self.camera_width, int) and self.camera_width >= 1):
+            raise ValueError(f"GeometryPriorParams.camera_width: expected a positive int, "
+                             f"got {self.camera_width!r}")
 
     @property
     def checks(self) -> tuple[str, ...]:
         """The checks, in the order of the rows."""
         wide = self.wide_margin_m is not None
         tagged = TAGGED_CHECKS[: 1 + int(wide)] if self.tagged else ()
-        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged
+        camera = CAMERA_CHECKS[: 1 + int(wide)] if self.camera else ()
+        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera
 
     def features(self, horizon: int) -> int:
         """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off)."""
@@ -90,11 +112,15 @@ def geometry_prior(
     config: DWAConfig | None = None,
     params: GeometryPriorParams | None = None,
     tagger: ReturnTagger | None = None,
+    image: CameraFrame | None = None,
+    segmenter: ObstacleSegmenter | None = None,
 ) -> np.ndarray:
     """``(K, C T)`` float32: per candidate, the all-returns check's T free flags, then the
     solid-returns check's (1 through the last free step, 0 from the first contact on), then, with
     ``params.wide_margin_m``, the solid-returns check's with that margin, then with ``params.tagged``
-    the tagged returns' check (and with the wide margin); C is ``len(params.checks)``.
+    the tagged returns' check (and with the wide margin), then with ``params.camera`` the check of the
+    tagged returns and the image's ground contacts (and with the wide margin); C is
+    ``len(params.checks)``.
 
     Args:
         scan: The observation's scan (``None``: nothing in the way, all ones).
@@ -104,9 +130,13 @@ def geometry_prior(
         config: Footprint, margin and obstacle heights (``DWAConfig()``, the planner's default).
         params: Which rows (``None``: the two of :data:`PRIOR_CHECKS`).
         tagger: The return tagger, for ``params.tagged``.
+        image: The observation's camera frame, for ``params.camera`` (``None``: no contacts, the camera
+            rows check the tagged returns alone).
+        segmenter: The obstacle segmenter, for ``params.camera``.
 
     Raises:
-        ValueError: If ``params.tagged`` is set and no ``tagger`` is given.
+        ValueError: If ``params.tagged`` is set and no ``tagger`` is given, or ``params.camera`` and no
+            ``segmenter``.
     """
     from dataclasses import replace
 
@@ -117,16 +147,24 @@ def geometry_prior(
     wide = p.wide_margin_m
     if p.tagged and tagger is None:
         raise ValueError("geometry_prior: the prior's tagged rows need the model's return tagger")
+    if p.camera and segmenter is None:
+        raise ValueError("geometry_prior: the prior's camera rows need the model's obstacle segmenter")
     rows = len(p.checks)
     cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
     t = int(horizon)
     out = np.ones((cand.shape[0], rows, t), dtype=np.float32)
-    if scan is None or cand.shape[0] == 0:
+    contacts = None
+    if p.camera and image is not None and cand.shape[0] > 0:
+        assert segmenter is not None
+        contacts = segmenter.contact(image)
+    if (scan is None and contacts is None) or cand.shape[0] == 0:
         return out.reshape(cand.shape[0], rows * t)
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
     steps = np.arange(t)
     wide_cfg = None if wide is None else replace(cfg, safety_margin_m=float(wide))
-    if p.tagged:
+    if scan is None:
+        points, solid, tagged = np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool)
+    elif p.tagged:
         assert tagger is not None
         points, solid, tagged = tagger.tag_scan(scan, cfg)
     else:
@@ -138,6 +176,11 @@ def geometry_prior(
         checks.append((points[tagged], cfg))
         if wide_cfg is not None:
             checks.append((points[tagged], wide_cfg))
+    if p.camera:
+        seen = points[tagged] if contacts is None else np.concatenate([points[tagged], contacts])
+        checks.append((seen, cfg))
+        if wide_cfg is not None:
+            checks.append((seen, wide_cfg))
     for row, (pts, check) in enumerate(checks):
         first = collision_index(trajectories, pts, check)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)

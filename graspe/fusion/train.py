@@ -51,6 +51,7 @@ from graspe.fusion.model import GraspeNet, SensorGeometry, canonical_variant, ge
 from graspe.fusion.preprocess import Preprocessor
 from graspe.fusion.prior import GeometryPriorParams
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
+from graspe.fusion.segmenter import ObstacleSegmenter, load_segmenter
 from graspe.fusion.tagger import ReturnTagger, load_tagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams, TrainingParams
@@ -123,6 +124,9 @@ class TrainConfig:
         prior_tagger: With the prior, the path of a return tagger (``graspe train-tagger``): the
             prior gains its tagged rows (:class:`~graspe.fusion.prior.GeometryPriorParams`
             ``tagged``) and the model carries the tagger (``None``, the default: no tagged rows).
+        prior_segmenter: With the tagger, the path of an obstacle segmenter (``graspe
+            train-segmenter``): the prior gains its camera rows (``camera``) and the model carries the
+            segmenter (``None``, the default: no camera rows).
     """
 
     profile: str = "cpu"
@@ -142,9 +146,13 @@ class TrainConfig:
     geometry_prior: bool = False
     geometry_prior_wide_m: float | None = None
     prior_tagger: str | None = None
+    prior_segmenter: str | None = None
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        if self.prior_segmenter is not None and self.prior_tagger is None:
+            raise ValueError("TrainConfig.prior_segmenter: the camera rows join the tagged returns; "
+                             "set prior_tagger too")
         if self.prior_tagger is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.prior_tagger: the tagged rows are rows of the geometric prior; "
                              "set geometry_prior too")
@@ -300,11 +308,13 @@ def prepare_prior(
     progress: bool = True,
     params: GeometryPriorParams | None = None,
     tagger: ReturnTagger | None = None,
+    segmenter: ObstacleSegmenter | None = None,
 ) -> np.ndarray | None:
     """The geometric prior (:func:`~graspe.fusion.prior.geometry_prior`, the rows of ``params``, the
-    tagged ones with ``tagger``) of every candidate of ``split``: ``(M, K, C T)`` uint8 in the row
-    order of :func:`prepare_split` (``None`` when the split is empty). Cached beside the prepared
-    split (``prior-SPLIT-KEY.npz``), keyed by the shards, the rows and the tagger's weights."""
+    tagged ones with ``tagger``, the camera ones with ``segmenter``) of every candidate of ``split``:
+    ``(M, K, C T)`` uint8 in the row order of :func:`prepare_split` (``None`` when the split is empty).
+    Cached beside the prepared split (``prior-SPLIT-KEY.npz``), keyed by the shards, the rows and the
+    tagger's and segmenter's weights."""
     from tqdm import tqdm
 
     from graspe.fusion.prior import geometry_prior
@@ -320,6 +330,10 @@ def prepare_prior(
         if tagger is None:
             raise ValueError("prepare_prior: the prior's tagged rows need the return tagger")
         key["tagger"] = tagger.digest()
+    if params is not None and params.camera:
+        if segmenter is None:
+            raise ValueError("prepare_prior: the prior's camera rows need the obstacle segmenter")
+        key["segmenter"] = segmenter.digest()
     cache = _cache_file(data_dir, cache_dir, "prior", split, key)
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as npz:
@@ -332,7 +346,8 @@ def prepare_prior(
             t, dt = int(shard.meta.horizon), float(shard.meta.step_dt_s)
             for i in range(len(shard)):
                 obs = observation_from_record(shard, i)
-                g = geometry_prior(obs.lidar, shard.candidates[i], t, dt, params=params, tagger=tagger)
+                g = geometry_prior(obs.lidar, shard.candidates[i], t, dt, params=params, tagger=tagger,
+                                   image=obs.camera, segmenter=segmenter)
                 rows.append(g.astype(np.uint8))
                 bar.update(1)
     if not rows:
@@ -481,12 +496,14 @@ def train(
         raise DatasetError(data_dir, "split", "no observations in the train split")
     val_set = prepare_split(data_dir, "val", pre, cache_dir, progress)
     tagger = None if config.prior_tagger is None else load_tagger(config.prior_tagger)
+    segmenter = None if config.prior_segmenter is None else load_segmenter(config.prior_segmenter)
     prior = GeometryPriorParams(enabled=config.geometry_prior, wide_margin_m=config.geometry_prior_wide_m,
-                                tagged=tagger is not None)
+                                tagged=tagger is not None, camera=segmenter is not None,
+                                camera_width=8 if segmenter is None else segmenter.net.width)
     if prior.enabled:
-        train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger)
+        train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger, segmenter)
         if val_set is not None:
-            val_set.prior = prepare_prior(data_dir, "val", cache_dir, progress, prior, tagger)
+            val_set.prior = prepare_prior(data_dir, "val", cache_dir, progress, prior, tagger, segmenter)
     meta = train_set.meta
     graph = GraphParams(horizon=int(meta.horizon), step_dt_s=float(meta.step_dt_s))
     camera = SensorGeometry(meta.camera_intrinsics, meta.camera_mount)
@@ -505,6 +522,7 @@ def train(
         "threads": torch.get_num_threads(),
         "data": _data_summary(data_dir),
         "prior_tagger_digest": None if tagger is None else tagger.digest(),
+        "prior_segmenter_digest": None if segmenter is None else segmenter.digest(),
     }
 
     torch.manual_seed(config.seed)
@@ -513,7 +531,10 @@ def train(
     if tagger is not None:
         assert net.return_tagger is not None
         net.return_tagger.load_tagger_(tagger)
-    opt = make_optimizer(config, net.parameters())
+    if segmenter is not None:
+        assert net.obstacle_segmenter is not None
+        net.obstacle_segmenter.load_segmenter_(segmenter)
+    opt = make_optimizer(config, [p for p in net.parameters() if p.requires_grad])
     ckpt = Checkpoint(
         profile.name,
         config.variant,
@@ -541,6 +562,7 @@ def train(
             "geometry_prior": False,
             "geometry_prior_wide_m": None,
             "prior_tagger_digest": None,
+            "prior_segmenter_digest": None,
         }
         keys = (
             "profile",
@@ -558,6 +580,7 @@ def train(
             "geometry_prior",
             "geometry_prior_wide_m",
             "prior_tagger_digest",
+            "prior_segmenter_digest",
         )
         same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

@@ -32,6 +32,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         or args.prior_tagger is not None,
         geometry_prior_wide_m=args.geometry_prior_wide,
         prior_tagger=args.prior_tagger,
+        prior_segmenter=args.prior_segmenter,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -66,10 +67,53 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def register(sub: Any, bench: Any) -> None:
-    """Add ``train``, ``train-tagger`` and ``export-model``."""
+    """Add ``train``, ``train-tagger``, ``train-segmenter`` and ``export-model``."""
     register_export(sub)
     _register_train(sub)
     _register_train_tagger(sub)
+    _register_train_segmenter(sub)
+
+
+def _cmd_train_segmenter(args: argparse.Namespace) -> int:
+    from graspe.fusion.segmenter import SegmenterConfig, save_segmenter, train_segmenter
+    from graspe.fusion.tagger import load_tagger
+
+    config = SegmenterConfig(epochs=args.epochs, width=args.width, threshold=args.threshold,
+                             min_run=args.min_run, train_every=args.train_every, seed=args.seed)
+    tagger = None if args.tagger is None else load_tagger(args.tagger)
+    t0 = time.perf_counter()
+    segmenter = train_segmenter(args.data, config, tagger, progress=not args.quiet, threads=args.threads)
+    out = save_segmenter(args.out, segmenter)
+    result = {"out": str(out), "seconds": round(time.perf_counter() - t0, 1), **segmenter.report}
+    print(json.dumps(result, indent=None if args.json else 2))
+    return 0
+
+
+def _register_train_segmenter(sub: Any) -> None:
+    """Add ``train-segmenter``."""
+    p = sub.add_parser(
+        "train-segmenter",
+        help="train the obstacle segmenter (which image pixels are trees, bushes, rocks) on a data set's "
+        "ground-truth image_tags, for the geometric prior's camera rows (not in the paper)",
+    )
+    p.add_argument("--data", required=True, help="data set directory (graspe collect, with image_tags)")
+    p.add_argument("--out", required=True, help="segmenter file to write (.pt)")
+    p.add_argument("--tagger", default=None,
+                   help="a return tagger (graspe train-tagger): the report then scores the collision check "
+                   "with its returns, with and without the segmenter's ground contacts")
+    p.add_argument("--epochs", type=int, default=6, help="passes over the train images (default 6)")
+    p.add_argument("--width", type=int, default=8, help="channels of the first stage (default 8)")
+    p.add_argument("--threshold", type=float, default=0.5,
+                   help="probability from which a pixel counts as an obstacle (default 0.5)")
+    p.add_argument("--min-run", type=int, default=2,
+                   help="pixels a column's run of obstacle pixels must be tall to count (default 2)")
+    p.add_argument("--train-every", type=int, default=2,
+                   help="use every N-th train image (default 2: neighbouring observations look alike)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--json", action="store_true", help="compact JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_train_segmenter)
 
 
 def _cmd_train_tagger(args: argparse.Namespace) -> int:
@@ -164,6 +208,14 @@ def _register_train(sub: Any) -> None:
         help="the geometric prior with tagged rows: the check against the returns this return tagger "
         "(graspe train-tagger) takes for trees, bushes and rocks; the checkpoint carries the tagger "
         "(implies --geometry-prior; not in the paper)",
+    )
+    p.add_argument(
+        "--prior-segmenter",
+        default=None,
+        metavar="FILE",
+        help="with --prior-tagger, the prior's camera rows: the check against the tagged returns and the "
+        "ground contacts of the obstacles this segmenter (graspe train-segmenter) finds in the image; "
+        "the checkpoint carries the segmenter (not in the paper)",
     )
     p.add_argument(
         "--optimizer",
