@@ -10,8 +10,9 @@ robot: a camera at the front of a Spot-like body and a VLP-16 on its back.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import ParamSpec
 
@@ -43,6 +44,7 @@ __all__ = [
     "synthetic_observation",
     "synthetic_scan",
     "synthetic_scan_with_tags",
+    "synthetic_scene_image",
     "vlp16_angles",
 ]
 
@@ -237,6 +239,71 @@ def synthetic_image(
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
+def synthetic_scene_image(
+    rng: np.random.Generator,
+    boxes: Sequence[Box] = (),
+    cylinders: Sequence[Cylinder] = (),
+    grass: Sequence[GrassVolume] = (),
+    intrinsics: CameraIntrinsics = DEFAULT_CAMERA_INTRINSICS,
+    mount: MountPose = DEFAULT_CAMERA_MOUNT,
+    *,
+    brightness: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The scene of :func:`synthetic_scan_with_tags` as the camera sees it, with each pixel's class.
+
+    Painted far to near: sky above the horizon, ground below, each trunk, rock (box) and grass volume
+    as the convex hull of its projected corners (grass as scattered blades over its hull).
+
+    Returns:
+        ``(image (h, w, 3) uint8, tags (h, w) int8)``, the tags coded as :data:`SYNTHETIC_LIDAR_TAGS`
+        (-1: sky).
+    """
+    h, w = intrinsics.height, intrinsics.width
+    k = intrinsics
+    rot, origin = mount.rotation(), mount.translation()
+    uu, vv = np.meshgrid((np.arange(w) + 0.5 - k.cx) / k.fx, (np.arange(h) + 0.5 - k.cy) / k.fy)
+    down = (np.stack([np.ones_like(uu), -uu, -vv], axis=-1) @ rot.T)[..., 2] < 0
+    img = np.where(down[..., None], np.array((95, 120, 70), np.float32),
+                   np.array((170, 200, 235), np.float32)).astype(np.float32)
+    tags = np.where(down, SYNTHETIC_LIDAR_TAGS.index("ground"), -1).astype(np.int8)
+
+    def hull(corners: np.ndarray) -> np.ndarray | None:
+        c = (corners - origin) @ rot  # footprint -> camera frame
+        if (c[:, 0] < 0.1).any():
+            return None
+        uv = np.stack([k.cx - k.fx * c[:, 1] / c[:, 0], k.cy - k.fy * c[:, 2] / c[:, 0]], axis=1)
+        return cv2.convexHull(np.round(uv).astype(np.int32))
+
+    shapes: list[tuple[float, np.ndarray, str]] = []
+    for b in boxes:
+        xs, ys = (b.x - b.sx / 2, b.x + b.sx / 2), (b.y - b.sy / 2, b.y + b.sy / 2)
+        zs = (b.z - b.sz / 2, b.z + b.sz / 2)
+        shapes.append((math.hypot(b.x, b.y), np.array(list(itertools.product(xs, ys, zs))), "rock"))
+    for c in cylinders:
+        d = math.hypot(c.x, c.y)
+        side = np.array([-c.y, c.x]) / max(d, 1e-9) * c.radius  # across the line of sight
+        trunk = [(c.x + sg * side[0], c.y + sg * side[1], z) for sg in (-1, 1) for z in (0.0, c.height)]
+        shapes.append((d, np.array(trunk), "trunk"))
+    for g in grass:
+        blades = np.array(list(itertools.product((g.x0, g.x1), (g.y0, g.y1), (0.0, g.height))))
+        shapes.append((math.hypot((g.x0 + g.x1) / 2, (g.y0 + g.y1) / 2), blades, "grass"))
+    colours = {"rock": (125, 118, 112), "trunk": (85, 58, 38), "grass": (70, 150, 55)}
+    for _, corners, name in sorted(shapes, key=lambda s: -s[0]):
+        poly = hull(corners)
+        if poly is None:
+            continue
+        m = np.zeros((h, w), np.uint8)
+        cv2.fillConvexPoly(m, poly, 1)
+        paint = m.astype(bool)
+        if name == "grass":
+            paint &= rng.random((h, w)) < 0.5
+        img[paint] = colours[name]
+        tags[paint] = SYNTHETIC_LIDAR_TAGS.index(name)
+    img += rng.normal(0.0, 8.0, size=(h, w, 1)).astype(np.float32)
+    img *= brightness
+    return np.clip(img, 0, 255).astype(np.uint8), tags
+
+
 def synthetic_observation(
     rng: np.random.Generator,
     *,
@@ -328,6 +395,7 @@ def synthetic_dataset(
     worlds: int = 8,
     horizon: int = 10,
     step_dt_s: float = 0.3,
+    image_tags: bool = False,
 ) -> None:
     """Write a synthetic data set in the collector's format (:mod:`graspe.fusion.dataset`).
 
@@ -336,7 +404,9 @@ def synthetic_dataset(
     :func:`label_candidates`. Observations are spread over ``worlds`` world seeds (and splits by
     :func:`~graspe.fusion.dataset.split_for_world_seed`); conditions follow the scene (grass when
     the grass patch is near, low light and occlusion at random, with darker or occluded images).
-    The shards carry each return's class (``lidar_tags``, :data:`SYNTHETIC_LIDAR_TAGS`).
+    The shards carry each return's class (``lidar_tags``, :data:`SYNTHETIC_LIDAR_TAGS`); with
+    ``image_tags`` the image is the scene's (:func:`synthetic_scene_image`) and the shards carry each
+    pixel's class too.
     """
     from graspe.fusion.dataset import (
         CONDITIONS,
@@ -392,11 +462,16 @@ def synthetic_dataset(
             )
             grass = (GrassVolume(1.0, 4.0, -2.0, 2.0),) if CONDITIONS[cond] == "grass" else ()
             scan, tags = synthetic_scan_with_tags(rng, boxes=boxes, cylinders=cylinders, grass=grass)
-            image = synthetic_image(
-                rng,
-                brightness=0.15 if CONDITIONS[cond] == "low_light" else 1.0,
-                occlusion=0.6 if CONDITIONS[cond] == "occlusion" else 0.0,
-            )
+            pixel_tags = None
+            if image_tags:
+                image, pixel_tags = synthetic_scene_image(
+                    rng, boxes, cylinders, grass, brightness=0.15 if CONDITIONS[cond] == "low_light" else 1.0)
+            else:
+                image = synthetic_image(
+                    rng,
+                    brightness=0.15 if CONDITIONS[cond] == "low_light" else 1.0,
+                    occlusion=0.6 if CONDITIONS[cond] == "occlusion" else 0.0,
+                )
             frame = CameraFrame(0.0, image, DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT)
             vh = np.stack(
                 [
@@ -419,5 +494,6 @@ def synthetic_dataset(
                     world_seed=world,
                     split=split_for_world_seed(world),
                     lidar_tags=tags,
+                    image_tags=pixel_tags,
                 )
             )

@@ -1,0 +1,223 @@
+"""The obstacle segmenter: its input, training on ground-truth image tags, its file, the camera rows."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from graspe.fusion.prior import CAMERA_CHECKS, TAGGED_CHECKS, GeometryPriorParams, geometry_prior
+from graspe.fusion.segmenter import (
+    ObstacleSegmenter,
+    SegmenterConfig,
+    SegmenterError,
+    SegmenterModule,
+    SegmenterNet,
+    load_segmenter,
+    long_runs,
+    prepare_images,
+    save_segmenter,
+    train_segmenter,
+)
+from graspe.fusion.synthetic import (
+    DEFAULT_CAMERA_INTRINSICS,
+    DEFAULT_CAMERA_MOUNT,
+    Box,
+    Cylinder,
+    synthetic_dataset,
+    synthetic_scan_with_tags,
+    synthetic_scene_image,
+)
+from graspe.interfaces import CameraFrame
+
+torch.set_num_threads(1)
+T, DT = 10, 0.3
+
+
+def _constant_segmenter(obstacle: bool) -> ObstacleSegmenter:
+    """A segmenter whose verdict is the same for every pixel (zero head weights, a large bias)."""
+    net = SegmenterNet(2)
+    with torch.no_grad():
+        net.head.weight.zero_()
+        net.head.bias.fill_(10.0 if obstacle else -10.0)
+    return ObstacleSegmenter(net, scale=2, threshold=0.5, min_run=2)
+
+
+def test_long_runs_keep_the_foot_of_tall_runs_only() -> None:
+    m = np.zeros((8, 3), bool)
+    m[1:2, 0] = True  # one pixel tall
+    m[2:6, 1] = True  # four tall
+    m[6:8, 2] = True  # two tall, down to the bottom edge
+    out = long_runs(m, 2)
+    assert not out[:, 0].any() and out[5, 1] and out[7, 2]
+    np.testing.assert_array_equal(long_runs(m, 1), m)
+    assert not long_runs(m, 5).any()
+
+
+def test_the_input_is_the_same_for_a_dark_and_a_bright_frame() -> None:
+    """Standardised per image and channel, so low light is stretched before it is read."""
+    img, _ = synthetic_scene_image(np.random.default_rng(0), cylinders=(Cylinder(3.0, 0.0, 0.3, 4.0),))
+    dark = (img.astype(np.float32) * 0.2).astype(np.uint8)
+    a, b = prepare_images(img, 2), prepare_images(dark, 2)
+    assert a.shape == (1, 3, 120, 160)
+    assert float(torch.corrcoef(torch.stack([a.flatten(), b.flatten()]))[0, 1]) > 0.9
+    with pytest.raises(ValueError, match="uint8"):
+        prepare_images(img.astype(np.float32), 2)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("segmenter-data")
+    synthetic_dataset(str(d), np.random.default_rng(5), observations=48, candidates=6, shard_size=12,
+                      worlds=48, image_tags=True)
+    return d
+
+
+@pytest.fixture(scope="module")
+def segmenter_file(data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    cfg = SegmenterConfig(epochs=8, batch=8, width=4, train_every=1, lr=0.01)
+    seg = train_segmenter(data, cfg, progress=False)
+    return save_segmenter(tmp_path_factory.mktemp("segmenter") / "seg.pt", seg)
+
+
+def test_a_trained_segmenter_finds_trunks_and_rocks(segmenter_file: Path) -> None:
+    """Trained on the synthetic scenes' tags its loss falls, and on held-out scenes it finds most
+    obstacle pixels with more hits than false alarms."""
+    seg = load_segmenter(segmenter_file)
+    history = seg.report["history"]
+    assert history[-1]["train_loss"] < 0.7 * history[0]["train_loss"]
+    px = seg.report["test"]["pixels"]
+    assert px["recall"] > 0.6 and px["precision"] > 0.6
+
+
+def test_the_segmenter_file_round_trips_and_bad_files_are_named(segmenter_file: Path, tmp_path: Path) -> None:
+    seg = load_segmenter(segmenter_file)
+    again = load_segmenter(save_segmenter(tmp_path / "again.pt", seg))
+    assert again.digest() == seg.digest() and again.report == seg.report
+    assert again.settings() == seg.settings()
+    with pytest.raises(SegmenterError, match="no such file"):
+        load_segmenter(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a torch file")
+    with pytest.raises(SegmenterError, match="not a readable"):
+        load_segmenter(tmp_path / "junk.pt")
+    torch.save({"format": "something-else"}, tmp_path / "other.pt")
+    with pytest.raises(SegmenterError, match="format"):
+        load_segmenter(tmp_path / "other.pt")
+    torch.save({"format": "graspe-obstacle-segmenter-1", "settings": json.dumps(seg.settings()),
+                "report": "{}", "state_dict": {}}, tmp_path / "empty.pt")
+    with pytest.raises(SegmenterError, match="malformed"):
+        load_segmenter(tmp_path / "empty.pt")
+
+
+def test_the_module_holds_a_frozen_copy() -> None:
+    """Inside a model the segmenter takes no gradients, stays in eval mode, and gives back the same
+    segmenter it was given."""
+    seg = _constant_segmenter(True)
+    seg.threshold, seg.min_run = float(np.float32(0.7)), 3
+    module = SegmenterModule(2)
+    module.load_segmenter_(seg)
+    module.train()
+    assert not module.training and not any(p.requires_grad for p in module.parameters())
+    back = module.segmenter()
+    assert back.digest() == seg.digest()
+    with pytest.raises(ValueError, match="width"):
+        SegmenterModule(4).load_segmenter_(seg)
+
+
+def test_the_camera_rows_add_the_ground_contacts_to_the_tagged_returns() -> None:
+    """With a segmenter that marks no pixel the camera rows are the tagged rows; with one that marks
+    every pixel an obstacle stands at the foot of the image and forward candidates are blocked; the
+    rows need a segmenter and the tagged rows."""
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    rng = np.random.default_rng(2)
+    scan, _ = synthetic_scan_with_tags(rng, cylinders=(Cylinder(6.0, 3.0, 0.2, 2.0),))
+    image, _ = synthetic_scene_image(rng, boxes=(Box(2.5, 0.0, 0.15, 0.4, 0.4, 0.3),))
+    frame = CameraFrame(0.0, image, DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT)
+    ahead = np.array([[0.8, 0.0], [0.3, 0.9]])
+    params = GeometryPriorParams(enabled=True, wide_margin_m=0.2, tagged=True, camera=True, camera_width=2)
+    assert params.checks[-4:] == TAGGED_CHECKS + CAMERA_CHECKS and params.features(T) == 7 * T
+    tagger = _constant_tagger(False)
+    none = geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger, image=frame,  # type: ignore[arg-type]
+                          segmenter=_constant_segmenter(False))
+    every = geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger, image=frame,  # type: ignore[arg-type]
+                           segmenter=_constant_segmenter(True))
+    np.testing.assert_array_equal(none[:, 5 * T :], none[:, 3 * T : 5 * T])
+    assert none[:, 3 * T :].all() and not every[0, 5 * T :].all()
+    np.testing.assert_array_equal(every[:, : 5 * T], none[:, : 5 * T])
+    no_image = geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger,  # type: ignore[arg-type]
+                              segmenter=_constant_segmenter(True))
+    np.testing.assert_array_equal(no_image, none)
+    with pytest.raises(ValueError, match="segmenter"):
+        geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger, image=frame)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="tagged"):
+        GeometryPriorParams(enabled=True, camera=True)
+
+
+def test_a_model_trained_with_the_segmenter_carries_it(data: Path, segmenter_file: Path,
+                                                       tmp_path: Path) -> None:
+    """The checkpoint holds the segmenter it was trained with, its predictor computes the camera rows
+    with it, and the online prediction is the batched evaluation's."""
+    from graspe.fusion.checkpoint import load_checkpoint
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.evaluate import evaluate_checkpoint
+    from graspe.fusion.tagger import save_tagger
+    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    tagger_file = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
+    out = tmp_path / "camera.pt"
+    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_tagger=str(tagger_file),
+                      prior_segmenter=str(segmenter_file))
+    train(data, out, cfg, progress=False)
+    ckpt = load_checkpoint(out)
+    seg = load_segmenter(segmenter_file)
+    assert ckpt.prior.camera and ckpt.config["prior_segmenter_digest"] == seg.digest()
+    predictor = ckpt.predictor()
+    assert predictor.segmenter is not None and predictor.segmenter.digest() == seg.digest()
+    assert predictor.net.traj_net.extra_features == 4 * ckpt.graph.horizon
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior, tagger=predictor.tagger,
+                                segmenter=predictor.segmenter)
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(data, "test"))
+    online = predictor.predict(observation_from_record(shard, 0), shard.candidates[0]).e_hat
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    r = evaluate_checkpoint(out, data, "test", progress=False)
+    assert math.isfinite(r["mse"])
+    with pytest.raises(ValueError, match="prior_tagger"):
+        TrainConfig(profile="tiny", geometry_prior=True, prior_segmenter=str(segmenter_file))
+
+
+def test_the_train_segmenter_command(data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``graspe train-segmenter`` writes a loadable segmenter with the settings given and prints its
+    report (with the check's rates when given a tagger); a bad setting is an error that names it, and
+    nothing is written; a data set without image tags is named."""
+    from graspe.fusion.tagger import save_tagger
+    from scenarios.cli import main
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    tagger = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
+    out = tmp_path / "s.pt"
+    args = ["train-segmenter", "--data", str(data), "--out", str(out), "--epochs", "1", "--width", "2",
+            "--threshold", "0.6", "--min-run", "3", "--tagger", str(tagger), "--threads", "1", "--quiet",
+            "--json"]
+    assert main(args) == 0
+    printed = json.loads(capsys.readouterr().out)
+    seg = load_segmenter(out)
+    assert printed["out"] == str(out) and seg.min_run == 3 and abs(seg.threshold - 0.6) < 1e-6
+    check = printed["test"]["check"]["margin planner"]
+    assert {"tagger", "tagger+segmenter", "tagger+perfect_segmentation"} <= set(check)
+    assert "tagger+segmenter threshold 0.5, min_run 2" in printed["val"]["check"]["margin 0.2"]
+    bad = tmp_path / "bad.pt"
+    assert main(["train-segmenter", "--data", str(data), "--out", str(bad), "--threshold", "1.5"]) == 2
+    assert "threshold" in capsys.readouterr().err and not bad.exists()
+    plain = tmp_path / "plain"
+    synthetic_dataset(str(plain), np.random.default_rng(1), observations=4, candidates=3, worlds=4)
+    assert main(["train-segmenter", "--data", str(plain), "--out", str(bad), "--quiet"]) == 2
+    assert "image_tags" in capsys.readouterr().err
