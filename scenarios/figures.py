@@ -14,7 +14,8 @@ METHOD_COLOURS = {"dwa": "tab:orange", "graspe-no-agnn": "tab:purple",
                   "graspe-prior-no-agnn": "tab:olive", "graspe-prior-no-reliability": "tab:brown",
                   "graspe-prior": "tab:green", "graspe-prior-wide": "tab:pink",
                   "graspe-prior-tagged": "tab:blue", "graspe-prior-tagged-no-agnn": "tab:gray",
-                  "graspe-prior-tagged-no-reliability": "darkgoldenrod"}
+                  "graspe-prior-tagged-no-reliability": "darkgoldenrod", "graspe-prior-camera": "navy",
+                  "graspe-prior-camera-no-agnn": "dimgray", "graspe-prior-camera-no-reliability": "goldenrod"}
 
 
 def plot_trajectories(scenario_id: str, records: Sequence[dict[str, Any]], out: str | Path) -> Path:
