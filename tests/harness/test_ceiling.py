@@ -49,6 +49,7 @@ def test_more_points_and_wider_margins_only_add_collisions() -> None:
     assert set(r["scores"]) == {(m, c) for m in (0.1, 0.4) for c in CHECKS}
     for m in (0.1, 0.4):
         assert (r["scores"][(m, "lidar-camera-non-pliable")] <= r["scores"][(m, "lidar-non-pliable")]).all()
+        assert (r["scores"][(m, "lidar-camera-contact")] <= r["scores"][(m, "lidar-non-pliable")]).all()
         assert (r["scores"][(m, "lidar")] <= r["scores"][(m, "lidar-solid")]).all()  # the solid are a subset
     for name in CHECKS:
         assert (r["scores"][(0.4, name)] <= r["scores"][(0.1, name)]).all()
