@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 
@@ -83,10 +84,22 @@ def _cmd_train_segmenter(args: argparse.Namespace) -> int:
     tagger = None if args.tagger is None else load_tagger(args.tagger)
     t0 = time.perf_counter()
     segmenter = train_segmenter(args.data, config, tagger, progress=not args.quiet, threads=args.threads)
-    out = save_segmenter(args.out, segmenter)
-    result = {"out": str(out), "seconds": round(time.perf_counter() - t0, 1), **segmenter.report}
+    return _print_trained(args, save_segmenter(args.out, segmenter), t0, segmenter.report)
+
+
+def _print_trained(args: argparse.Namespace, out: Path, t0: float, report: dict[str, Any]) -> int:
+    """Print what a perception model's training wrote and measured (``--json``: one line)."""
+    result = {"out": str(out), "seconds": round(time.perf_counter() - t0, 1), **report}
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """``--seed``, ``--threads``, ``--json``, ``--quiet`` of the perception models' trainings."""
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--json", action="store_true", help="compact JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def _register_train_segmenter(sub: Any) -> None:
@@ -109,10 +122,7 @@ def _register_train_segmenter(sub: Any) -> None:
                    help="pixels a column's run of obstacle pixels must be tall to count (default 2)")
     p.add_argument("--train-every", type=int, default=2,
                    help="use every N-th train image (default 2: neighbouring observations look alike)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    p.add_argument("--json", action="store_true", help="compact JSON")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_run_options(p)
     p.set_defaults(func=_cmd_train_segmenter)
 
 
@@ -123,10 +133,7 @@ def _cmd_train_tagger(args: argparse.Namespace) -> int:
                           threshold=args.threshold, min_neighbours=args.min_neighbours)
     t0 = time.perf_counter()
     tagger = train_tagger(args.data, config, progress=not args.quiet, threads=args.threads)
-    out = save_tagger(args.out, tagger)
-    result = {"out": str(out), "seconds": round(time.perf_counter() - t0, 1), **tagger.report}
-    print(json.dumps(result, indent=None if args.json else 2))
-    return 0
+    return _print_trained(args, save_tagger(args.out, tagger), t0, tagger.report)
 
 
 def _register_train_tagger(sub: Any) -> None:
@@ -145,10 +152,7 @@ def _register_train_tagger(sub: Any) -> None:
                    help="probability from which a return counts as non-pliable (default 0.9)")
     p.add_argument("--min-neighbours", type=int, default=2,
                    help="marked returns within 2 columns on its ring a return needs to count (default 2)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    p.add_argument("--json", action="store_true", help="compact JSON")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_run_options(p)
     p.set_defaults(func=_cmd_train_tagger)
 
 
