@@ -44,6 +44,8 @@ class Method:
         prior_wide_m: The margin of the prior's wide row [m] (``None``: the two-row prior, or none).
         prior_tagged: Whether the prior has the tagged rows (:mod:`graspe.fusion.tagger`; the model
             carries its tagger).
+        prior_camera: Whether the prior has the camera rows (:mod:`graspe.fusion.segmenter`; the model
+            carries its obstacle segmenter).
     """
 
     name: str
@@ -54,6 +56,7 @@ class Method:
     geometry_prior: bool = False
     prior_wide_m: float | None = None
     prior_tagged: bool = False
+    prior_camera: bool = False
 
     @property
     def train_flags(self) -> str:
@@ -63,13 +66,15 @@ class Method:
             flags += f" --geometry-prior-wide {self.prior_wide_m:g}"
         if self.prior_tagged:
             flags += " --prior-tagger TAGGER.npz"
+        if self.prior_camera:
+            flags += " --prior-segmenter SEGMENTER.pt"
         return flags
 
     @property
     def prior(self) -> GeometryPriorParams:
         """The geometric prior its model must take (rows and margin; off for the paper's models)."""
         return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m,
-                                   tagged=self.prior_tagged)
+                                   tagged=self.prior_tagged, camera=self.prior_camera)
 
     @property
     def uses_predictor(self) -> bool:
@@ -116,6 +121,17 @@ _METHODS: dict[str, Method] = {
                "graspe-prior-wide whose prior also checks the returns its return tagger takes for trees, "
                "bushes and rocks (graspe.fusion.tagger; not in the paper)", in_paper=False,
                geometry_prior=True, prior_wide_m=0.2, prior_tagged=True),
+        Method("graspe-prior-camera-no-agnn", "GrASPE with the camera-aided geometric prior, without A-GNN",
+               "no-agnn", "the no-agnn ablation with the camera-aided prior (not in the paper)",
+               in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True),
+        Method("graspe-prior-camera-no-reliability",
+               "GrASPE with the camera-aided geometric prior, without Reliability", "no-reliability",
+               "the no-reliability ablation with the camera-aided prior (not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True),
+        Method("graspe-prior-camera", "GrASPE with the camera-aided geometric prior", "graspe",
+               "graspe-prior-tagged whose prior also checks where the obstacles its segmenter finds in the "
+               "image meet the ground (graspe.fusion.segmenter; not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True),
     )
 }
 

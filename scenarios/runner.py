@@ -76,7 +76,8 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
             return " without the geometric prior"
         wide = prior.wide_margin_m
         rows = " of two rows" if wide is None else f" and a {wide:g} m wide row"
-        return " with the geometric prior" + rows + (" and tagged rows" if prior.tagged else "")
+        return (" with the geometric prior" + rows + (" and tagged rows" if prior.tagged else "")
+                + (" and camera rows" if prior.camera else ""))
 
     if (net.variant, net.prior) != (method.variant, method.prior):
         raise HarnessError(
