@@ -315,7 +315,6 @@ class _Split:
     images: np.ndarray  # (M, H, W, 3) uint8
     target: np.ndarray  # (M, h, w) bool
     usable: np.ndarray  # (M, h, w) bool
-    perfect: np.ndarray  # (M, H, W) bool: the full-size ground truth
 
 
 def _load_split(data_dir: Path, split: str, scale: int, progress: bool, every: int = 1) -> _Split:
@@ -325,7 +324,7 @@ def _load_split(data_dir: Path, split: str, scale: int, progress: bool, every: i
 
     shards = read_manifest(data_dir).shards
     total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in shards)
-    images, targets, usable, perfect = [], [], [], []
+    images, targets, usable = [], [], []
     with tqdm(total=total, desc=f"images {split}", unit="obs", disable=not progress, file=sys.stderr) as bar:
         for part in iter_shards(data_dir, (split,)):
             names = LidarTagNames.from_meta(part.meta)
@@ -335,17 +334,14 @@ def _load_split(data_dir: Path, split: str, scale: int, progress: bool, every: i
                                      "this version of graspe collect)")
             keep = np.flatnonzero(part.has_image)[::every]
             t, u = _targets(part.image_tags[keep], names.names, names.pliable, scale)
-            full, _ = _targets(part.image_tags[keep], names.names, names.pliable, 1)
             images.append(part.image[keep])
             targets.append(t)
             usable.append(u)
-            perfect.append(full)
             bar.update(len(part))
     if not images:
         empty = np.zeros((0, 1, 1), bool)
-        return _Split(np.zeros((0, 1, 1, 3), np.uint8), empty, empty, empty)
-    return _Split(np.concatenate(images), np.concatenate(targets), np.concatenate(usable),
-                  np.concatenate(perfect))
+        return _Split(np.zeros((0, 1, 1, 3), np.uint8), empty, empty)
+    return _Split(np.concatenate(images), np.concatenate(targets), np.concatenate(usable))
 
 
 def _batches(n: int, batch: int) -> Iterator[slice]:
@@ -382,9 +378,10 @@ def train_segmenter(data_dir: str | os.PathLike[str], config: SegmenterConfig | 
     train = _load_split(data_dir, "train", cfg.scale, progress, cfg.train_every)
     if not len(train.images):
         raise SegmenterError(data_dir, "no image in the train split")
-    torch.manual_seed(cfg.seed)
     gen = torch.Generator().manual_seed(cfg.seed)
-    net = SegmenterNet(cfg.width)
+    with torch.random.fork_rng(devices=[]):  # seeded initial weights; the caller's global RNG untouched
+        torch.manual_seed(cfg.seed)
+        net = SegmenterNet(cfg.width)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     pos = float(train.target[train.usable].mean())
     n = len(train.images)
