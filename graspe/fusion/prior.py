@@ -21,6 +21,10 @@ and rocks, and, with ``wide_margin_m`` too, once more with the wide margin. With
 obstacle segmenter (:mod:`graspe.fusion.segmenter`) finds in the camera image meet the ground
 (:func:`~graspe.fusion.ground_contact.contact_points`): a rock under the lowest beam, a trunk the
 scan sees only through leaves; at the planner's margin, and with ``wide_margin_m`` at that one too.
+With ``tagged_levels``, one more row per level: the check at the planner's margin against the returns
+the tagger marks at that threshold instead of its own (joined by the camera's contacts with
+``camera``), so that the model sees how sure the tagger is of what blocks a candidate: a trunk blocks
+it at every level, a curtain of leaves the tagger half takes for one only at the low ones.
 What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
 """
@@ -69,6 +73,8 @@ class GeometryPriorParams:
         camera: Rows for the tagged returns and the ground contacts of the obstacles the model's
             obstacle segmenter (:mod:`graspe.fusion.segmenter`) finds in the image (needs ``tagged``).
         camera_width: The segmenter's network width (its weights are the model's).
+        tagged_levels: Tagger thresholds in (0, 1), one row each (needs ``tagged``): the check against
+            the returns tagged at that threshold (and the segmenter's contacts with ``camera``).
     """
 
     enabled: bool = False
@@ -76,6 +82,7 @@ class GeometryPriorParams:
     tagged: bool = False
     camera: bool = False
     camera_width: int = 8
+    tagged_levels: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
@@ -87,6 +94,18 @@ class GeometryPriorParams:
         if self.camera and not self.tagged:
             raise ValueError("GeometryPriorParams.camera: the camera rows join the tagged returns; "
                              "set tagged")
+        try:
+            levels = tuple(float(np.float32(v)) for v in self.tagged_levels)
+        except (TypeError, ValueError):
+            raise ValueError(f"GeometryPriorParams.tagged_levels: expected thresholds in (0, 1), "
+                             f"got {self.tagged_levels!r}") from None
+        if not all(0.0 < v < 1.0 for v in levels) or len(set(levels)) != len(levels):
+            raise ValueError(f"GeometryPriorParams.tagged_levels: expected distinct thresholds in (0, 1), "
+                             f"got {self.tagged_levels!r}")
+        if levels and not self.tagged:
+            raise ValueError("GeometryPriorParams.tagged_levels: the level rows check tagged returns; "
+                             "set tagged")
+        object.__setattr__(self, "tagged_levels", levels)  # a JSON list read back is the same tuple
         if not (isinstance(self.camera_width, int) and self.camera_width >= 1):
             raise ValueError(f"GeometryPriorParams.camera_width: expected a positive int, "
                              f"got {self.camera_width!r}")
@@ -97,7 +116,9 @@ class GeometryPriorParams:
         wide = self.wide_margin_m is not None
         tagged = TAGGED_CHECKS[: 1 + int(wide)] if self.tagged else ()
         camera = CAMERA_CHECKS[: 1 + int(wide)] if self.camera else ()
-        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera
+        stem = CAMERA_CHECKS[0] if self.camera else TAGGED_CHECKS[0]
+        levels = tuple(f"{stem}_at_{v:.3g}" for v in self.tagged_levels)
+        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera + levels
 
     def features(self, horizon: int) -> int:
         """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off)."""
@@ -119,8 +140,8 @@ def geometry_prior(
     solid-returns check's (1 through the last free step, 0 from the first contact on), then, with
     ``params.wide_margin_m``, the solid-returns check's with that margin, then with ``params.tagged``
     the tagged returns' check (and with the wide margin), then with ``params.camera`` the check of the
-    tagged returns and the image's ground contacts (and with the wide margin); C is
-    ``len(params.checks)``.
+    tagged returns and the image's ground contacts (and with the wide margin), then one row per
+    ``params.tagged_levels``; C is ``len(params.checks)``.
 
     Args:
         scan: The observation's scan (``None``: nothing in the way, all ones).
@@ -162,11 +183,13 @@ def geometry_prior(
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
     steps = np.arange(t)
     wide_cfg = None if wide is None else replace(cfg, safety_margin_m=float(wide))
+    levels = np.zeros((len(p.tagged_levels), 0), bool)
     if scan is None:
         points, solid, tagged = np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool)
     elif p.tagged:
         assert tagger is not None
-        points, solid, tagged = tagger.tag_scan(scan, cfg)
+        points, solid, marks = tagger.tag_scan_levels(scan, cfg, p.tagged_levels)
+        tagged, levels = marks[0], marks[1:]
     else:
         points, solid, _ = obstacle_returns(scan, cfg, with_solid=True)
     checks = [(points, cfg), (points[solid], cfg)]
@@ -181,6 +204,9 @@ def geometry_prior(
         checks.append((seen, cfg))
         if wide_cfg is not None:
             checks.append((seen, wide_cfg))
+    for marked in levels:
+        seen = points[marked] if contacts is None else np.concatenate([points[marked], contacts])
+        checks.append((seen, cfg))
     for row, (pts, check) in enumerate(checks):
         first = collision_index(trajectories, pts, check)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)

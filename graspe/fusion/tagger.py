@@ -253,13 +253,22 @@ class ReturnTagger:
     def tag_scan(self, scan: LidarScan, config: DWAConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(xy (N, 2), solid (N,), non_pliable (N,))`` of the scan's obstacle returns
         (:func:`~graspe.planner.dwa.obstacle_returns`' points and solid verdicts, and the tags)."""
+        xy, solid, marks = self.tag_scan_levels(scan, config)
+        return xy, solid, marks[0]
+
+    def tag_scan_levels(self, scan: LidarScan, config: DWAConfig,
+                        levels: tuple[float, ...] = ()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`tag_scan`, with the tags at the tagger's threshold and then at each of ``levels``
+        (other thresholds, the same run cleaning) as ``(1 + L, N)`` bool: one pass of the perceptron."""
         from graspe.planner.dwa import obstacle_cells, solid_returns
 
         rows, cols, xy, z = obstacle_cells(scan, config)
         solid = solid_returns(scan, rows, cols, config)
         logits = self.logits(return_features(scan, rows, cols, solid, xy, z))
         shape = np.asarray(scan.ranges_m).shape
-        return xy, solid, self.marks(logits, rows, cols, (shape[0], shape[1]), scan.azimuth_step()[1])
+        grid, circular = (shape[0], shape[1]), scan.azimuth_step()[1]
+        marks = [self.marks(logits, rows, cols, grid, circular, p) for p in (None, *levels)]
+        return xy, solid, np.stack(marks).reshape(len(marks), rows.size)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays by name (as stored in a file or in :class:`TaggerBuffers`)."""

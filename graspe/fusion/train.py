@@ -127,6 +127,9 @@ class TrainConfig:
         prior_segmenter: With the tagger, the path of an obstacle segmenter (``graspe
             train-segmenter``): the prior gains its camera rows (``camera``) and the model carries the
             segmenter (``None``, the default: no camera rows).
+        prior_tagged_levels: With the tagger, tagger thresholds that add one row each: the check
+            against the returns tagged at that threshold (:class:`~graspe.fusion.prior.GeometryPriorParams`
+            ``tagged_levels``; empty, the default: none).
     """
 
     profile: str = "cpu"
@@ -147,9 +150,13 @@ class TrainConfig:
     geometry_prior_wide_m: float | None = None
     prior_tagger: str | None = None
     prior_segmenter: str | None = None
+    prior_tagged_levels: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
+        if self.prior_tagged_levels and self.prior_tagger is None:
+            raise ValueError("TrainConfig.prior_tagged_levels: the level rows check tagged returns; "
+                             "set prior_tagger too")
         if self.prior_segmenter is not None and self.prior_tagger is None:
             raise ValueError("TrainConfig.prior_segmenter: the camera rows join the tagged returns; "
                              "set prior_tagger too")
@@ -159,7 +166,10 @@ class TrainConfig:
         if self.geometry_prior_wide_m is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.geometry_prior_wide_m: the wide row is a row of the geometric "
                              "prior; set geometry_prior too")
-        GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.geometry_prior_wide_m)
+        levels = GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.geometry_prior_wide_m,
+                                     tagged=self.prior_tagger is not None,
+                                     tagged_levels=tuple(self.prior_tagged_levels)).tagged_levels
+        object.__setattr__(self, "prior_tagged_levels", levels)
         if not (math.isfinite(self.rank_weight) and self.rank_weight >= 0.0):
             raise ParameterError(
                 "TrainConfig", "rank_weight", self.rank_weight, "expected a finite value >= 0"
@@ -301,6 +311,11 @@ def prepare_split(
     return out
 
 
+def _plain(value: Any) -> Any:
+    """A setting as JSON reads it back (a tuple as a list)."""
+    return list(value) if isinstance(value, tuple) else value
+
+
 def prepare_prior(
     data_dir: str | os.PathLike[str],
     split: str,
@@ -334,6 +349,8 @@ def prepare_prior(
         if segmenter is None:
             raise ValueError("prepare_prior: the prior's camera rows need the obstacle segmenter")
         key["segmenter"] = segmenter.digest()
+    if params is not None and params.tagged_levels:
+        key["tagged_levels"] = list(params.tagged_levels)
     cache = _cache_file(data_dir, cache_dir, "prior", split, key)
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as npz:
@@ -499,7 +516,8 @@ def train(
     segmenter = None if config.prior_segmenter is None else load_segmenter(config.prior_segmenter)
     prior = GeometryPriorParams(enabled=config.geometry_prior, wide_margin_m=config.geometry_prior_wide_m,
                                 tagged=tagger is not None, camera=segmenter is not None,
-                                camera_width=8 if segmenter is None else segmenter.net.width)
+                                camera_width=8 if segmenter is None else segmenter.net.width,
+                                tagged_levels=config.prior_tagged_levels)
     if prior.enabled:
         train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger, segmenter)
         if val_set is not None:
@@ -518,6 +536,7 @@ def train(
     )
     run_config = {
         **dataclasses.asdict(config),
+        "prior_tagged_levels": list(config.prior_tagged_levels),
         "batch_observations": config.batch,
         "threads": torch.get_num_threads(),
         "data": _data_summary(data_dir),
@@ -563,6 +582,7 @@ def train(
             "geometry_prior_wide_m": None,
             "prior_tagger_digest": None,
             "prior_segmenter_digest": None,
+            "prior_tagged_levels": [],
         }
         keys = (
             "profile",
@@ -581,8 +601,9 @@ def train(
             "geometry_prior_wide_m",
             "prior_tagger_digest",
             "prior_segmenter_digest",
+            "prior_tagged_levels",
         )
-        same = {k: old.config.get(k, defaults.get(k)) == run_config.get(k) for k in keys}
+        same = {k: _plain(old.config.get(k, defaults.get(k))) == _plain(run_config.get(k)) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]
         if not all(same.values()):
             raise CheckpointError(

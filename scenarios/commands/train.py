@@ -10,6 +10,18 @@ from pathlib import Path
 from typing import Any
 
 
+def _levels(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected thresholds, comma-separated: 0.5,0.98 (got {text!r})"
+        ) from exc
+    if not all(0.0 < v < 1.0 for v in values) or len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(f"expected distinct thresholds in (0, 1) (got {text!r})")
+    return values
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     import torch
 
@@ -34,6 +46,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         geometry_prior_wide_m=args.geometry_prior_wide,
         prior_tagger=args.prior_tagger,
         prior_segmenter=args.prior_segmenter,
+        prior_tagged_levels=args.prior_tagged_levels,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -220,6 +233,15 @@ def _register_train(sub: Any) -> None:
         help="with --prior-tagger, the prior's camera rows: the check against the tagged returns and the "
         "ground contacts of the obstacles this segmenter (graspe train-segmenter) finds in the image; "
         "the checkpoint carries the segmenter (not in the paper)",
+    )
+    p.add_argument(
+        "--prior-tagged-levels",
+        type=_levels,
+        default=(),
+        metavar="P,P",
+        help="with --prior-tagger, one more row per tagger threshold (comma-separated, in (0, 1)): the "
+        "check against the returns tagged at that threshold (with the camera's contacts when "
+        "--prior-segmenter is given); the rows tell the model how sure the tagger is (not in the paper)",
     )
     p.add_argument(
         "--optimizer",
