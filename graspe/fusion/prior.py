@@ -95,7 +95,7 @@ class GeometryPriorParams:
             raise ValueError("GeometryPriorParams.camera: the camera rows join the tagged returns; "
                              "set tagged")
         try:
-            levels = tuple(float(np.float32(v)) for v in self.tagged_levels)
+            levels = tuple(float(v) for v in self.tagged_levels)
         except (TypeError, ValueError):
             raise ValueError(f"GeometryPriorParams.tagged_levels: expected thresholds in (0, 1), "
                              f"got {self.tagged_levels!r}") from None

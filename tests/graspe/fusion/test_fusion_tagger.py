@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from pathlib import Path
@@ -131,6 +132,45 @@ def test_the_tagged_rows_check_the_returns_the_tagger_marks() -> None:
         GeometryPriorParams(tagged=True)
 
 
+def _sure_tagger(p: float) -> ReturnTagger:
+    """A tagger that gives every return probability ``p`` of non-pliable; its own threshold 0.9."""
+    t = _constant_tagger(True)
+    biases = (*t.biases[:-1], np.full(1, math.log(p / (1.0 - p)), np.float32))
+    return ReturnTagger(t.mean, t.std, t.weights, biases, threshold=0.9)
+
+
+def test_the_level_rows_check_the_returns_tagged_at_their_thresholds(tagger_file: Path) -> None:
+    """A return the tagger gives 0.7 counts at the level 0.5 and not at its own 0.9 or the level
+    0.95; the first set of marks of tag_scan_levels is tag_scan's; with a trained tagger a lower level
+    marks more, so its row is never freer."""
+    scan, _ = _scene(np.random.default_rng(1))
+    ahead = np.array([[0.8, 0.0], [0.5, 0.4], [0.3, -0.3]])
+    params = GeometryPriorParams(enabled=True, tagged=True, tagged_levels=(0.5, 0.95))
+    assert params.checks[-2:] == ("tagged_returns_at_0.5", "tagged_returns_at_0.95")
+    assert params.features(T) == 5 * T
+    g = geometry_prior(scan, ahead, T, DT, params=params, tagger=_sure_tagger(0.7))  # type: ignore[arg-type]
+    np.testing.assert_array_equal(g[:, 3 * T : 4 * T], g[:, :T])  # every return, as the all-returns row
+    assert not g[0, 3 * T : 4 * T].all()
+    assert g[:, 2 * T : 3 * T].all() and g[:, 4 * T :].all()  # 0.7 is below 0.9 and 0.95
+    trained = load_tagger(tagger_file)
+    xy, solid, marks = trained.tag_scan_levels(scan, DWAConfig(), (0.2, 0.99))  # type: ignore[arg-type]
+    xy1, solid1, own = trained.tag_scan(scan, DWAConfig())  # type: ignore[arg-type]
+    assert marks.shape == (3, xy.shape[0])
+    np.testing.assert_array_equal(marks[0], own)
+    np.testing.assert_array_equal(xy, xy1)
+    np.testing.assert_array_equal(solid, solid1)
+    assert (marks[1] >= marks[2]).all() and marks[1].sum() > marks[2].sum()
+    fan = np.stack(np.meshgrid(np.linspace(0.2, 1.0, 5), np.linspace(-0.6, 0.6, 5)), -1).reshape(-1, 2)
+    levels = GeometryPriorParams(enabled=True, tagged=True, tagged_levels=(0.2, 0.99))
+    rows = geometry_prior(scan, fan, T, DT, params=levels, tagger=trained).reshape(fan.shape[0], -1, T)  # type: ignore[arg-type]
+    assert (rows[:, 3] <= rows[:, 4]).all()
+    with pytest.raises(ValueError, match="distinct thresholds"):
+        GeometryPriorParams(enabled=True, tagged=True, tagged_levels=(0.5, 0.5))
+    with pytest.raises(ValueError, match="set tagged"):
+        GeometryPriorParams(enabled=True, tagged_levels=(0.5,))
+    assert GeometryPriorParams(enabled=True, tagged=True, tagged_levels=[0.5]).tagged_levels == (0.5,)
+
+
 def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Path, tmp_path: Path) -> None:
     """The checkpoint holds the tagger it was trained with, its predictor computes the prior's rows
     with it, and the online prediction is the batched evaluation's."""
@@ -158,6 +198,43 @@ def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Pat
     assert r["samples"] == split.labels.shape[0] * split.labels.shape[1] and math.isfinite(r["mse"])
     with pytest.raises(ValueError, match="geometry_prior"):
         TrainConfig(profile="tiny", prior_tagger=str(tagger_file))
+    with pytest.raises(ValueError, match="prior_tagger"):
+        TrainConfig(profile="tiny", geometry_prior=True, prior_tagged_levels=(0.5,))
+
+
+def test_a_model_trained_with_level_rows_records_them(data: Path, tagger_file: Path, tmp_path: Path) -> None:
+    """The levels travel in the checkpoint and size TrajNet's input; a resume with other levels is
+    refused by name; the predictor's rows are the cached ones."""
+    from graspe.fusion.checkpoint import CheckpointError, load_checkpoint
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
+
+    out = tmp_path / "levels.pt"
+    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_tagger=str(tagger_file),
+                      prior_tagged_levels=(0.5, 0.98))
+    train(data, out, cfg, progress=False)
+    ckpt = load_checkpoint(out)
+    assert ckpt.prior.tagged_levels == (0.5, 0.98)
+    assert ckpt.config["prior_tagged_levels"] == [0.5, 0.98]
+    predictor = ckpt.predictor()
+    assert predictor.net.traj_net.extra_features == 5 * ckpt.graph.horizon
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior, tagger=predictor.tagger)
+    plain = GeometryPriorParams(enabled=True, tagged=True)
+    three = prepare_prior(data, "test", "", progress=False, params=plain, tagger=predictor.tagger)
+    assert split.prior is not None and three is not None
+    assert split.prior.shape[2] == three.shape[2] + 2 * ckpt.graph.horizon
+    shard = next(iter_shards(data, "test"))
+    online = predictor.predict(observation_from_record(shard, 0), shard.candidates[0]).e_hat
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    other = TrainConfig(profile="tiny", epochs=2, seed=0, geometry_prior=True, prior_tagger=str(tagger_file),
+                        prior_tagged_levels=(0.5,))
+    with pytest.raises(CheckpointError, match="prior_tagged_levels"):
+        train(data, out, other, resume=True, progress=False)
+    train(data, out, dataclasses.replace(cfg, epochs=2), resume=True, progress=False)
+    assert load_checkpoint(out).epoch == 2
 
 
 def test_a_lone_mark_does_not_count_and_a_run_does() -> None:
