@@ -264,11 +264,18 @@ class ReturnTagger:
 
         rows, cols, xy, z = obstacle_cells(scan, config)
         solid = solid_returns(scan, rows, cols, config)
+        return xy, solid, self.tag_returns(scan, rows, cols, xy, z, solid, levels)
+
+    def tag_returns(self, scan: LidarScan, rows: np.ndarray, cols: np.ndarray, xy: np.ndarray,
+                    z: np.ndarray, solid: np.ndarray, levels: tuple[float, ...] = ()) -> np.ndarray:
+        """``(1 + L, N)`` bool tags of the obstacle returns at ``(rows, cols)`` of ``scan``
+        (:func:`~graspe.planner.dwa.obstacle_cells`' cells, ``xy`` and heights ``z``, and their solid
+        verdicts), at the tagger's threshold and then at each of ``levels``."""
         logits = self.logits(return_features(scan, rows, cols, solid, xy, z))
         shape = np.asarray(scan.ranges_m).shape
         grid, circular = (shape[0], shape[1]), scan.azimuth_step()[1]
         marks = [self.marks(logits, rows, cols, grid, circular, p) for p in (None, *levels)]
-        return xy, solid, np.stack(marks).reshape(len(marks), rows.size)
+        return np.stack(marks).reshape(len(marks), rows.size)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays by name (as stored in a file or in :class:`TaggerBuffers`)."""

@@ -77,7 +77,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Literal, NamedTuple
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -86,6 +86,9 @@ from graspe.interfaces import LidarScan, Observation, Prediction, Traversability
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams
 from graspe.side_thread import SideThread
 from graspe.validation import require_positive, require_positive_int, require_range
+
+if TYPE_CHECKING:
+    from graspe.fusion.tagger import ReturnTagger
 
 DecisionMode = Literal[
     "goal_reached",  # d_goal < d_th: stop (Algorithm 1, line 5)
@@ -100,7 +103,7 @@ DecisionMode = Literal[
 
 
 # -- configuration --------------------------------------------------------------------------------
-PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn", "tracked-memory")
+PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn", "tracked-memory", "tracked-memory-tagged")
 """Names of :meth:`DWAConfig.preset` (``graspe run/reproduce/trace --planner``)."""
 
 
@@ -172,6 +175,12 @@ class DWAConfig:
             and Algorithm 1: every return above the ground is an obstacle). Not in the paper: the
             hand-made reading of the scan that `graspe ceiling`'s ``lidar-solid`` check scores, as a
             planner (preset ``solid``).
+        tagged_obstacles: Whether every obstacle check (V_a, the distance term, the fallback's turn,
+            the memory) sees only the returns that the predictor's return tagger
+            (:mod:`graspe.fusion.tagger`) takes for trees, bushes and rocks: the tagger learnt from
+            the simulator's ground truth instead of ``solid_obstacles``' hand-made test. Needs a
+            predictor that carries a tagger (a model trained with ``--prior-tagger``); planning
+            without one is refused. Not in the paper (preset ``tracked-memory-tagged``).
         solid_neighbours: Returns on each side along the ring that a solid return's neighbourhood
             holds (3).
         solid_spacing_deg: Azimuth between those neighbours [deg] (0.6, as r_point's smoothness).
@@ -285,6 +294,7 @@ class DWAConfig:
     r_th: float = ReliabilityParams().r_th
     solid_va: bool = False
     solid_obstacles: bool = False
+    tagged_obstacles: bool = False
     solid_neighbours: int = 3
     solid_spacing_deg: float = 0.6
     solid_run: int = 2
@@ -388,7 +398,8 @@ class DWAConfig:
         ``turn_memory_s = 1``, and with the scan's age counted, ``turn_scan_age``) or
         ``tracked-memory`` (the tracked turn, and the obstacle memory, ``memory_s = 5``, whose
         remembered returns join a trusted scan's checks and keep V_a under an unreliable one with
-        0.1 m more margin, ``memory_va``).
+        0.1 m more margin, ``memory_va``) or ``tracked-memory-tagged`` (``tracked-memory`` whose
+        obstacles are the returns the predictor's tagger marks, ``tagged_obstacles``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -404,6 +415,8 @@ class DWAConfig:
         if name == "tracked-memory":
             return cls(turn_memory_s=1.0, turn_scan_age=True,
                        memory_s=5.0, memory_va=True, memory_margin_m=0.1)
+        if name == "tracked-memory-tagged":
+            return dataclasses.replace(cls.preset("tracked-memory"), tagged_obstacles=True)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
@@ -1231,15 +1244,23 @@ class DWAPlanner:
 
     def _geometry(
         self, cand: np.ndarray, lidar: LidarScan | None, has_predictor: bool, now_s: float,
-        pose: tuple[float, float, float], speed: float,
+        pose: tuple[float, float, float], speed: float, tagger: ReturnTagger | None = None,
     ) -> _LidarHalf:
         """The LiDAR half of a cycle (lines 10-12): V_a on every obstacle return (with the remembered
-        ones) and, for GrASPE with ``solid_va``, on the solid ones (the V_a an unreliable scan keeps)."""
+        ones) and, for GrASPE with ``solid_va``, on the solid ones (the V_a an unreliable scan keeps);
+        with ``tagged_obstacles``, the obstacle returns are those ``tagger`` marks."""
         t = time.perf_counter()
         c = self.config
-        points, solid, height = obstacle_returns(
-            lidar, c, with_solid=c.solid_va or c.solid_obstacles or c.memory_s > 0.0
-        )
+        if c.tagged_obstacles and lidar is not None:
+            assert tagger is not None  # plan() refuses the option without one
+            rows, cols, points, height = obstacle_cells(lidar, c)
+            solid = solid_returns(lidar, rows, cols, c)
+            tagged = tagger.tag_returns(lidar, rows, cols, points, height, solid)[0]
+            points, height, solid = points[tagged], height[tagged], tagged[tagged]  # the memory's too
+        else:
+            points, solid, height = obstacle_returns(
+                lidar, c, with_solid=c.solid_va or c.solid_obstacles or c.memory_s > 0.0
+            )
         if c.solid_obstacles:  # scattered returns (grass, foliage) are not obstacles
             points, height, solid = points[solid], height[solid], solid[solid]
         earlier = np.zeros((0, 2))
@@ -1252,7 +1273,7 @@ class DWAPlanner:
         if lidar is None and not has_predictor:
             admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
         solid_points = points[solid] if has_predictor and c.solid_va else points[:0]
-        computed = c.solid_va or c.solid_obstacles or c.memory_s > 0.0
+        computed = c.solid_va or c.solid_obstacles or c.memory_s > 0.0 or c.tagged_obstacles
         ms = (time.perf_counter() - t) * 1e3
         return _LidarHalf(points, free_d, admissible, solid_points, earlier, solid if computed else None,
                           bool(solid.all()), ms, speed)
@@ -1336,6 +1357,11 @@ class DWAPlanner:
         goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)
         if goal.shape != (2,) or not np.isfinite(goal).all():
             raise ParameterError(type(self).__name__, "goal_xy", goal_xy, "expected two finite numbers [m]")
+        tagger = getattr(predictor, "tagger", None) if c.tagged_obstacles else None
+        if c.tagged_obstacles and tagger is None:
+            raise ParameterError("DWAConfig", "tagged_obstacles", True,
+                                 "needs a predictor that carries a return tagger (a model trained with "
+                                 "--prior-tagger)")
         timings: dict[str, float] = {}
 
         # Stale or broken inputs are missing inputs.
@@ -1379,7 +1405,7 @@ class DWAPlanner:
             side = getattr(predictor, "side_thread", None)  # GraspePredictor's: one thread, not two
             pool = side() if callable(side) else self._side.executor()
             geometry = pool.submit(self._geometry, cand, lidar, True, now, (pose.x, pose.y, pose.yaw),
-                                   odom.twist.v_x)
+                                   odom.twist.v_x, tagger)
 
         # GrASPE: every candidate in one batch (DESIGN item 8).
         e_hat: np.ndarray | None = None
@@ -1405,7 +1431,7 @@ class DWAPlanner:
             timings["obstacles_wait"] = (time.perf_counter() - t) * 1e3
         else:
             half = self._geometry(cand, lidar, predictor is not None, now, (pose.x, pose.y, pose.yaw),
-                                  odom.twist.v_x)
+                                  odom.twist.v_x, tagger)
         timings["obstacles"] = half.ms
         points, free_d, admissible = half.points, half.free_d, half.admissible
         solid_va = c.solid_va and not lidar_trusted and lidar is not None

@@ -132,11 +132,12 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
                    help="planner configuration: default (Algorithm 1 with the parameter table), cautious "
                         "(the safety options of the README), solid (only the solid LiDAR returns are "
                         "obstacles), tracked-turn (the fallback's turn checked against the last "
-                        "second's solid returns and the scan's age) or tracked-memory (the tracked "
+                        "second's solid returns and the scan's age), tracked-memory (the tracked "
                         "turn, and V_a kept against the remembered obstacles, a low rock in the "
-                        "blind zone, while the scan is unreliable); the last four are not in the "
-                        "paper, and the tables name the methods METHOD+cautious, METHOD+solid, "
-                        "METHOD+tracked-turn, METHOD+tracked-memory")
+                        "blind zone, while the scan is unreliable) or tracked-memory-tagged (its "
+                        "obstacles the returns the model's return tagger marks; for the methods whose "
+                        "model has one); the last five are not in the paper, and the tables name the "
+                        "methods METHOD+PRESET (METHOD+tracked-memory)")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

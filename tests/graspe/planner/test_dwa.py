@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 
@@ -19,6 +20,7 @@ from planner_fakes import (
 )
 
 from graspe.errors import InvalidSensorDataError, ParameterError
+from graspe.fusion.tagger import FEATURES, HIDDEN, ReturnTagger
 from graspe.interfaces import (
     CameraFrame,
     CameraIntrinsics,
@@ -888,7 +890,8 @@ def test_presets_name_the_planner_configurations() -> None:
     configurations by name; an unknown name is refused with the known ones listed."""
     from graspe.planner.dwa import PLANNER_PRESETS
 
-    assert PLANNER_PRESETS == ("default", "cautious", "solid", "tracked-turn", "tracked-memory")
+    assert PLANNER_PRESETS == ("default", "cautious", "solid", "tracked-turn", "tracked-memory",
+                               "tracked-memory-tagged")
     assert DWAConfig.preset("default") == DWAConfig()
     assert DWAConfig.preset("cautious") == DWAConfig.cautious()
     assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
@@ -896,7 +899,10 @@ def test_presets_name_the_planner_configurations() -> None:
     assert DWAConfig.preset("tracked-memory") == DWAConfig(
         turn_memory_s=1.0, turn_scan_age=True, memory_s=5.0, memory_va=True, memory_margin_m=0.1
     )
-    known = "default, cautious, solid, tracked-turn, tracked-memory"
+    assert DWAConfig.preset("tracked-memory-tagged") == dataclasses.replace(
+        DWAConfig.preset("tracked-memory"), tagged_obstacles=True
+    )
+    known = "default, cautious, solid, tracked-turn, tracked-memory, tracked-memory-tagged"
     with pytest.raises(ParameterError, match=f"expected one of {known}"):
         DWAConfig.preset("bold")
 
@@ -914,6 +920,39 @@ def test_solid_obstacles_walk_the_lidar_only_dwa_through_grass_not_into_a_trunk(
     fastest = [c for c in d.candidates if c.w_radps == 0.0 and c.v_mps == max(x.v_mps for x in d.candidates)]
     assert fastest and not any(c.admissible for c in fastest)
     assert d.w_radps != 0.0 or d.v_mps < fastest[0].v_mps
+
+
+def _sure_tagger(non_pliable: bool) -> ReturnTagger:
+    """A return tagger whose verdict is the same for every return (zero weights, a large bias)."""
+    widths = [FEATURES, *HIDDEN, 1]
+    weights = tuple(np.zeros((a, b), np.float32) for a, b in itertools.pairwise(widths))
+    biases = [np.zeros(b, np.float32) for b in widths[1:]]
+    biases[-1][:] = 10.0 if non_pliable else -10.0
+    return ReturnTagger(np.zeros(FEATURES), np.ones(FEATURES), weights, tuple(biases))
+
+
+def test_tagged_obstacles_are_the_returns_the_predictors_tagger_marks() -> None:
+    """With ``tagged_obstacles`` a trusted grass wall is open when the predictor's tagger takes its
+    returns for pliable, and the same wall as Algorithm 1's when it takes them all for obstacles;
+    the option needs a predictor that carries a tagger."""
+    grass = observation(v=0.5, lidar=_grass_wall())
+    cfg = DWAConfig(tagged_obstacles=True)
+    open_ = FakePredictor(constant_e(0.9))
+    open_.tagger = _sure_tagger(False)  # type: ignore[attr-defined]
+    wall = FakePredictor(constant_e(0.9))
+    wall.tagger = _sure_tagger(True)  # type: ignore[attr-defined]
+    d_open = DWAPlanner(cfg).plan(grass, GOAL_AHEAD, open_)
+    d_wall = DWAPlanner(cfg).plan(grass, GOAL_AHEAD, wall)
+    d_plain = DWAPlanner().plan(grass, GOAL_AHEAD, FakePredictor(constant_e(0.9)))
+    assert d_open.lidar_trusted and all(c.admissible for c in d_open.candidates)
+    assert d_open.w_radps == 0.0 and d_open.v_mps > 0.5
+    assert [c.admissible for c in d_wall.candidates] == [c.admissible for c in d_plain.candidates]
+    assert [c.distance for c in d_wall.candidates] == [c.distance for c in d_plain.candidates]
+    assert any(not c.admissible for c in d_wall.candidates)
+    with pytest.raises(ParameterError, match=r"tagged_obstacles.*return tagger"):
+        DWAPlanner(cfg).plan(grass, GOAL_AHEAD, FakePredictor(constant_e(0.9)))
+    with pytest.raises(ParameterError, match="tagged_obstacles"):
+        DWAPlanner(cfg).plan(grass, GOAL_AHEAD)
 
 
 def test_va_brakes_from_the_current_speed_when_faster() -> None:
