@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import json
 import math
 
@@ -20,7 +19,6 @@ from planner_fakes import (
 )
 
 from graspe.errors import InvalidSensorDataError, ParameterError
-from graspe.fusion.tagger import FEATURES, HIDDEN, ReturnTagger
 from graspe.interfaces import (
     CameraFrame,
     CameraIntrinsics,
@@ -922,19 +920,12 @@ def test_solid_obstacles_walk_the_lidar_only_dwa_through_grass_not_into_a_trunk(
     assert d.w_radps != 0.0 or d.v_mps < fastest[0].v_mps
 
 
-def _sure_tagger(non_pliable: bool) -> ReturnTagger:
-    """A return tagger whose verdict is the same for every return (zero weights, a large bias)."""
-    widths = [FEATURES, *HIDDEN, 1]
-    weights = tuple(np.zeros((a, b), np.float32) for a, b in itertools.pairwise(widths))
-    biases = [np.zeros(b, np.float32) for b in widths[1:]]
-    biases[-1][:] = 10.0 if non_pliable else -10.0
-    return ReturnTagger(np.zeros(FEATURES), np.ones(FEATURES), weights, tuple(biases))
-
-
 def test_tagged_obstacles_are_the_returns_the_predictors_tagger_marks() -> None:
     """With ``tagged_obstacles`` a trusted grass wall is open when the predictor's tagger takes its
     returns for pliable, and the same wall as Algorithm 1's when it takes them all for obstacles;
     the option needs a predictor that carries a tagger."""
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger as _sure_tagger
+
     grass = observation(v=0.5, lidar=_grass_wall())
     cfg = DWAConfig(tagged_obstacles=True)
     open_ = FakePredictor(constant_e(0.9))
