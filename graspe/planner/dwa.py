@@ -103,7 +103,8 @@ DecisionMode = Literal[
 
 
 # -- configuration --------------------------------------------------------------------------------
-PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn", "tracked-memory", "tracked-memory-tagged")
+PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn", "tracked-memory", "tracked-memory-tagged",
+                   "tracked-memory-tagged-distance")
 """Names of :meth:`DWAConfig.preset` (``graspe run/reproduce/trace --planner``)."""
 
 
@@ -181,6 +182,10 @@ class DWAConfig:
             the simulator's ground truth instead of ``solid_obstacles``' hand-made test. Needs a
             predictor that carries a tagger (a model trained with ``--prior-tagger``); planning
             without one is refused. Not in the paper (preset ``tracked-memory-tagged``).
+        tagged_distance: Whether the distance term alone sees only the tagged returns (with the
+            remembered ones under ``memory_trusted``), V_a, the memory and the fallback every return
+            as before: grass ahead no longer steers Q away, and nothing the tagger misses is driven
+            into (preset ``tracked-memory-tagged-distance``; the same tagger needed).
         solid_neighbours: Returns on each side along the ring that a solid return's neighbourhood
             holds (3).
         solid_spacing_deg: Azimuth between those neighbours [deg] (0.6, as r_point's smoothness).
@@ -295,6 +300,7 @@ class DWAConfig:
     solid_va: bool = False
     solid_obstacles: bool = False
     tagged_obstacles: bool = False
+    tagged_distance: bool = False
     solid_neighbours: int = 3
     solid_spacing_deg: float = 0.6
     solid_run: int = 2
@@ -399,7 +405,9 @@ class DWAConfig:
         ``tracked-memory`` (the tracked turn, and the obstacle memory, ``memory_s = 5``, whose
         remembered returns join a trusted scan's checks and keep V_a under an unreliable one with
         0.1 m more margin, ``memory_va``) or ``tracked-memory-tagged`` (``tracked-memory`` whose
-        obstacles are the returns the predictor's tagger marks, ``tagged_obstacles``).
+        obstacles are the returns the predictor's tagger marks, ``tagged_obstacles``) or
+        ``tracked-memory-tagged-distance`` (``tracked-memory`` whose distance term alone sees the
+        tagged returns, ``tagged_distance``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -417,6 +425,8 @@ class DWAConfig:
                        memory_s=5.0, memory_va=True, memory_margin_m=0.1)
         if name == "tracked-memory-tagged":
             return dataclasses.replace(cls.preset("tracked-memory"), tagged_obstacles=True)
+        if name == "tracked-memory-tagged-distance":
+            return dataclasses.replace(cls.preset("tracked-memory"), tagged_distance=True)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
@@ -1248,15 +1258,20 @@ class DWAPlanner:
     ) -> _LidarHalf:
         """The LiDAR half of a cycle (lines 10-12): V_a on every obstacle return (with the remembered
         ones) and, for GrASPE with ``solid_va``, on the solid ones (the V_a an unreliable scan keeps);
-        with ``tagged_obstacles``, the obstacle returns are those ``tagger`` marks."""
+        with ``tagged_obstacles``, the obstacle returns are those ``tagger`` marks, with
+        ``tagged_distance`` the distance term's."""
         t = time.perf_counter()
         c = self.config
-        if c.tagged_obstacles and lidar is not None:
-            assert tagger is not None  # plan() refuses the option without one
+        distance_points = None  # the distance term's obstacles, when not V_a's (tagged_distance)
+        if (c.tagged_obstacles or c.tagged_distance) and lidar is not None:
+            assert tagger is not None  # plan() refuses the options without one
             rows, cols, points, height = obstacle_cells(lidar, c)
             solid = solid_returns(lidar, rows, cols, c)
             tagged = tagger.tag_returns(lidar, rows, cols, points, height, solid)[0]
-            points, height, solid = points[tagged], height[tagged], tagged[tagged]  # the memory's too
+            if c.tagged_obstacles:  # every check's obstacles, the memory's too
+                points, height, solid = points[tagged], height[tagged], tagged[tagged]
+            else:
+                distance_points = points[tagged]
         else:
             points, solid, height = obstacle_returns(
                 lidar, c, with_solid=c.solid_va or c.solid_obstacles or c.memory_s > 0.0
@@ -1266,10 +1281,14 @@ class DWAPlanner:
         earlier = np.zeros((0, 2))
         if c.memory_s > 0.0:
             earlier = self._memory.update(now_s, pose, lidar, points, solid, height)
+            if c.memory_trusted and distance_points is not None:
+                distance_points = np.concatenate([distance_points, earlier])
             if c.memory_trusted:
                 points = np.concatenate([points, earlier])
                 solid = np.concatenate([solid, np.ones(earlier.shape[0], dtype=bool)])
         free_d, admissible = self._admissible(cand, points, speed)
+        if distance_points is not None:
+            free_d = obstacle_distance(cand, distance_points, c)
         if lidar is None and not has_predictor:
             admissible[:] = False  # no scan: the LiDAR-only DWA knows of no free velocity
         solid_points = points[solid] if has_predictor and c.solid_va else points[:0]
@@ -1357,11 +1376,11 @@ class DWAPlanner:
         goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)
         if goal.shape != (2,) or not np.isfinite(goal).all():
             raise ParameterError(type(self).__name__, "goal_xy", goal_xy, "expected two finite numbers [m]")
-        tagger = getattr(predictor, "tagger", None) if c.tagged_obstacles else None
-        if c.tagged_obstacles and tagger is None:
-            raise ParameterError("DWAConfig", "tagged_obstacles", True,
-                                 "needs a predictor that carries a return tagger (a model trained with "
-                                 "--prior-tagger)")
+        tagger = getattr(predictor, "tagger", None) if c.tagged_obstacles or c.tagged_distance else None
+        if (c.tagged_obstacles or c.tagged_distance) and tagger is None:
+            name = "tagged_obstacles" if c.tagged_obstacles else "tagged_distance"
+            raise ParameterError("DWAConfig", name, True, "needs a predictor that carries a return tagger "
+                                 "(a model trained with --prior-tagger)")
         timings: dict[str, float] = {}
 
         # Stale or broken inputs are missing inputs.

@@ -134,10 +134,11 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
                         "obstacles), tracked-turn (the fallback's turn checked against the last "
                         "second's solid returns and the scan's age), tracked-memory (the tracked "
                         "turn, and V_a kept against the remembered obstacles, a low rock in the "
-                        "blind zone, while the scan is unreliable) or tracked-memory-tagged (its "
+                        "blind zone, while the scan is unreliable), tracked-memory-tagged (its "
                         "obstacles the returns the model's return tagger marks; for the methods whose "
-                        "model has one); the last five are not in the paper, and the tables name the "
-                        "methods METHOD+PRESET (METHOD+tracked-memory)")
+                        "model has one) or tracked-memory-tagged-distance (only its distance term's); "
+                        "all but default are not in the paper, and the tables name the methods "
+                        "METHOD+PRESET (METHOD+tracked-memory)")
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -889,7 +889,7 @@ def test_presets_name_the_planner_configurations() -> None:
     from graspe.planner.dwa import PLANNER_PRESETS
 
     assert PLANNER_PRESETS == ("default", "cautious", "solid", "tracked-turn", "tracked-memory",
-                               "tracked-memory-tagged")
+                               "tracked-memory-tagged", "tracked-memory-tagged-distance")
     assert DWAConfig.preset("default") == DWAConfig()
     assert DWAConfig.preset("cautious") == DWAConfig.cautious()
     assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
@@ -900,7 +900,10 @@ def test_presets_name_the_planner_configurations() -> None:
     assert DWAConfig.preset("tracked-memory-tagged") == dataclasses.replace(
         DWAConfig.preset("tracked-memory"), tagged_obstacles=True
     )
-    known = "default, cautious, solid, tracked-turn, tracked-memory, tracked-memory-tagged"
+    assert DWAConfig.preset("tracked-memory-tagged-distance") == dataclasses.replace(
+        DWAConfig.preset("tracked-memory"), tagged_distance=True
+    )
+    known = ", ".join(PLANNER_PRESETS)
     with pytest.raises(ParameterError, match=f"expected one of {known}"):
         DWAConfig.preset("bold")
 
@@ -944,6 +947,25 @@ def test_tagged_obstacles_are_the_returns_the_predictors_tagger_marks() -> None:
         DWAPlanner(cfg).plan(grass, GOAL_AHEAD, FakePredictor(constant_e(0.9)))
     with pytest.raises(ParameterError, match="tagged_obstacles"):
         DWAPlanner(cfg).plan(grass, GOAL_AHEAD)
+
+
+def test_tagged_distance_changes_the_distance_term_alone() -> None:
+    """With ``tagged_distance`` and a tagger that takes the grass for pliable, the distance term sees
+    open ground while V_a still refuses what Algorithm 1's refuses."""
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    grass = observation(v=0.5, lidar=_grass_wall())
+    open_ = FakePredictor(constant_e(0.9))
+    open_.tagger = _constant_tagger(False)  # type: ignore[attr-defined]
+    d = DWAPlanner(DWAConfig(tagged_distance=True)).plan(grass, GOAL_AHEAD, open_)
+    d_plain = DWAPlanner().plan(grass, GOAL_AHEAD, FakePredictor(constant_e(0.9)))
+    d_open = DWAPlanner(DWAConfig(tagged_obstacles=True)).plan(grass, GOAL_AHEAD, open_)
+    assert [c.admissible for c in d.candidates] == [c.admissible for c in d_plain.candidates]
+    assert any(not c.admissible for c in d.candidates)
+    assert [c.distance for c in d.candidates] == [c.distance for c in d_open.candidates]
+    assert [c.distance for c in d.candidates] != [c.distance for c in d_plain.candidates]
+    with pytest.raises(ParameterError, match="tagged_distance"):
+        DWAPlanner(DWAConfig(tagged_distance=True)).plan(grass, GOAL_AHEAD, FakePredictor(constant_e(0.9)))
 
 
 def test_va_brakes_from_the_current_speed_when_faster() -> None:
