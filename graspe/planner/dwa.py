@@ -430,6 +430,12 @@ class DWAConfig:
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
+    def needs_tagger(self) -> bool:
+        """Whether planning needs the predictor's return tagger (``tagged_obstacles`` or
+        ``tagged_distance``)."""
+        return self.tagged_obstacles or self.tagged_distance
+
+    @property
     def k(self) -> int:
         """K, the number of candidates per cycle."""
         return self.n_v * self.n_w
@@ -1263,7 +1269,7 @@ class DWAPlanner:
         t = time.perf_counter()
         c = self.config
         distance_points = None  # the distance term's obstacles, when not V_a's (tagged_distance)
-        if (c.tagged_obstacles or c.tagged_distance) and lidar is not None:
+        if c.needs_tagger and lidar is not None:
             assert tagger is not None  # plan() refuses the options without one
             rows, cols, points, height = obstacle_cells(lidar, c)
             solid = solid_returns(lidar, rows, cols, c)
@@ -1376,8 +1382,8 @@ class DWAPlanner:
         goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)
         if goal.shape != (2,) or not np.isfinite(goal).all():
             raise ParameterError(type(self).__name__, "goal_xy", goal_xy, "expected two finite numbers [m]")
-        tagger = getattr(predictor, "tagger", None) if c.tagged_obstacles or c.tagged_distance else None
-        if (c.tagged_obstacles or c.tagged_distance) and tagger is None:
+        tagger = getattr(predictor, "tagger", None) if c.needs_tagger else None
+        if c.needs_tagger and tagger is None:
             name = "tagged_obstacles" if c.tagged_obstacles else "tagged_distance"
             raise ParameterError("DWAConfig", name, True, "needs a predictor that carries a return tagger "
                                  "(a model trained with --prior-tagger)")
