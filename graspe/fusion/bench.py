@@ -31,13 +31,15 @@ __all__ = ["bench_inference", "compare_predictors", "untrained_predictor"]
 
 
 def untrained_predictor(
-    profile: str = "cpu", variant: str = "graspe", seed: int = 0, precision: str = "float32"
+    profile: str = "cpu", variant: str = "graspe", seed: int = 0, precision: str = "float32",
+    runtime: str = "torch",
 ) -> GraspePredictor:
     """A predictor with random weights (same cost as a trained one) and the default camera geometry."""
     torch.manual_seed(seed)
     net = GraspeNet(get_profile(profile), variant)
     return GraspePredictor(
-        net, SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT), precision=precision
+        net, SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT), precision=precision,
+        runtime=runtime,
     )
 
 
@@ -93,7 +95,8 @@ def bench_inference(
     Returns:
         ``cycle_ms`` (median wall time of ``predict``), ``rate_hz``, ``cycle_ms_p90``,
         ``stages_ms`` (median per stage), ``threads``, ``profile``, ``variant``, ``candidates``,
-        ``repeats``, ``precision`` (the encoders') and ``cpu_bf16`` (:func:`~graspe.fusion.runtime.cpu_bf16`).
+        ``repeats``, ``precision`` and ``runtime`` (the encoders') and ``cpu_bf16``
+        (:func:`~graspe.fusion.runtime.cpu_bf16`).
     """
     obs, cands = _observations(np.random.default_rng(seed), min(repeats + warmup, 8), candidates)
     cycles, stages = [], []
@@ -113,6 +116,7 @@ def bench_inference(
         "threads": torch.get_num_threads(),
         "repeats": int(repeats),
         "precision": predictor.precision,
+        "runtime": predictor.runtime,
         "cpu_bf16": cpu_bf16(),
         "cycle_ms": round(cycle, 3),
         "cycle_ms_p90": round(float(np.percentile(cycles, 90)), 3),

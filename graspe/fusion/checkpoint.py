@@ -92,9 +92,12 @@ class Checkpoint:
         flush_subnormal_weights_(net)
         return net.eval()
 
-    def predictor(self, best: bool = True, precision: str = "float32") -> GraspePredictor:
+    def predictor(
+        self, best: bool = True, precision: str = "float32", runtime: str = "torch"
+    ) -> GraspePredictor:
         """A :class:`GraspePredictor` with this checkpoint's model and preprocessing, its encoders
-        run in ``precision`` (``float32`` or ``bfloat16``)."""
+        run in ``precision`` (``float32`` or ``bfloat16``) by ``runtime`` (``torch`` or
+        ``onnxruntime``)."""
         return GraspePredictor(
             self.build_net(best),
             self.camera,
@@ -103,6 +106,7 @@ class Checkpoint:
             self.point_norm,
             self.trajectory,
             precision=precision,
+            runtime=runtime,
         )
 
 

@@ -43,6 +43,7 @@ from torch import Tensor, nn
 from graspe.fusion.agnn import AGNN, ConvHead
 from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet, fold_batch_norms
 from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency
+from graspe.fusion.ort import ORT_ENCODERS, RUNTIMES, OrtEncoder, ort_available
 from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.prior import GeometryPriorParams, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
@@ -285,6 +286,13 @@ class GraspePredictor:
             ``paper`` profile on a CPU with bfloat16 instructions; E_hat moves by up to a few
             hundredths (README, "Model"). On a CPU without them the kernels are emulated, about ten
             times slower, and a ``RuntimeWarning`` says so.
+        runtime: ``"torch"`` (the default) or ``"onnxruntime"``: ImgNet and PointNet, the
+            encoders bound by arithmetic, run in ONNX Runtime sessions
+            (:class:`~graspe.fusion.ort.OrtEncoder`, opened on the first prediction of each input
+            layout and checked against PyTorch's output there), in float32; TrajNet, VelNet, the
+            graph and the head stay in PyTorch. The ``paper`` profile's two encoders take about
+            two thirds of PyTorch's time on an AVX2 CPU (README, "Model"). Not with
+            ``precision="bfloat16"``.
     """
 
     def __init__(
@@ -298,10 +306,20 @@ class GraspePredictor:
         overlap_reliability: bool = True,
         trace_encoders: bool = True,
         precision: str = "float32",
+        runtime: str = "torch",
     ) -> None:
         if precision not in PRECISIONS:
             raise ValueError(
                 f"GraspePredictor: precision must be one of {', '.join(PRECISIONS)} (got {precision!r})"
+            )
+        if runtime not in RUNTIMES:
+            raise ValueError(
+                f"GraspePredictor: runtime must be one of {', '.join(RUNTIMES)} (got {runtime!r})"
+            )
+        if runtime == "onnxruntime" and precision != "float32":
+            raise ValueError(
+                "GraspePredictor: runtime='onnxruntime' runs the encoders in float32 "
+                f"(got precision={precision!r})"
             )
         keep_heap_pad()  # no page faults on the cycle's megabyte tensors (graspe.fusion.runtime)
         self.net = net.eval()
@@ -325,6 +343,15 @@ class GraspePredictor:
             dtype = getattr(torch, precision)
             for name in ("img_net", "point_net", "traj_net", "vel_net"):
                 setattr(self.inference_net, name, CastEncoder(getattr(self.inference_net, name), dtype))
+        self.runtime = runtime
+        if runtime == "onnxruntime":
+            if not ort_available():
+                raise ImportError(
+                    "GraspePredictor: runtime='onnxruntime' needs the onnxruntime and onnx packages "
+                    "(pip install onnxruntime onnx)"
+                )
+            for name in ORT_ENCODERS:
+                setattr(self.inference_net, name, OrtEncoder(getattr(self.inference_net, name), name))
         self.camera = camera
         p, g = net.profile, net.graph_params
         self.preprocessor = Preprocessor.for_profile(
@@ -337,7 +364,8 @@ class GraspePredictor:
         self.segmenter = (net.obstacle_segmenter.segmenter() if net.obstacle_segmenter is not None
                           else None)
         self.overlap_reliability = overlap_reliability
-        self.traces = FrozenTraces(trace_encoders)
+        # the sessions release the interpreter lock themselves (and a trace would freeze their output)
+        self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
         self._side = SideThread("graspe-side")  # copies and forked children start their own
 
     def side_thread(self) -> ThreadPoolExecutor:

@@ -87,22 +87,25 @@ class FrozenTraces:
         enabled: ``False`` runs every module as it is (the reference the traces are tested against).
         max_traces: Input shapes traced at most; calls with further shapes run the modules as they
             are (a caller that varies K every cycle does not grow the cache without bound).
+        skip: Names of modules that always run as they are (those that leave PyTorch, such as an
+            ONNX Runtime session, whose trace would record its output as a constant).
     """
 
-    def __init__(self, enabled: bool = True, max_traces: int = 32) -> None:
+    def __init__(self, enabled: bool = True, max_traces: int = 32, skip: tuple[str, ...] = ()) -> None:
         self.enabled = enabled
         self.max_traces = max_traces
+        self.skip = tuple(skip)
         self._cache: dict[tuple[Any, ...], Any] = {}
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"enabled": self.enabled, "max_traces": self.max_traces, "_cache": {}}
+        return {"enabled": self.enabled, "max_traces": self.max_traces, "skip": self.skip, "_cache": {}}
 
     def traced(self) -> list[str]:
         """Names of the modules that run as traces (once per input shape)."""
         return sorted(key[0] for key, fn in self._cache.items() if isinstance(fn, torch.jit.ScriptModule))
 
     def __call__(self, name: str, module: nn.Module, *inputs: Tensor) -> Tensor:
-        if not self.enabled:
+        if not self.enabled or name in self.skip:
             return module(*inputs)
         key = (name, *((tuple(t.shape), t.dtype) for t in inputs))
         fn = self._cache.get(key)

@@ -17,16 +17,18 @@ def _cmd_bench_inference(args: argparse.Namespace) -> int:
     predictor = _predictor_from_args(args)
     result = bench_inference(predictor, args.candidates, args.repeats, args.warmup, args.seed)
     result["checkpoint"] = args.checkpoint
-    if args.precision != "float32":
+    if args.precision != "float32" or args.runtime != "torch":
         from graspe.fusion.bench import compare_predictors
 
-        reference = _predictor_from_args(args, "float32")
+        reference = _predictor_from_args(args, "float32", "torch")
         result["against_float32"] = compare_predictors(predictor, reference, args.candidates, seed=args.seed)
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 
 
-def _predictor_from_args(args: argparse.Namespace, precision: str | None = None) -> Any:
+def _predictor_from_args(
+    args: argparse.Namespace, precision: str | None = None, runtime: str | None = None
+) -> Any:
     from graspe.fusion.bench import untrained_predictor
     from graspe.fusion.checkpoint import load_checkpoint
     from graspe.fusion.errors import CheckpointError
@@ -35,8 +37,10 @@ def _predictor_from_args(args: argparse.Namespace, precision: str | None = None)
         ckpt = load_checkpoint(args.checkpoint)
         if args.profile is not None and args.profile != ckpt.profile:
             raise CheckpointError(args.checkpoint, f"holds profile {ckpt.profile!r}, not {args.profile!r}")
-        return ckpt.predictor(precision=precision or args.precision)
-    return untrained_predictor(args.profile or "cpu", args.variant, args.seed, precision or args.precision)
+        return ckpt.predictor(precision=precision or args.precision, runtime=runtime or args.runtime)
+    return untrained_predictor(
+        args.profile or "cpu", args.variant, args.seed, precision or args.precision, runtime or args.runtime
+    )
 
 
 def _cmd_bench_planning(args: argparse.Namespace) -> int:
@@ -51,7 +55,7 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
     if predictor is not None:
         result.update(
             profile=predictor.profile.name, variant=predictor.net.variant, checkpoint=args.checkpoint,
-            precision=predictor.precision,
+            precision=predictor.precision, runtime=predictor.runtime,
         )
     result["threads"] = torch.get_num_threads()
     result["planner"] = "cautious" if args.cautious else args.planner
@@ -63,12 +67,16 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
 
 def register(sub: Any, bench: Any) -> None:
     """Add ``bench inference`` and ``bench planning``."""
+    from graspe.fusion.ort import RUNTIMES
     from graspe.fusion.profiles import PROFILES, VARIANTS
     from graspe.fusion.runtime import PRECISIONS
     from scenarios.commands.run import planner_arg
 
     precision_help = ("the encoders' precision (default float32; bfloat16: about twice as fast for the "
                       "paper profile on a CPU with bfloat16 instructions, and E_hat moves a little)")
+
+    runtime_help = ("what runs the encoders (default torch; onnxruntime: ONNX Runtime sessions in float32, "
+                    "faster for the paper profile on a CPU without bfloat16 instructions)")
 
     p = bench.add_parser("inference", help="median cycle time of the prediction model from a raw observation")
     p.add_argument(
@@ -83,6 +91,8 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32",
                    help=precision_help + "; prints against_float32, how far E_hat moves")
+    p.add_argument("--runtime", choices=RUNTIMES, default="torch",
+                   help=runtime_help + "; prints against_float32")
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--warmup", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
@@ -101,6 +111,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1; the cycle's own second thread uses the other core)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32", help=precision_help)
+    p.add_argument("--runtime", choices=RUNTIMES, default="torch", help=runtime_help)
     planner_arg(p)
     p.add_argument("--cautious", action="store_true", help="the same as --planner cautious")
     p.add_argument("--repeats", type=int, default=50)

@@ -1,0 +1,160 @@
+"""The encoders run by ONNX Runtime (``GraspePredictor(runtime="onnxruntime")``).
+
+The ``paper`` profile's cycle is the encoders' arithmetic: ResNet18 at full width on 320 x 240 and
+PointNet's shared layers over N_p = 10,000 points. On a CPU without bfloat16 instructions (AVX2, no
+AVX-512) ONNX Runtime's kernels do the same float32 arithmetic in less time than PyTorch's
+(measured on the 2-core AMD EPYC of the README's tables, two threads: ImgNet 51 -> 36 ms, PointNet
+20 -> 6 ms against PyTorch's frozen traces). :class:`OrtEncoder` wraps one encoder: on its first call
+for a given input layout it exports the module to ONNX (in memory, the batch dimension dynamic),
+opens a session, and checks the session's output against the module's own on that call; a module
+whose export fails or whose session disagrees keeps running in PyTorch (logged once). The sessions
+release the interpreter lock while they run, as the frozen traces do, so the planner's second thread
+keeps working beside them.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import warnings
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+__all__ = ["ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder", "ort_available"]
+
+RUNTIMES = ("torch", "onnxruntime")
+"""What runs a predictor's encoders: PyTorch (the default) or ONNX Runtime (:class:`OrtEncoder`)."""
+
+ORT_ENCODERS = ("img_net", "point_net")
+"""The encoders ``runtime="onnxruntime"`` hands to ONNX Runtime: the two bound by arithmetic. TrajNet
+(its first pooling on the uint8 image) took 13 ms in a session against PyTorch's 5 ms for the
+paper profile's 16 candidates, and VelNet is too small to gain; both stay frozen traces."""
+
+ORT_TOLERANCE = 1e-4
+"""Largest difference from the PyTorch module's output a session may show on its first call. The
+encoders end in a sigmoid, so their outputs lie in [0, 1]; float32 kernels that sum in another order
+differ by about 1e-7 there."""
+
+_log = logging.getLogger(__name__)
+
+_MAX_SESSIONS = 8
+
+
+def ort_available() -> bool:
+    """Whether ONNX Runtime and the ONNX package the exporter needs can be imported."""
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class _Present(nn.Module):
+    """``module`` called with the inputs that are not None (the export takes tensors only)."""
+
+    def __init__(self, module: nn.Module, present: tuple[bool, ...]) -> None:
+        super().__init__()
+        self.module = module
+        self.present = present
+
+    def forward(self, *xs: Tensor) -> Tensor:
+        it = iter(xs)
+        out: Tensor = self.module(*(next(it) if p else None for p in self.present))
+        return out
+
+
+class OrtEncoder(nn.Module):
+    """``module`` run by an ONNX Runtime session, one per input layout (which inputs are given,
+    their dtypes and their shapes but the first, the batch, which may vary). The module stays
+    inside (its weights are what is exported, and what a ``state_dict`` holds).
+
+    Args:
+        module: The encoder, in eval mode (batch norms folded or not).
+        name: Its name in log messages.
+        threads: The session's intra-op threads (default: ``torch.get_num_threads()`` at the first
+            call).
+        spinning: Whether the session's threads spin while they wait for work (ONNX Runtime's
+            default). Off by default: in the planning cycle the second core runs the reliabilities
+            and the LiDAR geometry, which spinning threads would take time from.
+    """
+
+    def __init__(
+        self, module: nn.Module, name: str = "encoder", threads: int | None = None, spinning: bool = False
+    ) -> None:
+        super().__init__()
+        self.module = module.eval()
+        self.name = name
+        self.threads = threads
+        self.spinning = spinning
+        self._sessions: dict[tuple[Any, ...], Any] = {}
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_sessions"] = {}  # sessions do not pickle; a copy opens its own
+        return state
+
+    def sessions(self) -> int:
+        """The layouts that run in ONNX Runtime (not those that fell back to PyTorch)."""
+        return sum(1 for s in self._sessions.values() if s is not None)
+
+    def forward(self, *inputs: Tensor | None) -> Tensor:
+        xs = [x for x in inputs if x is not None]
+        present = tuple(x is not None for x in inputs)
+        key = (present, *((x.dtype, tuple(x.shape[1:])) for x in xs))
+        if key not in self._sessions:
+            if len(self._sessions) >= _MAX_SESSIONS:
+                out: Tensor = self.module(*inputs)
+                return out
+            session, out = self._open(present, inputs, xs)
+            self._sessions[key] = session
+            return out
+        session = self._sessions[key]
+        if session is None:
+            out = self.module(*inputs)
+            return out
+        feed = {f"x{i}": np.ascontiguousarray(x.numpy()) for i, x in enumerate(xs)}
+        return torch.from_numpy(session.run(None, feed)[0])
+
+    def _open(
+        self, present: tuple[bool, ...], inputs: tuple[Tensor | None, ...], xs: list[Tensor]
+    ) -> tuple[Any, Tensor]:
+        """A session for this layout (or None: run the module) and the module's output on ``inputs``."""
+        expected: Tensor = self.module(*inputs)
+        try:
+            import onnxruntime as ort
+
+            names = [f"x{i}" for i in range(len(xs))]
+            buf = io.BytesIO()
+            with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the exporter's deprecation and tracer notices
+                example = tuple(x.clone() for x in xs)
+                torch.onnx.export(
+                    _Present(self.module, present).eval(), example, buf,  # type: ignore[arg-type]
+                    dynamo=False, input_names=names,
+                    output_names=["y"], dynamic_axes={n: {0: "batch"} for n in [*names, "y"]},
+                    opset_version=17,
+                )
+            options = ort.SessionOptions()
+            options.intra_op_num_threads = self.threads or torch.get_num_threads()
+            options.inter_op_num_threads = 1
+            options.add_session_config_entry("session.intra_op.allow_spinning", "1" if self.spinning else "0")
+            options.log_severity_level = 3
+            session = ort.InferenceSession(buf.getvalue(), options, providers=["CPUExecutionProvider"])
+            feed = {n: np.ascontiguousarray(x.numpy()) for n, x in zip(names, xs, strict=True)}
+            got = session.run(None, feed)
+        except Exception as exc:  # no runtime, an operator it lacks: the module runs in PyTorch
+            _log.warning("OrtEncoder: %s runs in PyTorch: the ONNX Runtime session failed (%s)",
+                         self.name, exc)
+            return None, expected
+        diff = float(np.max(np.abs(got[0] - expected.float().numpy()))) if got[0].size else 0.0
+        if got[0].shape != tuple(expected.shape) or not diff <= ORT_TOLERANCE:
+            _log.warning(
+                "OrtEncoder: %s runs in PyTorch: the session's output differs from the module's by %s",
+                self.name, diff,
+            )
+            return None, expected
+        return session, expected
