@@ -32,7 +32,7 @@ __all__ = ["bench_inference", "compare_predictors", "untrained_predictor"]
 
 def untrained_predictor(
     profile: str = "cpu", variant: str = "graspe", seed: int = 0, precision: str = "float32",
-    runtime: str = "torch",
+    runtime: str | None = None,
 ) -> GraspePredictor:
     """A predictor with random weights (same cost as a trained one) and the default camera geometry."""
     torch.manual_seed(seed)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,7 @@ from graspe.fusion.model import (
 from graspe.fusion.prior import GeometryPriorParams
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.trajectory_image import TrajectoryImageParams
+from graspe.interfaces import Observation
 from graspe.params import GraphParams, ReliabilityParams
 
 __all__ = ["CHECKPOINT_VERSION", "Checkpoint", "load_checkpoint", "save_checkpoint"]
@@ -93,11 +95,13 @@ class Checkpoint:
         return net.eval()
 
     def predictor(
-        self, best: bool = True, precision: str = "float32", runtime: str = "torch"
+        self, best: bool = True, precision: str = "float32", runtime: str | None = None,
+        calibration: Sequence[Observation] | None = None,
     ) -> GraspePredictor:
         """A :class:`GraspePredictor` with this checkpoint's model and preprocessing, its encoders
-        run in ``precision`` (``float32`` or ``bfloat16``) by ``runtime`` (``torch`` or
-        ``onnxruntime``)."""
+        run in ``precision`` (``float32``, ``bfloat16`` or ``int8``) by ``runtime`` (``torch`` or
+        ``onnxruntime``; default: the precision's), int8 calibrated on ``calibration``
+        (:class:`GraspePredictor`)."""
         return GraspePredictor(
             self.build_net(best),
             self.camera,
@@ -107,6 +111,7 @@ class Checkpoint:
             self.trajectory,
             precision=precision,
             runtime=runtime,
+            calibration=calibration,
         )
 
 

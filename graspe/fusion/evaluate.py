@@ -30,11 +30,12 @@ from graspe.fusion.dataset import CONDITIONS
 from graspe.params import PlannerParams
 
 if TYPE_CHECKING:
-    from graspe.interfaces import LidarScan
+    from graspe.interfaces import LidarScan, Observation
     from graspe.planner.dwa import DWAConfig
 
 __all__ = [
     "Rates",
+    "calibration_observations",
     "collision_check_scores",
     "evaluate_checkpoint",
     "evaluate_predictions",
@@ -210,7 +211,9 @@ def evaluate_checkpoint(
     ``slower_is_safer`` holds the two ROC areas of the score ``-v`` on the same candidates. With
     ``precision="bfloat16"`` the predictor's inference copy, its encoders in bfloat16, scores the
     rows (:class:`~graspe.fusion.model.GraspePredictor`); ``float32`` scores them with the model as
-    trained.
+    trained. ``precision="int8"`` scores them with the inference copy's ImgNet convolutions in
+    int8, calibrated on observations of the ``val`` split
+    (:func:`calibration_observations`).
 
     Raises:
         DatasetError: If the split is empty.
@@ -221,7 +224,8 @@ def evaluate_checkpoint(
     from graspe.fusion.train import predict_split, prepare_prior, prepare_split
 
     ckpt = load_checkpoint(checkpoint)
-    predictor = ckpt.predictor(best, precision)
+    calibration = calibration_observations(data_dir) if precision == "int8" else None
+    predictor = ckpt.predictor(best, precision, calibration=calibration)
     data = prepare_split(data_dir, split, predictor.preprocessor, cache_dir, progress)
     if data is None:
         raise DatasetError(data_dir, "split", f"no observations in the {split} split")
@@ -246,6 +250,33 @@ def evaluate_checkpoint(
         mse=float(np.mean((e_hat - data.labels) ** 2)),
         precision=precision,
     )
+    return out
+
+
+def calibration_observations(
+    data_dir: str | os.PathLike[str], n: int = 64, seed: int = 0, split: str = "val"
+) -> list[Observation]:
+    """Up to ``n`` observations of ``split`` with camera and scan (of ``2 n`` rows drawn with
+    ``seed`` over the split), to calibrate an int8 predictor on
+    (:class:`~graspe.fusion.model.GraspePredictor`).
+
+    Raises:
+        DatasetError: If the split has no observation with both modalities.
+    """
+    from graspe.fusion.dataset import iter_shards, observation_from_record, read_manifest
+    from graspe.fusion.errors import DatasetError
+
+    total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in read_manifest(data_dir).shards)
+    wanted = set(np.random.default_rng(seed).choice(total, size=min(2 * n, total), replace=False).tolist())
+    out: list[Observation] = []
+    row = 0
+    for shard in iter_shards(data_dir, split):  # one shard in memory at a time
+        for i in range(len(shard)):
+            if row in wanted and shard.has_image[i] and shard.has_lidar[i] and len(out) < n:
+                out.append(observation_from_record(shard, i))
+            row += 1
+    if not out:
+        raise DatasetError(data_dir, "split", f"no observation with camera and scan in the {split} split")
     return out
 
 

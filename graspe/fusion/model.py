@@ -31,7 +31,7 @@ import functools
 import itertools
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -57,6 +57,7 @@ from graspe.params import GraphParams, ReliabilityParams
 from graspe.side_thread import SideThread
 
 __all__ = [
+    "CALIBRATION_OBSERVATIONS",
     "PROFILES",
     "VARIANTS",
     "GraspeNet",
@@ -67,6 +68,10 @@ __all__ = [
     "flush_subnormal_weights_",
     "get_profile",
 ]
+
+
+CALIBRATION_OBSERVATIONS = 16
+"""Synthetic observations whose images calibrate an int8 ImgNet when no images are given."""
 
 
 @dataclass(frozen=True)
@@ -280,19 +285,27 @@ class GraspePredictor:
             (:class:`~graspe.fusion.runtime.FrozenTraces`): they run without holding the interpreter
             lock, so the second thread's work no longer stalls them. The graph and the head, whose
             GAT layer branches on W's values, run as they are.
-        precision: ``"float32"`` (the default) or ``"bfloat16"``: the four encoders of
-            ``inference_net`` run in bfloat16 (:class:`~graspe.fusion.runtime.CastEncoder`; their
-            outputs, the graph and the head stay in float32). About twice as fast for the
-            ``paper`` profile on a CPU with bfloat16 instructions; E_hat moves by up to a few
-            hundredths (README, "Model"). On a CPU without them the kernels are emulated, about ten
-            times slower, and a ``RuntimeWarning`` says so.
-        runtime: ``"torch"`` (the default) or ``"onnxruntime"``: ImgNet and PointNet, the
+        precision: ``"float32"`` (the default), ``"bfloat16"`` or ``"int8"``. ``"bfloat16"``: the
+            four encoders of ``inference_net`` run in bfloat16
+            (:class:`~graspe.fusion.runtime.CastEncoder`; their outputs, the graph and the head stay
+            in float32). About twice as fast for the ``paper`` profile on a CPU with bfloat16
+            instructions; E_hat moves by up to a few hundredths (README, "Model"). On a CPU without
+            them the kernels are emulated, about ten times slower, and a ``RuntimeWarning`` says so.
+            ``"int8"`` (with ``runtime="onnxruntime"``, its default): ImgNet's convolutions in int8,
+            weights per channel and activations calibrated on ``calibration``
+            (:class:`~graspe.fusion.ort.OrtEncoder`); the rest as with ``runtime="onnxruntime"``.
+            For the ``paper`` profile on an AVX2 CPU ImgNet takes about 0.6 of its float32 time in
+            ONNX Runtime; E_hat moves a little (README, "Model").
+        runtime: ``"torch"`` (the default but for int8) or ``"onnxruntime"``: ImgNet and PointNet, the
             encoders bound by arithmetic, run in ONNX Runtime sessions
             (:class:`~graspe.fusion.ort.OrtEncoder`, opened on the first prediction of each input
-            layout and checked against PyTorch's output there), in float32; TrajNet, VelNet, the
-            graph and the head stay in PyTorch. The ``paper`` profile's two encoders take about
-            two thirds of PyTorch's time on an AVX2 CPU (README, "Model"). Not with
+            layout and checked against PyTorch's output there); TrajNet, VelNet, the graph and the
+            head stay in PyTorch. In float32 the ``paper`` profile's two encoders take about two
+            thirds of PyTorch's time on an AVX2 CPU (README, "Model"). Not with
             ``precision="bfloat16"``.
+        calibration: Observations whose images calibrate the int8 activations (the
+            data set's ``val`` split, say); default: :data:`CALIBRATION_OBSERVATIONS` seeded
+            synthetic observations.
     """
 
     def __init__(
@@ -306,20 +319,22 @@ class GraspePredictor:
         overlap_reliability: bool = True,
         trace_encoders: bool = True,
         precision: str = "float32",
-        runtime: str = "torch",
+        runtime: str | None = None,
+        calibration: Sequence[Observation] | None = None,
     ) -> None:
         if precision not in PRECISIONS:
             raise ValueError(
                 f"GraspePredictor: precision must be one of {', '.join(PRECISIONS)} (got {precision!r})"
             )
+        runtime = runtime or ("onnxruntime" if precision == "int8" else "torch")
         if runtime not in RUNTIMES:
             raise ValueError(
                 f"GraspePredictor: runtime must be one of {', '.join(RUNTIMES)} (got {runtime!r})"
             )
-        if runtime == "onnxruntime" and precision != "float32":
+        needs = {"int8": "onnxruntime", "bfloat16": "torch"}.get(precision, runtime)
+        if runtime != needs:
             raise ValueError(
-                "GraspePredictor: runtime='onnxruntime' runs the encoders in float32 "
-                f"(got precision={precision!r})"
+                f"GraspePredictor: precision={precision!r} needs runtime={needs!r} (got runtime={runtime!r})"
             )
         keep_heap_pad()  # no page faults on the cycle's megabyte tensors (graspe.fusion.runtime)
         self.net = net.eval()
@@ -330,7 +345,7 @@ class GraspePredictor:
         flush_subnormal_weights_(self.inference_net)
         self.inference_net.img_net.to(memory_format=torch.channels_last)
         self.precision = precision
-        if precision != "float32":
+        if precision == "bfloat16":
             if cpu_bf16() is False:
                 warnings.warn(
                     f"GraspePredictor: precision={precision!r} on a CPU without bfloat16 instructions "
@@ -343,6 +358,11 @@ class GraspePredictor:
             dtype = getattr(torch, precision)
             for name in ("img_net", "point_net", "traj_net", "vel_net"):
                 setattr(self.inference_net, name, CastEncoder(getattr(self.inference_net, name), dtype))
+        self.camera = camera
+        p, g = net.profile, net.graph_params
+        self.preprocessor = Preprocessor.for_profile(
+            p, net.vel_net.steps, reliability, image_norm, point_norm
+        )
         self.runtime = runtime
         if runtime == "onnxruntime":
             if not ort_available():
@@ -350,13 +370,10 @@ class GraspePredictor:
                     "GraspePredictor: runtime='onnxruntime' needs the onnxruntime and onnx packages "
                     "(pip install onnxruntime onnx)"
                 )
+            calib = self._calibration_inputs(calibration) if precision == "int8" else {}
             for name in ORT_ENCODERS:
-                setattr(self.inference_net, name, OrtEncoder(getattr(self.inference_net, name), name))
-        self.camera = camera
-        p, g = net.profile, net.graph_params
-        self.preprocessor = Preprocessor.for_profile(
-            p, net.vel_net.steps, reliability, image_norm, point_norm
-        )
+                setattr(self.inference_net, name, OrtEncoder(getattr(self.inference_net, name), name,
+                                                             calibration=calib.get(name)))
         self.rasteriser = TrajectoryRasteriser(
             camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory
         )
@@ -367,6 +384,28 @@ class GraspePredictor:
         # the sessions release the interpreter lock themselves (and a trace would freeze their output)
         self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
         self._side = SideThread("graspe-side")  # copies and forked children start their own
+
+    def _calibration_inputs(
+        self, observations: Sequence[Observation] | None
+    ) -> dict[str, list[tuple[Tensor]]]:
+        """The int8 encoders' calibration inputs, prepared from ``observations`` (default:
+        :data:`CALIBRATION_OBSERVATIONS` seeded synthetic ones): ImgNet's images, of the
+        observations with a camera. (PointNet stays float32: in int8 its max pooling over N_p
+        points picks the quantization's clipped extremes, and the trained cpu model's f_point
+        moved by 0.19 on the first batch of the test set, past
+        :data:`~graspe.fusion.ort.INT8_TOLERANCE`.)"""
+        if observations is None:
+            from graspe.fusion.synthetic import synthetic_observation
+
+            rng = np.random.default_rng(0)
+            observations = [synthetic_observation(rng) for _ in range(CALIBRATION_OBSERVATIONS)]
+        pre = self.preprocessor
+        rows = [(torch.from_numpy(pre.image_input(o)[None]),) for o in observations if o.camera]
+        if not rows:
+            raise ValueError(
+                "GraspePredictor: int8 calibration needs observations with a camera image (got none)"
+            )
+        return {"img_net": rows}
 
     def side_thread(self) -> ThreadPoolExecutor:
         """The predictor's second thread (one worker, started on first use), where

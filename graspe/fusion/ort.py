@@ -16,14 +16,17 @@ from __future__ import annotations
 
 import io
 import logging
+import tempfile
 import warnings
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
-__all__ = ["ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder", "ort_available"]
+__all__ = ["INT8_TOLERANCE", "ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder", "ort_available"]
 
 RUNTIMES = ("torch", "onnxruntime")
 """What runs a predictor's encoders: PyTorch (the default) or ONNX Runtime (:class:`OrtEncoder`)."""
@@ -34,9 +37,13 @@ ORT_ENCODERS = ("img_net", "point_net")
 paper profile's 16 candidates, and VelNet is too small to gain; both stay frozen traces."""
 
 ORT_TOLERANCE = 1e-4
-"""Largest difference from the PyTorch module's output a session may show on its first call. The
-encoders end in a sigmoid, so their outputs lie in [0, 1]; float32 kernels that sum in another order
-differ by about 1e-7 there."""
+"""Largest difference from the PyTorch module's output a float32 session may show on its first call.
+The encoders end in a sigmoid, so their outputs lie in [0, 1]; float32 kernels that sum in another
+order differ by about 1e-7 there."""
+
+INT8_TOLERANCE = 0.1
+"""The same for an int8 session: a feature further than this from float32's on the first call means
+the calibration did not cover the input (the session is dropped, the module runs in PyTorch)."""
 
 _log = logging.getLogger(__name__)
 
@@ -79,18 +86,31 @@ class OrtEncoder(nn.Module):
             call).
         spinning: Whether the session's threads spin while they wait for work (ONNX Runtime's
             default). Off by default: in the planning cycle the second core runs the reliabilities
-            and the LiDAR geometry, which spinning threads would take time from.
+            and the LiDAR geometry, which spinning threads would take time from (with them on, the
+            paper profile's cycle took twice as long).
+        calibration: Inputs (tuples laid out as the calls' are) that calibrate an int8 session:
+            the exported graph's convolutions are quantized statically (ONNX Runtime's
+            ``quantize_static``, QDQ format, weights int8 per output channel, activations uint8
+            from the calibration's min-max ranges); everything else stays float32. ``None``:
+            float32.
     """
 
     def __init__(
-        self, module: nn.Module, name: str = "encoder", threads: int | None = None, spinning: bool = False
+        self, module: nn.Module, name: str = "encoder", threads: int | None = None, spinning: bool = False,
+        calibration: Sequence[tuple[Tensor, ...]] | None = None,
     ) -> None:
         super().__init__()
         self.module = module.eval()
         self.name = name
         self.threads = threads
         self.spinning = spinning
+        self.calibration = None if calibration is None else list(calibration)
         self._sessions: dict[tuple[Any, ...], Any] = {}
+
+    @property
+    def quantized(self) -> bool:
+        """Whether the sessions run the convolutions in int8."""
+        return self.calibration is not None
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
@@ -138,12 +158,15 @@ class OrtEncoder(nn.Module):
                     output_names=["y"], dynamic_axes={n: {0: "batch"} for n in [*names, "y"]},
                     opset_version=17,
                 )
+            model = buf.getvalue()
+            if self.calibration is not None:
+                model = _quantize(model, names, self.calibration)
             options = ort.SessionOptions()
             options.intra_op_num_threads = self.threads or torch.get_num_threads()
             options.inter_op_num_threads = 1
             options.add_session_config_entry("session.intra_op.allow_spinning", "1" if self.spinning else "0")
             options.log_severity_level = 3
-            session = ort.InferenceSession(buf.getvalue(), options, providers=["CPUExecutionProvider"])
+            session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
             feed = {n: np.ascontiguousarray(x.numpy()) for n, x in zip(names, xs, strict=True)}
             got = session.run(None, feed)
         except Exception as exc:  # no runtime, an operator it lacks: the module runs in PyTorch
@@ -151,10 +174,44 @@ class OrtEncoder(nn.Module):
                          self.name, exc)
             return None, expected
         diff = float(np.max(np.abs(got[0] - expected.float().numpy()))) if got[0].size else 0.0
-        if got[0].shape != tuple(expected.shape) or not diff <= ORT_TOLERANCE:
+        tolerance = INT8_TOLERANCE if self.quantized else ORT_TOLERANCE
+        if got[0].shape != tuple(expected.shape) or not diff <= tolerance:
             _log.warning(
                 "OrtEncoder: %s runs in PyTorch: the session's output differs from the module's by %s",
                 self.name, diff,
             )
             return None, expected
         return session, expected
+
+
+def _quantize(model: bytes, names: list[str], calibration: Sequence[tuple[Tensor, ...]]) -> bytes:
+    """``model`` with its convolutions quantized to int8, activation ranges from ``calibration``."""
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quant_pre_process,
+        quantize_static,
+    )
+
+    class Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            self.rows: Iterator[tuple[Tensor, ...]] = iter(calibration)
+
+        def get_next(self) -> dict[str, np.ndarray] | None:
+            row = next(self.rows, None)
+            if row is None:
+                return None
+            return {n: np.ascontiguousarray(x.numpy()) for n, x in zip(names, row, strict=True)}
+
+    if not calibration:
+        raise ValueError("OrtEncoder: int8 needs at least one calibration input")
+    with tempfile.TemporaryDirectory(prefix="graspe-int8-") as tmp:
+        src, pre, out = (Path(tmp) / f for f in ("model.onnx", "pre.onnx", "int8.onnx"))
+        src.write_bytes(model)
+        quant_pre_process(str(src), str(pre))  # shape inference and graph clean-up first
+        quantize_static(
+            str(pre), str(out), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
+            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, op_types_to_quantize=["Conv"],
+        )
+        return out.read_bytes()

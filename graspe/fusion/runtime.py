@@ -7,7 +7,11 @@ the same memory in again: on the cpu profile that cost about 1.4 ms of an 11 ms 
 it in the A-GNN (measured with ``graspe bench inference``). :func:`keep_heap_pad` asks glibc to
 keep a pad of freed memory at the heap's top instead (``M_TOP_PAD``, as the environment variable
 ``MALLOC_TOP_PAD_`` would), which removes those faults; it costs at most that much resident
-memory. On other C libraries it does nothing.
+memory. It also fixes the size from which glibc maps a block of its own (``M_MMAP_THRESHOLD``) at
+the same 32 MiB: glibc moves that threshold with the blocks a process frees, and after ONNX
+Runtime's sessions had run (``runtime="onnxruntime"``) TrajNet's 10 MB first feature map came from
+fresh pages every cycle, 13 ms for the paper profile's 16 candidates against 6 ms from the heap.
+On other C libraries it does nothing.
 
 The planning cycle runs two threads in one process: the encoders on the caller's thread, the
 reliabilities and the planner's LiDAR geometry on a second one. Every PyTorch operation called from
@@ -39,20 +43,23 @@ from torch import Tensor, nn
 
 __all__ = ["HEAP_PAD_BYTES", "PRECISIONS", "CastEncoder", "FrozenTraces", "cpu_bf16", "keep_heap_pad"]
 
-PRECISIONS = ("float32", "bfloat16")
-"""The precisions an encoder can run in (:class:`CastEncoder`)."""
+PRECISIONS = ("float32", "bfloat16", "int8")
+"""The precisions a predictor's encoders can run in (bfloat16: :class:`CastEncoder`; int8: ImgNet's
+convolutions in ONNX Runtime, :class:`~graspe.fusion.ort.OrtEncoder`)."""
 
 _log = logging.getLogger(__name__)
 
 HEAP_PAD_BYTES = 32 * 1024 * 1024
 """Freed memory kept at the heap's top (32 MiB: a few cycles' worth of the paper profile's tensors)."""
 
-_M_TOP_PAD = -2  # glibc's mallopt parameter number (malloc.h)
+_M_TOP_PAD = -2  # glibc's mallopt parameter numbers (malloc.h)
+_M_MMAP_THRESHOLD = -3
 
 
 @functools.cache
 def keep_heap_pad(pad_bytes: int = HEAP_PAD_BYTES) -> bool:
-    """Keep ``pad_bytes`` of freed memory at the top of the heap (glibc); once per process and size.
+    """Keep ``pad_bytes`` of freed memory at the top of the heap, and serve blocks below that size
+    from the heap (glibc); once per process and size.
 
     Returns:
         Whether the setting was applied (False off Linux or where the C library has no ``mallopt``).
@@ -65,7 +72,7 @@ def keep_heap_pad(pad_bytes: int = HEAP_PAD_BYTES) -> bool:
     except (OSError, AttributeError):
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
-    return bool(mallopt(_M_TOP_PAD, int(pad_bytes)))
+    return bool(mallopt(_M_TOP_PAD, int(pad_bytes))) and bool(mallopt(_M_MMAP_THRESHOLD, int(pad_bytes)))
 
 
 class FrozenTraces:

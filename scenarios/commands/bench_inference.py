@@ -17,7 +17,7 @@ def _cmd_bench_inference(args: argparse.Namespace) -> int:
     predictor = _predictor_from_args(args)
     result = bench_inference(predictor, args.candidates, args.repeats, args.warmup, args.seed)
     result["checkpoint"] = args.checkpoint
-    if args.precision != "float32" or args.runtime != "torch":
+    if predictor.precision != "float32" or predictor.runtime != "torch":
         from graspe.fusion.bench import compare_predictors
 
         reference = _predictor_from_args(args, "float32", "torch")
@@ -73,10 +73,11 @@ def register(sub: Any, bench: Any) -> None:
     from scenarios.commands.run import planner_arg
 
     precision_help = ("the encoders' precision (default float32; bfloat16: about twice as fast for the "
-                      "paper profile on a CPU with bfloat16 instructions, and E_hat moves a little)")
+                      "paper profile on a CPU with bfloat16 instructions; int8: ImgNet's convolutions in "
+                      "ONNX Runtime, calibrated on synthetic images; E_hat moves a little with either)")
 
-    runtime_help = ("what runs the encoders (default torch; onnxruntime: ONNX Runtime sessions in float32, "
-                    "faster for the paper profile on a CPU without bfloat16 instructions)")
+    runtime_help = ("what runs ImgNet and PointNet (default torch, onnxruntime for int8; onnxruntime: ONNX "
+                    "Runtime sessions, faster for the paper profile on a CPU without bfloat16 instructions)")
 
     p = bench.add_parser("inference", help="median cycle time of the prediction model from a raw observation")
     p.add_argument(
@@ -91,7 +92,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32",
                    help=precision_help + "; prints against_float32, how far E_hat moves")
-    p.add_argument("--runtime", choices=RUNTIMES, default="torch",
+    p.add_argument("--runtime", choices=RUNTIMES, default=None,
                    help=runtime_help + "; prints against_float32")
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--warmup", type=int, default=5)
@@ -111,7 +112,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1; the cycle's own second thread uses the other core)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32", help=precision_help)
-    p.add_argument("--runtime", choices=RUNTIMES, default="torch", help=runtime_help)
+    p.add_argument("--runtime", choices=RUNTIMES, default=None, help=runtime_help)
     planner_arg(p)
     p.add_argument("--cautious", action="store_true", help="the same as --planner cautious")
     p.add_argument("--repeats", type=int, default=50)

@@ -75,9 +75,10 @@ def register(sub: Any, bench: Any) -> None:
     )
     p.add_argument("--e-th", type=float, default=0.56, help="success probability threshold e_th (0.56)")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    p.add_argument("--precision", choices=("float32", "bfloat16"), default="float32",
+    p.add_argument("--precision", choices=("float32", "bfloat16", "int8"), default="float32",
                    help="the encoders' precision (default float32; bfloat16: as `graspe bench inference "
-                        "--precision bfloat16` runs them)")
+                        "--precision bfloat16` runs them; int8: ImgNet's convolutions in ONNX Runtime, "
+                        "calibrated on 64 observations of the val split)")
     p.add_argument("--no-cache", action="store_true", help="do not cache the preprocessed data")
     p.add_argument("--cache-dir", default=None, help="cache of the preprocessed data (default DATA/.cache)")
     p.add_argument(

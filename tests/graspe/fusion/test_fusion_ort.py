@@ -12,7 +12,8 @@ import torch
 
 from graspe.fusion.bench import compare_predictors, untrained_predictor
 from graspe.fusion.encoders import ImgNet, PointNet, TrajNet
-from graspe.fusion.ort import ORT_ENCODERS, ORT_TOLERANCE, OrtEncoder
+from graspe.fusion.model import CALIBRATION_OBSERVATIONS, GraspePredictor
+from graspe.fusion.ort import INT8_TOLERANCE, ORT_ENCODERS, ORT_TOLERANCE, OrtEncoder
 from graspe.fusion.synthetic import synthetic_observation
 
 torch.set_num_threads(1)
@@ -111,5 +112,50 @@ def test_a_bad_runtime_is_refused_by_name() -> None:
     """An unknown runtime, or ONNX Runtime with bfloat16 encoders, is refused naming what is known."""
     with pytest.raises(ValueError, match="runtime must be one of torch, onnxruntime"):
         untrained_predictor("tiny", runtime="tensorrt")
-    with pytest.raises(ValueError, match="runs the encoders in float32"):
+    with pytest.raises(ValueError, match="precision='bfloat16' needs runtime='torch'"):
         untrained_predictor("tiny", precision="bfloat16", runtime="onnxruntime")
+
+
+def test_an_int8_encoder_quantizes_the_convolutions_and_stays_near_float32() -> None:
+    """An ImgNet calibrated on a few images runs in an int8 session after its first call (which
+    returns PyTorch's output, the session's checked against it): its features differ from float32's,
+    within the int8 tolerance, on images it was not calibrated on."""
+    torch.manual_seed(2)
+    module = ImgNet(8, 40).eval()
+    gen = torch.Generator().manual_seed(3)
+
+    def image() -> torch.Tensor:
+        return torch.randint(0, 256, (1, 3, 48, 64), dtype=torch.uint8, generator=gen)
+
+    enc = OrtEncoder(module, "img_net", calibration=[(image(),) for _ in range(6)])
+    assert enc.quantized
+    with torch.inference_mode():
+        first = image()
+        assert torch.equal(enc(first), module(first))
+        for _ in range(4):
+            x = image()
+            got, ref = enc(x), module(x)
+            assert 0 < float((got - ref).abs().max()) <= INT8_TOLERANCE
+    assert enc.sessions() == 1
+
+
+def test_an_int8_predictor_calibrates_imgnet_on_the_given_observations() -> None:
+    """``precision="int8"`` runs in ONNX Runtime by default with ImgNet calibrated (on synthetic
+    observations, or on those given) and PointNet in float32; E_hat stays within a few hundredths of
+    the PyTorch predictor's; calibration observations without a camera, or int8 in PyTorch, are
+    refused by name."""
+    ref = untrained_predictor("tiny", seed=5)
+    q = untrained_predictor("tiny", seed=5, precision="int8")
+    assert (q.precision, q.runtime) == ("int8", "onnxruntime")
+    assert q.inference_net.img_net.quantized and not q.inference_net.point_net.quantized
+    assert len(q.inference_net.img_net.calibration) == CALIBRATION_OBSERVATIONS
+    obs = [synthetic_observation(np.random.default_rng(100 + s)) for s in range(3)]
+    own = GraspePredictor(ref.net, ref.camera, precision="int8", calibration=obs)
+    assert len(own.inference_net.img_net.calibration) == 3
+    d = compare_predictors(q, ref, candidates=4, n=3)
+    assert d["max_abs_diff"] <= 0.05
+    with pytest.raises(ValueError, match="needs observations with a camera image"):
+        GraspePredictor(ref.net, ref.camera, precision="int8",
+                        calibration=[dataclasses.replace(o, camera=None) for o in obs])
+    with pytest.raises(ValueError, match="precision='int8' needs runtime='onnxruntime'"):
+        untrained_predictor("tiny", precision="int8", runtime="torch")

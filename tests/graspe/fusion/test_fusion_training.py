@@ -367,6 +367,20 @@ def test_evaluate_checkpoint_by_condition(trained: Path, data: Path) -> None:
     half = evaluate_checkpoint(trained, data, "test", progress=False, precision="bfloat16")
     assert half["precision"] == "bfloat16" and r["precision"] == "float32"
     assert half["samples"] == r["samples"] and abs(half["mse"] - r["mse"]) < 0.01
+    q = evaluate_checkpoint(trained, data, "test", progress=False, precision="int8")
+    assert q["precision"] == "int8" and q["samples"] == r["samples"] and abs(q["mse"] - r["mse"]) < 0.01
+
+
+def test_calibration_observations_come_from_the_val_split_with_both_modalities(data: Path) -> None:
+    """The int8 calibration draws up to n observations of the val split, each with camera and scan,
+    the same for the same seed; an unknown split is refused by name."""
+    from graspe.fusion.evaluate import calibration_observations
+
+    a, b = calibration_observations(data, n=4), calibration_observations(data, n=4)
+    assert 1 <= len(a) <= 4 and all(o.camera is not None and o.lidar is not None for o in a)
+    assert all(np.array_equal(x.camera.image, y.camera.image) for x, y in zip(a, b, strict=True))  # type: ignore[union-attr]
+    with pytest.raises(ValueError, match="unknown split 'nosuch'"):
+        calibration_observations(data, split="nosuch")
 
 
 def test_commands_train_evaluate_bench(
