@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import io
 import logging
+import os
 import tempfile
 import warnings
 from collections.abc import Iterator, Sequence
@@ -106,6 +107,7 @@ class OrtEncoder(nn.Module):
         self.spinning = spinning
         self.calibration = None if calibration is None else list(calibration)
         self._sessions: dict[tuple[Any, ...], Any] = {}
+        self._pid = os.getpid()
 
     @property
     def quantized(self) -> bool:
@@ -117,22 +119,30 @@ class OrtEncoder(nn.Module):
         state["_sessions"] = {}  # sessions do not pickle; a copy opens its own
         return state
 
+    def _own_sessions(self) -> dict[tuple[Any, ...], Any]:
+        """This process's sessions: a forked child opens its own (the parent's thread pools did not
+        come with it)."""
+        if self._pid != os.getpid():
+            self._sessions, self._pid = {}, os.getpid()
+        return self._sessions
+
     def sessions(self) -> int:
-        """The layouts that run in ONNX Runtime (not those that fell back to PyTorch)."""
-        return sum(1 for s in self._sessions.values() if s is not None)
+        """The layouts that run in ONNX Runtime in this process (not those that fell back to PyTorch)."""
+        return sum(1 for s in self._own_sessions().values() if s is not None)
 
     def forward(self, *inputs: Tensor | None) -> Tensor:
         xs = [x for x in inputs if x is not None]
         present = tuple(x is not None for x in inputs)
         key = (present, *((x.dtype, tuple(x.shape[1:])) for x in xs))
-        if key not in self._sessions:
-            if len(self._sessions) >= _MAX_SESSIONS:
+        sessions = self._own_sessions()
+        if key not in sessions:
+            if len(sessions) >= _MAX_SESSIONS:
                 out: Tensor = self.module(*inputs)
                 return out
             session, out = self._open(present, inputs, xs)
-            self._sessions[key] = session
+            sessions[key] = session
             return out
-        session = self._sessions[key]
+        session = sessions[key]
         if session is None:
             out = self.module(*inputs)
             return out

@@ -159,3 +159,33 @@ def test_an_int8_predictor_calibrates_imgnet_on_the_given_observations() -> None
                         calibration=[dataclasses.replace(o, camera=None) for o in obs])
     with pytest.raises(ValueError, match="precision='int8' needs runtime='onnxruntime'"):
         untrained_predictor("tiny", precision="int8", runtime="torch")
+
+
+def _predict_in_child(predictor: GraspePredictor, obs: object, cands: np.ndarray, conn: object) -> None:
+    torch.set_num_threads(1)  # as tests/graspe/fusion/test_fusion_model.py's child: no inherited pool
+    e_hat = predictor.predict(obs, cands).e_hat  # type: ignore[arg-type]
+    conn.send((e_hat, predictor.inference_net.img_net.sessions()))  # type: ignore[attr-defined]
+
+
+def test_a_forked_child_opens_its_own_sessions() -> None:
+    """A process forked after the parent's sessions ran opens its own and predicts the same E_hat."""
+    import multiprocessing as mp
+
+    predictor = untrained_predictor("tiny", seed=4, runtime="onnxruntime")
+    obs = synthetic_observation(np.random.default_rng(6))
+    cands = np.random.default_rng(7).uniform([0, -1], [1.5, 1], (3, 2)).astype(np.float32)
+    predictor.predict(obs, cands)  # opens the sessions here (the first call's output is PyTorch's)
+    expected = predictor.predict(obs, cands).e_hat
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_predict_in_child, args=(predictor, obs, cands, child))
+    proc.start()
+    try:
+        assert parent.poll(60), "the forked child's prediction did not complete"
+        e_hat, sessions = parent.recv()
+        np.testing.assert_allclose(e_hat, expected, atol=1e-4)
+        assert sessions == 1
+    finally:
+        proc.join(10)
+        if proc.is_alive():
+            proc.kill()
