@@ -32,7 +32,7 @@ import itertools
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -299,10 +299,11 @@ class GraspePredictor:
         runtime: ``"torch"`` (the default but for int8) or ``"onnxruntime"``: ImgNet and PointNet, the
             encoders bound by arithmetic, run in ONNX Runtime sessions
             (:class:`~graspe.fusion.ort.OrtEncoder`, opened on the first prediction of each input
-            layout and checked against PyTorch's output there); TrajNet, VelNet, the graph and the
-            head stay in PyTorch. In float32 the ``paper`` profile's two encoders take about two
-            thirds of PyTorch's time on an AVX2 CPU (README, "Model"). Not with
-            ``precision="bfloat16"``.
+            layout and checked against PyTorch's output there), and so does the obstacle
+            segmenter of a model with camera rows (then run on the caller's thread beside the
+            scan's prior, :meth:`predict`); TrajNet, VelNet, the graph and the head stay in
+            PyTorch. In float32 the ``paper`` profile's two encoders take about two thirds of
+            PyTorch's time on an AVX2 CPU (README, "Model"). Not with ``precision="bfloat16"``.
         calibration: Observations whose images calibrate the int8 activations (the
             data set's ``val`` split, say); default: :data:`CALIBRATION_OBSERVATIONS` seeded
             synthetic observations.
@@ -380,6 +381,8 @@ class GraspePredictor:
         self.tagger = net.return_tagger.tagger() if net.return_tagger is not None else None
         self.segmenter = (net.obstacle_segmenter.segmenter() if net.obstacle_segmenter is not None
                           else None)
+        if self.segmenter is not None and runtime == "onnxruntime":  # the camera rows' CNN, float32
+            self.segmenter.runner = OrtEncoder(self.segmenter.net, "segmenter")
         self.overlap_reliability = overlap_reliability
         # the sessions release the interpreter lock themselves (and a trace would freeze their output)
         self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
@@ -502,7 +505,9 @@ class GraspePredictor:
         ``timings_ms``: ``points`` and ``reliability`` are then their own durations on that thread,
         ``wait`` how long the cycle waited for them; ``preprocess`` is the image and velocity input.
         A model that takes the geometric prior has it computed from the scan first on the same
-        thread (``prior``), awaited before TrajNet.
+        thread (``prior``), awaited before TrajNet; with ``runtime="onnxruntime"`` the image's ground
+        contacts for its camera rows are computed on the caller's thread meanwhile (``contacts``,
+        before the encoders).
         """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
@@ -523,11 +528,21 @@ class GraspePredictor:
             timings["reliability"] = (time.perf_counter() - t) * 1e3
             return r
 
+        # In ONNX Runtime the camera rows' ground contacts (the segmenter, a CNN) run on this thread
+        # while the second one tags the scan: there the prior, the points, the reliabilities and the
+        # planner's geometry queue up and were the cycle's longest path. (In PyTorch the segmenter's
+        # small operations hold the interpreter lock and would stall that thread's numpy: it stays there.)
+        contacts: Future[np.ndarray] | None = None
+        if (self.overlap_reliability and self.net.prior.camera and observation.camera is not None
+                and self.runtime == "onnxruntime"):
+            contacts = Future()
+
         def timed_prior() -> np.ndarray:
             t = time.perf_counter()
             g = self.net.graph_params
             out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s, params=self.net.prior,
-                                 tagger=self.tagger, image=observation.camera, segmenter=self.segmenter)
+                                 tagger=self.tagger, image=observation.camera, segmenter=self.segmenter,
+                                 contacts=None if contacts is None else contacts.result)
             timings["prior"] = (time.perf_counter() - t) * 1e3
             return out
 
@@ -539,6 +554,15 @@ class GraspePredictor:
             if self.net.prior.enabled:
                 prior = pool.submit(timed_prior).result
             points, reliabilities = pool.submit(timed_points).result, pool.submit(timed_reliabilities).result
+            if contacts is not None:
+                assert self.segmenter is not None and observation.camera is not None
+                t = time.perf_counter()
+                try:
+                    contacts.set_result(self.segmenter.contact(observation.camera))
+                except BaseException as exc:  # the second thread waits on it: never leave it waiting
+                    contacts.set_exception(exc)
+                    raise
+                timings["contacts"] = (time.perf_counter() - t) * 1e3
         else:
             p, r = timed_points(), timed_reliabilities()
             points, reliabilities = (lambda: p), (lambda: r)

@@ -37,6 +37,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from graspe.fusion.segmenter import ObstacleSegmenter
     from graspe.fusion.tagger import ReturnTagger
     from graspe.interfaces import CameraFrame, LidarScan
@@ -135,6 +137,7 @@ def geometry_prior(
     tagger: ReturnTagger | None = None,
     image: CameraFrame | None = None,
     segmenter: ObstacleSegmenter | None = None,
+    contacts: Callable[[], np.ndarray | None] | None = None,
 ) -> np.ndarray:
     """``(K, C T)`` float32: per candidate, the all-returns check's T free flags, then the
     solid-returns check's (1 through the last free step, 0 from the first contact on), then, with
@@ -154,10 +157,13 @@ def geometry_prior(
         image: The observation's camera frame, for ``params.camera`` (``None``: no contacts, the camera
             rows check the tagged returns alone).
         segmenter: The obstacle segmenter, for ``params.camera``.
+        contacts: Where the image's ground contacts come from instead of ``segmenter.contact(image)``
+            (computed elsewhere, the predictor's main thread, meanwhile): a callable giving the
+            ``(M, 2)`` contacts (or ``None``: no image), called only once the scan's rows are done.
 
     Raises:
-        ValueError: If ``params.tagged`` is set and no ``tagger`` is given, or ``params.camera`` and no
-            ``segmenter``.
+        ValueError: If ``params.tagged`` is set and no ``tagger`` is given, or ``params.camera`` and
+            neither ``segmenter`` nor ``contacts``.
     """
     from dataclasses import replace
 
@@ -168,17 +174,20 @@ def geometry_prior(
     wide = p.wide_margin_m
     if p.tagged and tagger is None:
         raise ValueError("geometry_prior: the prior's tagged rows need the model's return tagger")
-    if p.camera and segmenter is None:
+    if p.camera and segmenter is None and contacts is None:
         raise ValueError("geometry_prior: the prior's camera rows need the model's obstacle segmenter")
+    provided = contacts is not None
     rows = len(p.checks)
     cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
     t = int(horizon)
     out = np.ones((cand.shape[0], rows, t), dtype=np.float32)
-    contacts = None
-    if p.camera and image is not None and cand.shape[0] > 0:
-        assert segmenter is not None
-        contacts = segmenter.contact(image)
-    if (scan is None and contacts is None) or cand.shape[0] == 0:
+    if contacts is None:
+        def contacts() -> np.ndarray | None:
+            if image is None:
+                return None
+            assert segmenter is not None
+            return segmenter.contact(image)
+    if cand.shape[0] == 0 or (scan is None and not (p.camera and (image is not None or provided))):
         return out.reshape(cand.shape[0], rows * t)
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
     steps = np.arange(t)
@@ -199,13 +208,14 @@ def geometry_prior(
         checks.append((points[tagged], cfg))
         if wide_cfg is not None:
             checks.append((points[tagged], wide_cfg))
+    found = contacts() if p.camera else None
     if p.camera:
-        seen = points[tagged] if contacts is None else np.concatenate([points[tagged], contacts])
+        seen = points[tagged] if found is None else np.concatenate([points[tagged], found])
         checks.append((seen, cfg))
         if wide_cfg is not None:
             checks.append((seen, wide_cfg))
     for marked in levels:
-        seen = points[marked] if contacts is None else np.concatenate([points[marked], contacts])
+        seen = points[marked] if found is None else np.concatenate([points[marked], found])
         checks.append((seen, cfg))
     for row, (pts, check) in enumerate(checks):
         first = collision_index(trajectories, pts, check)

@@ -188,6 +188,7 @@ class ObstacleSegmenter:
         self.threshold = float(np.float32(threshold))
         self.max_range_m = float(max_range_m)
         self.report = report or {}
+        self.runner: nn.Module | None = None  # what runs ``net`` when not ``net`` itself (an OrtEncoder)
 
     def settings(self) -> dict[str, Any]:
         """The reading's settings, as stored with the weights."""
@@ -196,8 +197,9 @@ class ObstacleSegmenter:
 
     def probabilities(self, images: np.ndarray) -> np.ndarray:
         """``(B, H / scale, W / scale)`` float32 probability of "tree, bush or rock" per pixel."""
+        net = self.net if self.runner is None else self.runner
         with torch.inference_mode():
-            return torch.sigmoid(self.net(prepare_images(images, self.scale))).numpy()
+            return torch.sigmoid(net(prepare_images(images, self.scale))).numpy()
 
     def mask(self, probabilities: np.ndarray, threshold: float | None = None,
              min_run: int | None = None) -> np.ndarray:

@@ -154,6 +154,15 @@ def test_the_camera_rows_add_the_ground_contacts_to_the_tagged_returns() -> None
     np.testing.assert_array_equal(no_image, none)
     with pytest.raises(ValueError, match="segmenter"):
         geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger, image=frame)  # type: ignore[arg-type]
+    seg_every = _constant_segmenter(True)
+    given = geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger,  # type: ignore[arg-type]
+                           image=frame, contacts=lambda: seg_every.contact(frame))
+    np.testing.assert_array_equal(given, every)  # contacts computed elsewhere: the same rows
+    calls: list[int] = []
+    plain = GeometryPriorParams(enabled=True, wide_margin_m=0.2, tagged=True)
+    geometry_prior(scan, ahead, T, DT, params=plain, tagger=tagger,  # type: ignore[arg-type]
+                   contacts=lambda: calls.append(1))  # type: ignore[arg-type, func-returns-value]
+    assert calls == []  # no camera rows: the contacts are not asked for
     with pytest.raises(ValueError, match="tagged"):
         GeometryPriorParams(enabled=True, camera=True)
 
@@ -186,8 +195,28 @@ def test_a_model_trained_with_the_segmenter_carries_it(data: Path, segmenter_fil
                                 segmenter=predictor.segmenter)
     batched = predict_split(predictor.net, predictor.rasteriser, split)
     shard = next(iter_shards(data, "test"))
-    online = predictor.predict(observation_from_record(shard, 0), shard.candidates[0]).e_hat
+    obs0 = observation_from_record(shard, 0)
+    online = predictor.predict(obs0, shard.candidates[0]).e_hat
     np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    # in ONNX Runtime the segmenter runs in a session on the caller's thread beside the scan's prior
+    ort = ckpt.predictor(runtime="onnxruntime")
+    assert ort.segmenter is not None and ort.segmenter.digest() == seg.digest()
+    for _ in range(2):
+        p = ort.predict(obs0, shard.candidates[0])
+        np.testing.assert_allclose(p.e_hat, online, atol=1e-4)
+        assert "contacts" in p.timings_ms
+    assert "contacts" not in predictor.predict(obs0, shard.candidates[0]).timings_ms  # PyTorch: in the prior
+    assert ort.segmenter.runner is not None and ort.segmenter.runner.sessions() == 1
+
+    def broken(frame: object) -> np.ndarray:
+        raise RuntimeError("segmenter broke")
+
+    working = ort.segmenter.contact
+    ort.segmenter.contact = broken  # type: ignore[method-assign]
+    with pytest.raises(RuntimeError, match="segmenter broke"):
+        ort.predict(obs0, shard.candidates[0])
+    ort.segmenter.contact = working  # type: ignore[method-assign]
+    np.testing.assert_allclose(ort.predict(obs0, shard.candidates[0]).e_hat, online, atol=1e-4)  # not stuck
     r = evaluate_checkpoint(out, data, "test", progress=False)
     assert math.isfinite(r["mse"])
     with pytest.raises(ValueError, match="prior_tagger"):
