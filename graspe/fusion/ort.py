@@ -14,6 +14,7 @@ keeps working beside them.
 
 from __future__ import annotations
 
+import ctypes
 import io
 import logging
 import os
@@ -49,6 +50,12 @@ the calibration did not cover the input (the session is dropped, the module runs
 _log = logging.getLogger(__name__)
 
 _MAX_SESSIONS = 8
+
+
+def _abandon(obj: object) -> None:
+    """Keep ``obj`` alive to the end of the process, interpreter shutdown included (one more
+    reference that nothing drops)."""
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
 
 def ort_available() -> bool:
@@ -121,8 +128,11 @@ class OrtEncoder(nn.Module):
 
     def _own_sessions(self) -> dict[tuple[Any, ...], Any]:
         """This process's sessions: a forked child opens its own (the parent's thread pools did not
-        come with it)."""
+        come with it). The parent's are never destroyed there: a session's destructor joins its pool's
+        threads, which the fork did not copy, and would wait for them forever (measured: a 2-thread
+        session deleted in a forked child hangs, a 1-thread one does not)."""
         if self._pid != os.getpid():
+            _abandon(self._sessions)
             self._sessions, self._pid = {}, os.getpid()
         return self._sessions
 

@@ -168,10 +168,14 @@ def _predict_in_child(predictor: GraspePredictor, obs: object, cands: np.ndarray
 
 
 def test_a_forked_child_opens_its_own_sessions() -> None:
-    """A process forked after the parent's sessions ran opens its own and predicts the same E_hat."""
+    """A process forked after the parent's (two-thread) sessions ran opens its own and predicts the
+    same E_hat, without destroying the parent's (whose destructor would wait there for threads the
+    fork did not copy)."""
     import multiprocessing as mp
 
     predictor = untrained_predictor("tiny", seed=4, runtime="onnxruntime")
+    for name in ORT_ENCODERS:  # two-thread sessions: deleting one in the child would hang it
+        getattr(predictor.inference_net, name).threads = 2
     obs = synthetic_observation(np.random.default_rng(6))
     cands = np.random.default_rng(7).uniform([0, -1], [1.5, 1], (3, 2)).astype(np.float32)
     predictor.predict(obs, cands)  # opens the sessions here (the first call's output is PyTorch's)
