@@ -169,6 +169,15 @@ class ReturnTagger:
     threshold: float = 0.5
     min_neighbours: int = 0
     report: dict[str, Any] = dataclasses.field(default_factory=dict, compare=False)
+    # The last scan's tags (tag_returns): in a planning cycle the prior and the planner's distance
+    # term tag the same scan's same returns, one after the other on the same thread.
+    _last: list[Any] = dataclasses.field(default_factory=list, init=False, compare=False, repr=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_last": []}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
 
     def __post_init__(self) -> None:
         f = int(np.asarray(self.mean).size)
@@ -270,12 +279,23 @@ class ReturnTagger:
                     z: np.ndarray, solid: np.ndarray, levels: tuple[float, ...] = ()) -> np.ndarray:
         """``(1 + L, N)`` bool tags of the obstacle returns at ``(rows, cols)`` of ``scan``
         (:func:`~graspe.planner.dwa.obstacle_cells`' cells, ``xy`` and heights ``z``, and their solid
-        verdicts), at the tagger's threshold and then at each of ``levels``."""
+        verdicts), at the tagger's threshold and then at each of ``levels``. The same call again for
+        the same scan object gives the same (read-only) array without recomputing it."""
+        levels = tuple(float(v) for v in levels)
+        given = (rows, cols, xy, z, solid)
+        last = self._last[0] if self._last else None
+        if (last is not None and last[0] is scan and last[1] == levels
+                and all(np.array_equal(a, b) for a, b in zip(last[2], given, strict=True))):
+            out: np.ndarray = last[3]
+            return out
         logits = self.logits(return_features(scan, rows, cols, solid, xy, z))
         shape = np.asarray(scan.ranges_m).shape
         grid, circular = (shape[0], shape[1]), scan.azimuth_step()[1]
         marks = [self.marks(logits, rows, cols, grid, circular, p) for p in (None, *levels)]
-        return np.stack(marks).reshape(len(marks), rows.size)
+        out = np.stack(marks).reshape(len(marks), rows.size)
+        out.setflags(write=False)
+        self._last[:] = [(scan, levels, tuple(np.array(a) for a in given), out)]
+        return out
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays by name (as stored in a file or in :class:`TaggerBuffers`)."""

@@ -275,3 +275,30 @@ def test_the_train_tagger_command(data: Path, tmp_path: Path, capsys: pytest.Cap
     bad = tmp_path / "bad.npz"
     assert main(["train-tagger", "--data", str(data), "--out", str(bad), "--threshold", "1.5"]) == 2
     assert "threshold" in capsys.readouterr().err and not bad.exists()
+
+
+def test_the_tags_of_the_last_scan_are_kept_for_the_same_call(tagger_file: Path) -> None:
+    """tag_returns called again for the same scan object and returns gives the same read-only array
+    without recomputing it (the prior and the planner tag one scan per cycle); another scan, other
+    returns or other levels are tagged anew, as a fresh tagger tags them; a pickled copy starts empty."""
+    import pickle
+
+    trained = load_tagger(tagger_file)
+    fresh = load_tagger(tagger_file)
+    scan, _ = _scene(np.random.default_rng(1))
+    other, _ = _scene(np.random.default_rng(2))
+    c = DWAConfig()
+    rows, cols, xy, z = obstacle_cells(scan, c)  # type: ignore[arg-type]
+    solid = solid_returns(scan, rows, cols, c)  # type: ignore[arg-type]
+    first = trained.tag_returns(scan, rows, cols, xy, z, solid)  # type: ignore[arg-type]
+    assert not first.flags.writeable
+    assert trained.tag_returns(scan, rows.copy(), cols, xy, z, solid) is first  # type: ignore[arg-type]
+    assert trained.tag_returns(scan, rows, cols, xy, z, solid, (0.3,)) is not first  # type: ignore[arg-type]
+    part = (rows[1:], cols[1:], xy[1:], z[1:], solid[1:])
+    np.testing.assert_array_equal(trained.tag_returns(scan, *part), fresh.tag_returns(scan, *part))  # type: ignore[arg-type]
+    o_rows, o_cols, o_xy, o_z = obstacle_cells(other, c)  # type: ignore[arg-type]
+    o_solid = solid_returns(other, o_rows, o_cols, c)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(trained.tag_returns(other, o_rows, o_cols, o_xy, o_z, o_solid),  # type: ignore[arg-type]
+                                  fresh.tag_returns(other, o_rows, o_cols, o_xy, o_z, o_solid))  # type: ignore[arg-type]
+    copy_ = pickle.loads(pickle.dumps(trained))
+    assert copy_ == trained and copy_._last == []
