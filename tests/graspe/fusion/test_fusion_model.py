@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -352,35 +354,40 @@ def test_frozen_traces_keep_a_module_untraced_when_its_trace_fails_or_differs() 
     assert torch.equal(y, linear(torch.ones(1, 3))) and traces.traced() == []
 
 
-def _predict_in_child(predictor: GraspePredictor, obs: Observation, cands: np.ndarray, conn: object) -> None:
-    # one torch thread: GNU OpenMP's pool of a parent that ran parallel operations (earlier tests) does
-    # not survive the fork, and a parallel region in the child would wait for it (harness.pool)
-    torch.set_num_threads(1)
-    conn.send(predictor.predict(obs, cands).e_hat)  # type: ignore[attr-defined]
+def run_in_forked_child(fn: Callable[..., Any], *args: Any, timeout_s: float = 60.0) -> Any:
+    """``fn(*args)``'s result, computed in a forked child process (skipped where there is no fork)."""
+    import multiprocessing as mp
+
+    if "fork" not in mp.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe()
+
+    def target() -> None:
+        # one torch thread: GNU OpenMP's pool of a parent that ran parallel operations (earlier tests)
+        # does not survive the fork, and a parallel region in the child would wait for it (harness.pool)
+        torch.set_num_threads(1)
+        child.send(fn(*args))
+
+    proc = ctx.Process(target=target)
+    proc.start()
+    try:
+        assert parent.poll(timeout_s), "the forked child did not complete"
+        return parent.recv()
+    finally:
+        proc.join(10)
+        if proc.is_alive():
+            proc.kill()
 
 
 def test_a_forked_child_starts_its_own_side_thread() -> None:
     """A process forked after the predictor's side thread started (a worker pool) does not inherit a
     dead thread: its prediction completes and equals the parent's."""
-    import multiprocessing as mp
-
-    if "fork" not in mp.get_all_start_methods():
-        pytest.skip("no fork on this platform")
     predictor = untrained_predictor("tiny", "graspe", seed=4)
     obs = synthetic_observation(np.random.default_rng(6))
     cands = np.random.default_rng(7).uniform([0, -1], [1.5, 1], (3, 2)).astype(np.float32)
     expected = predictor.predict(obs, cands).e_hat  # starts the side thread here
-    ctx = mp.get_context("fork")
-    parent, child = ctx.Pipe()
-    proc = ctx.Process(target=_predict_in_child, args=(predictor, obs, cands, child))
-    proc.start()
-    try:
-        assert parent.poll(60), "the forked child's prediction did not complete"
-        np.testing.assert_array_equal(parent.recv(), expected)
-    finally:
-        proc.join(10)
-        if proc.is_alive():
-            proc.kill()
+    np.testing.assert_array_equal(run_in_forked_child(lambda: predictor.predict(obs, cands).e_hat), expected)
 
 
 def test_subnormal_weights_are_zeroed_and_predictions_unchanged() -> None:

@@ -15,6 +15,7 @@ from graspe.fusion.encoders import ImgNet, PointNet, TrajNet
 from graspe.fusion.model import CALIBRATION_OBSERVATIONS, GraspePredictor
 from graspe.fusion.ort import INT8_TOLERANCE, ORT_ENCODERS, ORT_TOLERANCE, OrtEncoder
 from graspe.fusion.synthetic import synthetic_observation
+from tests.graspe.fusion.test_fusion_model import run_in_forked_child
 
 torch.set_num_threads(1)
 
@@ -161,18 +162,10 @@ def test_an_int8_predictor_calibrates_imgnet_on_the_given_observations() -> None
         untrained_predictor("tiny", precision="int8", runtime="torch")
 
 
-def _predict_in_child(predictor: GraspePredictor, obs: object, cands: np.ndarray, conn: object) -> None:
-    torch.set_num_threads(1)  # as tests/graspe/fusion/test_fusion_model.py's child: no inherited pool
-    e_hat = predictor.predict(obs, cands).e_hat  # type: ignore[arg-type]
-    conn.send((e_hat, predictor.inference_net.img_net.sessions()))  # type: ignore[attr-defined]
-
-
 def test_a_forked_child_opens_its_own_sessions() -> None:
     """A process forked after the parent's (two-thread) sessions ran opens its own and predicts the
     same E_hat, without destroying the parent's (whose destructor would wait there for threads the
     fork did not copy)."""
-    import multiprocessing as mp
-
     predictor = untrained_predictor("tiny", seed=4, runtime="onnxruntime")
     for name in ORT_ENCODERS:  # two-thread sessions: deleting one in the child would hang it
         getattr(predictor.inference_net, name).threads = 2
@@ -180,16 +173,10 @@ def test_a_forked_child_opens_its_own_sessions() -> None:
     cands = np.random.default_rng(7).uniform([0, -1], [1.5, 1], (3, 2)).astype(np.float32)
     predictor.predict(obs, cands)  # opens the sessions here (the first call's output is PyTorch's)
     expected = predictor.predict(obs, cands).e_hat
-    ctx = mp.get_context("fork")
-    parent, child = ctx.Pipe()
-    proc = ctx.Process(target=_predict_in_child, args=(predictor, obs, cands, child))
-    proc.start()
-    try:
-        assert parent.poll(60), "the forked child's prediction did not complete"
-        e_hat, sessions = parent.recv()
-        np.testing.assert_allclose(e_hat, expected, atol=1e-4)
-        assert sessions == 1
-    finally:
-        proc.join(10)
-        if proc.is_alive():
-            proc.kill()
+
+    def in_child() -> tuple[np.ndarray, int]:
+        return predictor.predict(obs, cands).e_hat, predictor.inference_net.img_net.sessions()
+
+    e_hat, sessions = run_in_forked_child(in_child)
+    np.testing.assert_allclose(e_hat, expected, atol=1e-4)
+    assert sessions == 1
