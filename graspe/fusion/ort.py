@@ -1,4 +1,5 @@
-"""The encoders run by ONNX Runtime (``GraspePredictor(runtime="onnxruntime")``).
+"""Modules run by ONNX Runtime (``GraspePredictor(runtime="onnxruntime")``: ImgNet, PointNet and, in a
+model with camera rows, the obstacle segmenter).
 
 The ``paper`` profile's cycle is the encoders' arithmetic: ResNet18 at full width on 320 x 240 and
 PointNet's shared layers over N_p = 10,000 points. On a CPU without bfloat16 instructions (AVX2, no
@@ -41,7 +42,7 @@ paper profile's 16 candidates, and VelNet is too small to gain; both stay frozen
 ORT_TOLERANCE = 1e-4
 """Largest difference from the PyTorch module's output a float32 session may show on its first call.
 The encoders end in a sigmoid, so their outputs lie in [0, 1]; float32 kernels that sum in another
-order differ by about 1e-7 there."""
+order differ by about 1e-7 there (the segmenter's logits, of a few units, by about 1e-5)."""
 
 INT8_TOLERANCE = 0.1
 """The same for an int8 session: a feature further than this from float32's on the first call means
