@@ -2,7 +2,7 @@
 
 The episode record (one JSON line of ``graspe run`` / ``graspe reproduce``) holds:
 
-- the task (scenario, method, trial, seed, mode, realtime, planner) and ``key``;
+- the task (scenario, method, trial, seed, mode, realtime, planner, runtime) and ``key``;
 - ``success`` (goal within d_th, no collision, fall or stuck), ``failure`` (``None``, ``collision:<tag>``,
   ``fall``, ``stuck``, ``timeout``, ``planner stalled: ...`` or ``planner error: ...``), ``time_s``;
 - ``path_length_m`` (of the true trajectory), ``straight_line_m``, ``norm_length`` (their ratio);
@@ -42,18 +42,19 @@ __all__ = ["cycle_trace", "load_predictor", "run_episode"]
 
 
 @lru_cache(maxsize=8)
-def _cached_predictor(path: str, mtime: float, threads: int) -> GraspePredictor:
+def _cached_predictor(path: str, mtime: float, threads: int, runtime: str = "torch") -> GraspePredictor:
     import torch
 
     from graspe.fusion.checkpoint import load_checkpoint
 
     torch.set_num_threads(threads)
-    return load_checkpoint(path).predictor()
+    return load_checkpoint(path).predictor(runtime=runtime)
 
 
 def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None = None,
-                   threads: int = 1) -> TraversabilityPredictor | None:
-    """The predictor of a method from its shipped checkpoint (``None`` for a method without one).
+                   threads: int = 1, runtime: str = "torch") -> TraversabilityPredictor | None:
+    """The predictor of a method from its shipped checkpoint (``None`` for a method without one),
+    its encoders run by ``runtime`` (``torch`` or ``onnxruntime``).
 
     Raises:
         HarnessError: If the checkpoint file is missing (with the command that makes it), or holds
@@ -68,7 +69,7 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
     if not path.exists():
         raise HarnessError(f"method {method_name!r} needs the checkpoint {path}, which is missing; "
                            f"train it with `graspe train {method.train_flags} --out {path}`")
-    predictor = _cached_predictor(str(path), path.stat().st_mtime, threads)
+    predictor = _cached_predictor(str(path), path.stat().st_mtime, threads, runtime)
     net = predictor.net
 
     def described(prior: GeometryPriorParams) -> str:
@@ -119,7 +120,7 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
     scenario = get_scenario(task.scenario)
     world = scenario.build_world()
     index = WorldIndex(world)
-    predictor = load_predictor(task.method, models_dir, threads)
+    predictor = load_predictor(task.method, models_dir, threads, task.runtime)
     graph, gate = GraphParams(), PlannerParams().e_th
     start = _start_pose(task, scenario.start)
     sim = SimConfig(robot="spot", mode=task.mode, start_xy_yaw=start, seed=task.seed)  # type: ignore[arg-type]

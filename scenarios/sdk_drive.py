@@ -32,10 +32,12 @@ class _LockedSensors:
 
 def drive_scenario_over_sdk(scenario_id: str, method: str, cert_dir: str | os.PathLike[str],
                             timeout_s: float = 90.0, mode: str = "ideal", seed: int = 0,
-                            models_dir: str | None = None, planner: str = "default") -> dict[str, Any]:
+                            models_dir: str | None = None, planner: str = "default",
+                            runtime: str = "torch") -> dict[str, Any]:
     """Drive ``scenario_id`` with ``method`` through the Spot SDK in real time; returns a summary.
 
-    ``planner`` names the planner's configuration (:meth:`~graspe.planner.dwa.DWAConfig.preset`).
+    ``planner`` names the planner's configuration (:meth:`~graspe.planner.dwa.DWAConfig.preset`),
+    ``runtime`` what runs the model's encoders (``torch`` or ``onnxruntime``).
 
     Returns:
         ``reached``, ``failure``, ``time_s`` (wall), ``cycles``, ``final_xy``, ``goal``, ``distance_m``
@@ -55,7 +57,7 @@ def drive_scenario_over_sdk(scenario_id: str, method: str, cert_dir: str | os.Pa
     scenario = get_scenario(scenario_id)
     world = scenario.build_world()
     config = DWAConfig.preset(planner)
-    predictor = load_predictor(method, models_dir)
+    predictor = load_predictor(method, models_dir, runtime=runtime)
     holder: dict[str, Any] = {}
 
     def factory() -> tuple[WorldBody, Any]:

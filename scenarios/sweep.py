@@ -35,6 +35,8 @@ class EpisodeTask:
         timeout_s: Simulated time limit of the episode [s].
         realtime: Whether the episode runs in real-time mode instead of lockstep.
         planner: The planner's configuration, a :data:`~graspe.planner.dwa.PLANNER_PRESETS` name.
+        runtime: What runs the model's encoders, ``torch`` or ``onnxruntime``
+            (:class:`~graspe.fusion.model.GraspePredictor`).
     """
 
     scenario: str
@@ -45,6 +47,7 @@ class EpisodeTask:
     timeout_s: float = 90.0
     realtime: bool = False
     planner: str = "default"
+    runtime: str = "torch"
 
     @property
     def label(self) -> str:
@@ -77,7 +80,9 @@ def record_label(record: Mapping[str, Any]) -> str:
 
 
 # The task fields that change what an episode does; a record under the same key must agree on them.
-_SETTINGS = ("seed", "mode", "timeout_s", "realtime")
+_SETTINGS = ("seed", "mode", "timeout_s", "realtime", "runtime")
+# What a record without the field ran with (records written before it existed).
+_RECORD_DEFAULTS: dict[str, Any] = {"runtime": "torch"}
 
 
 def make_tasks(scenarios: Sequence[str], methods: Sequence[str], trials: int, seed: int,
@@ -157,9 +162,12 @@ def check_settings(tasks: Iterable[EpisodeTask], done: Iterable[dict[str, Any]],
         if task is None:
             continue
         for name in _SETTINGS:
-            if name in rec and rec[name] != getattr(task, name):
+            if name not in rec and name not in _RECORD_DEFAULTS:
+                continue
+            value = rec.get(name, _RECORD_DEFAULTS.get(name))
+            if value != getattr(task, name):
                 raise HarnessError(
-                    f"{where} holds episode {rec['key']} run with {name}={rec[name]!r}, and this sweep "
+                    f"{where} holds episode {rec['key']} run with {name}={value!r}, and this sweep "
                     f"asks for {name}={getattr(task, name)!r}; use another output folder or the same "
                     "options")
 

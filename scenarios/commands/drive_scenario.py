@@ -18,14 +18,14 @@ def _cmd(args: argparse.Namespace) -> int:
     get_method(args.method)
     with tempfile.TemporaryDirectory(prefix="graspe-spot-certs-") as tmp:
         result = drive_scenario_over_sdk(args.scenario, args.method, args.cert_dir or tmp, args.timeout,
-                                         args.mode, args.seed, args.models, args.planner)
+                                         args.mode, args.seed, args.models, args.planner, args.runtime)
     print(json.dumps(result, indent=None if args.json else 2))
     return 0 if result["reached"] else 1
 
 
 def register(sub: Any, bench: Any) -> None:
     """Add ``drive-scenario``."""
-    from scenarios.commands.run import planner_arg
+    from scenarios.commands.run import planner_arg, runtime_arg
 
     p = sub.add_parser("drive-scenario", help="a method drives a scenario through the Spot SDK against a "
                                               "simulated Spot, in real time")
@@ -35,6 +35,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--timeout", type=float, default=90.0, help="time limit [s]")
     p.add_argument("--seed", type=int, default=0)
     planner_arg(p)
+    runtime_arg(p)
     p.add_argument("--cert-dir", default=None, help="certificate folder (default: temporary)")
     p.add_argument("--models", default=None, help="folder of <method>.pt checkpoints (default: shipped)")
     p.add_argument("--json", action="store_true", help="compact JSON")

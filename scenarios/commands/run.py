@@ -39,7 +39,7 @@ def _sweep(args: argparse.Namespace, scenarios: list[str], methods: list[str], t
     if args.models:
         os.environ["GRASPE_MODELS_DIR"] = str(Path(args.models).resolve())
     tasks = make_tasks(scenarios, methods, trials, args.seed, mode=args.mode, timeout_s=args.timeout,
-                       realtime=args.realtime, planner=args.planner)
+                       realtime=args.realtime, planner=args.planner, runtime=args.runtime)
     with progress(len(tasks), f"episodes -> {out}", not args.quiet, unit="episode") as bar:
         from scenarios.sweep import RESULTS_FILE, pending, read_results
 
@@ -141,6 +141,16 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
                         "METHOD+PRESET (METHOD+tracked-memory)")
 
 
+def runtime_arg(p: argparse.ArgumentParser) -> None:
+    """``--runtime``: what runs the model's encoders (:class:`graspe.fusion.model.GraspePredictor`)."""
+    from graspe.fusion.ort import RUNTIMES
+
+    p.add_argument("--runtime", choices=RUNTIMES, default="torch",
+                   help="what runs the model's ImgNet and PointNet (and a camera model's segmenter): torch "
+                        "(default) or onnxruntime (ONNX Runtime sessions, float32; faster on a CPU without "
+                        "bfloat16 instructions, E_hat within 1e-4); a sweep's folder keeps one runtime")
+
+
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="base seed; trial i uses seed + i (default 0)")
     p.add_argument("--mode", choices=("ideal", "legged"), default="ideal",
@@ -149,6 +159,7 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="real-time mode: the simulation keeps the wall clock while the planner computes")
     p.add_argument("--timeout", type=float, default=80.0, help="simulated time limit per episode [s]")
     planner_arg(p)
+    runtime_arg(p)
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (default: a local instance)")

@@ -60,7 +60,7 @@ def _cmd_trace(args: argparse.Namespace) -> int:
 
         raise HarnessError(f"--trial must be >= 0 (got {args.trial})")
     task = EpisodeTask(scenario, method, args.trial, args.seed + args.trial, mode=args.mode,
-                       timeout_s=args.timeout, planner=args.planner)
+                       timeout_s=args.timeout, planner=args.planner, runtime=args.runtime)
     cycles: list[dict[str, Any]] = []
     record = run_episode(task, models_dir=args.models, trace=cycles.append)
     lines = [json.dumps(c, allow_nan=False) for c in cycles]
@@ -76,7 +76,7 @@ def _cmd_trace(args: argparse.Namespace) -> int:
 
 def register(sub: Any, bench: Any) -> None:
     """Add ``trace``."""
-    from scenarios.commands.run import planner_arg
+    from scenarios.commands.run import planner_arg, runtime_arg
 
     p = sub.add_parser("trace", help="one episode with every planner cycle in full (JSON lines), to read a "
                                      "failure cycle by cycle")
@@ -90,6 +90,7 @@ def register(sub: Any, bench: Any) -> None:
                    help="simulated base (default ideal)")
     p.add_argument("--timeout", type=float, default=80.0, help="simulated time limit [s] (default 80)")
     planner_arg(p)
+    runtime_arg(p)
     p.add_argument("--models", default=None, help="folder of <method>.pt checkpoints (default: shipped)")
     p.add_argument("--out", required=True, help="JSON lines file to write")
     p.add_argument("--last", type=int, default=20, help="cycles to show at the end (default 20; 0: none)")

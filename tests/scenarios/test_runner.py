@@ -25,6 +25,17 @@ def test_dwa_episode_record_is_complete_and_seeded() -> None:
     assert a["trajectory"] == b["trajectory"]
 
 
+def test_an_episode_runs_its_model_in_onnx_runtime() -> None:
+    """``runtime="onnxruntime"``: a short GrASPE episode records its runtime and, its encoders' output
+    within 1e-4 of PyTorch's, drives as the PyTorch episode does (the first seconds' trajectory)."""
+    a = run_episode(EpisodeTask("s1-trees-v1", "graspe", 0, 3, timeout_s=2.0))
+    b = run_episode(EpisodeTask("s1-trees-v1", "graspe", 0, 3, timeout_s=2.0, runtime="onnxruntime"))
+    assert (a["runtime"], b["runtime"]) == ("torch", "onnxruntime")
+    assert len(b["trajectory"]) == len(a["trajectory"]) > 5
+    assert max(abs(p - q) for u, w in zip(a["trajectory"], b["trajectory"], strict=True)
+               for p, q in zip(u, w, strict=True)) < 0.05
+
+
 def test_run_command_writes_results_and_tables(tmp_path: Path) -> None:
     """graspe run writes episodes.jsonl, table1.csv and summary.json, and a second call runs nothing new."""
     args = ["run", "--scenario", "s1-trees-v1", "--method", "dwa", "--trials", "1", "--timeout", "2",

@@ -83,7 +83,22 @@ def test_resuming_with_other_settings_is_refused(tmp_path: Path) -> None:
             run_sweep(_episode, make_tasks(["s1"], ["a"], 2, seed=0, **kwargs), tmp_path, workers=1)
     with pytest.raises(HarnessError, match="seed=0, and this sweep asks for seed=5"):
         run_sweep(_episode, make_tasks(["s1"], ["a"], 2, seed=5), tmp_path, workers=1)
+    with pytest.raises(HarnessError, match="runtime='torch', and this sweep asks for runtime='onnxruntime'"):
+        run_sweep(_episode, make_tasks(["s1"], ["a"], 2, seed=0, runtime="onnxruntime"), tmp_path, workers=1)
     assert (tmp_path / RESULTS_FILE).read_bytes() == before
+
+
+def test_a_record_without_a_runtime_ran_in_pytorch(tmp_path: Path) -> None:
+    """Records written before tasks had a runtime count as PyTorch's: they resume a PyTorch sweep and
+    refuse an ONNX Runtime one."""
+    run_sweep(_episode, make_tasks(["s1"], ["a"], 1, seed=0), tmp_path, workers=1)
+    path = tmp_path / RESULTS_FILE
+    old = [json.loads(line) for line in path.read_text().splitlines()]
+    path.write_text("".join(json.dumps({k: v for k, v in r.items() if k != "runtime"}) + "\n" for r in old))
+    resumed = run_sweep(_episode, make_tasks(["s1"], ["a"], 1, seed=0), tmp_path, workers=1)
+    assert [r["key"] for r in resumed] == ["s1/a/0"] and "runtime" not in resumed[0]  # taken as done
+    with pytest.raises(HarnessError, match="runtime='torch'"):
+        run_sweep(_episode, make_tasks(["s1"], ["a"], 1, seed=0, runtime="onnxruntime"), tmp_path, workers=1)
 
 
 def _parallel_sum(task: EpisodeTask) -> dict[str, Any]:
