@@ -43,7 +43,7 @@ from torch import Tensor, nn
 from graspe.fusion.agnn import AGNN, ConvHead
 from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet, fold_batch_norms
 from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency
-from graspe.fusion.ort import ORT_ENCODERS, RUNTIMES, OrtEncoder, ort_available
+from graspe.fusion.ort import ORT_ENCODERS, RUNTIMES, OrtEncoder
 from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.prior import GeometryPriorParams, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
@@ -366,15 +366,11 @@ class GraspePredictor:
         )
         self.runtime = runtime
         if runtime == "onnxruntime":
-            if not ort_available():
-                raise ImportError(
-                    "GraspePredictor: runtime='onnxruntime' needs the onnxruntime and onnx packages "
-                    "(pip install onnxruntime onnx)"
-                )
-            calib = self._calibration_inputs(calibration) if precision == "int8" else {}
+            calib = self._calibration_images(calibration) if precision == "int8" else None
             for name in ORT_ENCODERS:
-                setattr(self.inference_net, name, OrtEncoder(getattr(self.inference_net, name), name,
-                                                             calibration=calib.get(name)))
+                encoder = getattr(self.inference_net, name)
+                setattr(self.inference_net, name,
+                        OrtEncoder(encoder, name, calibration=calib if name == "img_net" else None))
         self.rasteriser = TrajectoryRasteriser(
             camera.intrinsics, camera.mount, *p.trajectory_size, g.horizon, g.step_dt_s, trajectory
         )
@@ -388,10 +384,8 @@ class GraspePredictor:
         self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
         self._side = SideThread("graspe-side")  # copies and forked children start their own
 
-    def _calibration_inputs(
-        self, observations: Sequence[Observation] | None
-    ) -> dict[str, list[tuple[Tensor]]]:
-        """The int8 encoders' calibration inputs, prepared from ``observations`` (default:
+    def _calibration_images(self, observations: Sequence[Observation] | None) -> list[tuple[Tensor]]:
+        """The int8 ImgNet's calibration inputs, prepared from ``observations`` (default:
         :data:`CALIBRATION_OBSERVATIONS` seeded synthetic ones): ImgNet's images, of the
         observations with a camera. (PointNet stays float32: in int8 its max pooling over N_p
         points picks the quantization's clipped extremes, and the trained cpu model's f_point
@@ -408,7 +402,7 @@ class GraspePredictor:
             raise ValueError(
                 "GraspePredictor: int8 calibration needs observations with a camera image (got none)"
             )
-        return {"img_net": rows}
+        return rows
 
     def side_thread(self) -> ThreadPoolExecutor:
         """The predictor's second thread (one worker, started on first use), where

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-__all__ = ["INT8_TOLERANCE", "ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder", "ort_available"]
+__all__ = ["INT8_TOLERANCE", "ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder"]
 
 RUNTIMES = ("torch", "onnxruntime")
 """What runs a predictor's encoders: PyTorch (the default) or ONNX Runtime (:class:`OrtEncoder`)."""
@@ -57,16 +57,6 @@ def _abandon(obj: object) -> None:
     """Keep ``obj`` alive to the end of the process, interpreter shutdown included (one more
     reference that nothing drops)."""
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
-
-
-def ort_available() -> bool:
-    """Whether ONNX Runtime and the ONNX package the exporter needs can be imported."""
-    try:
-        import onnx  # noqa: F401
-        import onnxruntime  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 class _Present(nn.Module):

@@ -182,11 +182,7 @@ def geometry_prior(
     t = int(horizon)
     out = np.ones((cand.shape[0], rows, t), dtype=np.float32)
     if contacts is None:
-        def contacts() -> np.ndarray | None:
-            if image is None:
-                return None
-            assert segmenter is not None
-            return segmenter.contact(image)
+        contacts = (lambda: None) if image is None else (lambda: segmenter.contact(image))  # type: ignore[union-attr]
     if cand.shape[0] == 0 or (scan is None and not (p.camera and (image is not None or provided))):
         return out.reshape(cand.shape[0], rows * t)
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))

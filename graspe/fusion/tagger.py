@@ -174,10 +174,7 @@ class ReturnTagger:
     _last: list[Any] = dataclasses.field(default_factory=list, init=False, compare=False, repr=False)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_last": []}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
+        return {**self.__dict__, "_last": []}  # pickle restores the dict as it is (frozen or not)
 
     def __post_init__(self) -> None:
         f = int(np.asarray(self.mean).size)
