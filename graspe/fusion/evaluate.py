@@ -272,9 +272,12 @@ def calibration_observations(
     row = 0
     for shard in iter_shards(data_dir, split):  # one shard in memory at a time
         for i in range(len(shard)):
-            if row in wanted and shard.has_image[i] and shard.has_lidar[i] and len(out) < n:
+            if row in wanted and shard.has_image[i] and shard.has_lidar[i]:
                 out.append(observation_from_record(shard, i))
             row += 1
+        if len(out) >= n:  # the later shards are not read
+            break
+    out = out[:n]
     if not out:
         raise DatasetError(data_dir, "split", f"no observation with camera and scan in the {split} split")
     return out
