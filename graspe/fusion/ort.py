@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-__all__ = ["INT8_TOLERANCE", "ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder"]
+__all__ = ["INT8_OPERATORS", "INT8_TOLERANCE", "ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder"]
 
 RUNTIMES = ("torch", "onnxruntime")
 """What runs a predictor's encoders: PyTorch (the default) or ONNX Runtime (:class:`OrtEncoder`)."""
@@ -47,6 +47,13 @@ order differ by about 1e-7 there (the segmenter's logits, of a few units, by abo
 INT8_TOLERANCE = 0.1
 """The same for an int8 session: a feature further than this from float32's on the first call means
 the calibration did not cover the input (the session is dropped, the module runs in PyTorch)."""
+
+INT8_OPERATORS: tuple[str, ...] = ("Conv", "Relu", "Add")
+"""The operators an int8 session quantizes: the convolutions, and the ReLUs and residual sums between
+them, so that a residual block's activations stay uint8 from one convolution to the next instead of
+being dequantized and quantized again around each (ImgNet's int8 session took 22.0-25.7 ms against
+26.7-28.9 ms with the convolutions alone, `paper` profile, 2 threads). CBAM's pooling, sigmoid and
+products stay float32."""
 
 _log = logging.getLogger(__name__)
 
@@ -88,10 +95,10 @@ class OrtEncoder(nn.Module):
             and the LiDAR geometry, which spinning threads would take time from (with them on, the
             paper profile's cycle took twice as long).
         calibration: Inputs (tuples laid out as the calls' are) that calibrate an int8 session:
-            the exported graph's convolutions are quantized statically (ONNX Runtime's
-            ``quantize_static``, QDQ format, weights int8 per output channel, activations uint8
-            from the calibration's min-max ranges); everything else stays float32. ``None``:
-            float32.
+            the exported graph's convolutions, ReLUs and sums (:data:`INT8_OPERATORS`) are quantized
+            statically (ONNX Runtime's ``quantize_static``, QDQ format, weights int8 per output
+            channel, activations uint8 from the calibration's min-max ranges); everything else stays
+            float32. ``None``: float32.
     """
 
     def __init__(
@@ -196,7 +203,7 @@ class OrtEncoder(nn.Module):
 
 
 def _quantize(model: bytes, names: list[str], calibration: Sequence[tuple[Tensor, ...]]) -> bytes:
-    """``model`` with its convolutions quantized to int8, activation ranges from ``calibration``."""
+    """``model`` with :data:`INT8_OPERATORS` quantized to int8, activation ranges from ``calibration``."""
     from onnxruntime.quantization import (
         CalibrationDataReader,
         QuantFormat,
@@ -223,6 +230,7 @@ def _quantize(model: bytes, names: list[str], calibration: Sequence[tuple[Tensor
         quant_pre_process(str(src), str(pre))  # shape inference and graph clean-up first
         quantize_static(
             str(pre), str(out), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
-            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, op_types_to_quantize=["Conv"],
+            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+            op_types_to_quantize=list(INT8_OPERATORS),
         )
         return out.read_bytes()
