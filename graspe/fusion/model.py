@@ -189,10 +189,28 @@ class GraspeNet(nn.Module):
         """``(f_img (B, 40), f_point (B, 40), f_vel (B, 20))``, once per observation."""
         return self.img_net(images), self.point_net(points), self.vel_net(velocity)
 
-    def encode_trajectories(self, trajectories: Tensor, prior: Tensor | None = None) -> Tensor:
+    def encode_trajectories(self, trajectories: Tensor, prior: Tensor | None = None,
+                            r_img: Tensor | None = None, r_point: Tensor | None = None) -> Tensor:
         """f_traj ``(S, 20)`` of the candidates' trajectory images ``(S, h, w)`` (and their geometric
-        prior ``(S, 2 T)``, for a model that takes it)."""
-        return self.traj_net(trajectories.unsqueeze(1), prior)
+        prior ``(S, 2 T)``, for a model that takes it; with the prior's ``reliabilities``, the
+        candidates' ``(S,)`` r_img and r_point too)."""
+        return self.traj_net(trajectories.unsqueeze(1), self.trajectory_extra(prior, r_img, r_point))
+
+    def trajectory_extra(self, prior: Tensor | None, r_img: Tensor | float | None,
+                         r_point: Tensor | float | None) -> Tensor | None:
+        """TrajNet's extra input: the prior's rows ``(S, R T)``, and with the prior's ``reliabilities``
+        two more columns, the variant's r_img and r_point (1 and 1 for ``no-reliability``)."""
+        if prior is None or not self.prior.reliabilities:
+            return prior
+        if r_img is None or r_point is None:
+            raise ValueError("GraspeNet: this model's TrajNet takes r_img and r_point beside the prior")
+        s = prior.shape[0]
+        if self.variant == "no-reliability":
+            r = prior.new_ones((s, 2))
+        else:
+            r = torch.stack([torch.as_tensor(v, dtype=prior.dtype).expand(s) for v in (r_img, r_point)],
+                            dim=1)
+        return torch.cat([prior, r], dim=1)
 
     def graph(self, f_vec: Tensor, r_img: Tensor, r_point: Tensor) -> Tensor | None:
         """W ``(S, N, N)`` (Eq. 7); r_ij = 1 for ``no-reliability``; ``None`` for ``no-agnn``."""
@@ -229,7 +247,7 @@ class GraspeNet(nn.Module):
     ) -> Tensor:
         """E_hat of every candidate (see the class docstring for shapes)."""
         f_img, f_point, f_vel = self.encode_observations(images, points, velocity)
-        f_traj = self.encode_trajectories(trajectories, prior)
+        f_traj = self.encode_trajectories(trajectories, prior, r_img[obs_index], r_point[obs_index])
         f_vec = torch.cat([f_img[obs_index], f_point[obs_index], f_traj, f_vel[obs_index]], dim=1)
         return self.fuse(f_vec, self.graph(f_vec, r_img[obs_index], r_point[obs_index]))
 
@@ -463,6 +481,8 @@ class GraspePredictor:
                 f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1))  # GraspeNet.encode_trajectories
             else:
                 extra = torch.from_numpy(np.ascontiguousarray(prior(), dtype=np.float32))
+                if net.prior.reliabilities:  # TrajNet takes them: awaited here instead of before the graph
+                    extra = net.trajectory_extra(extra, *reliabilities())
                 f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1), extra)
             t3 = time.perf_counter()
             if pts is None:
@@ -547,7 +567,12 @@ class GraspePredictor:
             pool = self.side_thread()
             if self.net.prior.enabled:
                 prior = pool.submit(timed_prior).result
-            points, reliabilities = pool.submit(timed_points).result, pool.submit(timed_reliabilities).result
+            if self.net.prior.reliabilities:  # TrajNet awaits them, PointNet the points after it
+                reliabilities = pool.submit(timed_reliabilities).result
+                points = pool.submit(timed_points).result
+            else:
+                points = pool.submit(timed_points).result
+                reliabilities = pool.submit(timed_reliabilities).result
             if contacts is not None:
                 assert self.segmenter is not None and observation.camera is not None
                 t = time.perf_counter()

@@ -77,6 +77,11 @@ class GeometryPriorParams:
         camera_width: The segmenter's network width (its weights are the model's).
         tagged_levels: Tagger thresholds in (0, 1), one row each (needs ``tagged``): the check against
             the returns tagged at that threshold (and the segmenter's contacts with ``camera``).
+        reliabilities: TrajNet also takes the observation's r_img and r_point beside the rows (two
+            more inputs; the variant's reliabilities, so 1 and 1 for ``no-reliability``): the rows
+            read the sensors too (the camera rows the image, the others the scan), and without the
+            reliabilities the model cannot tell a check made on a covered lens or a scattered scan
+            from one it may trust.
     """
 
     enabled: bool = False
@@ -85,12 +90,16 @@ class GeometryPriorParams:
     camera: bool = False
     camera_width: int = 8
     tagged_levels: tuple[float, ...] = ()
+    reliabilities: bool = False
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
         if m is not None and not (isinstance(m, int | float) and 0.0 < m <= 1.0):
             raise ValueError(f"GeometryPriorParams.wide_margin_m: expected None or a margin in (0, 1] m, "
                              f"got {m!r}")
+        if self.reliabilities and not self.enabled:
+            raise ValueError("GeometryPriorParams.reliabilities: the reliabilities join the prior's rows; "
+                             "set enabled")
         if self.tagged and not self.enabled:
             raise ValueError("GeometryPriorParams.tagged: the tagged rows are rows of the prior; set enabled")
         if self.camera and not self.tagged:
@@ -123,8 +132,11 @@ class GeometryPriorParams:
         return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera + levels
 
     def features(self, horizon: int) -> int:
-        """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off)."""
-        return len(self.checks) * int(horizon) if self.enabled else 0
+        """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off): the rows, and the two
+        reliabilities with ``reliabilities``."""
+        if not self.enabled:
+            return 0
+        return len(self.checks) * int(horizon) + 2 * int(self.reliabilities)
 
 
 def geometry_prior(

@@ -127,6 +127,8 @@ class TrainConfig:
         prior_segmenter: With the tagger, the path of an obstacle segmenter (``graspe
             train-segmenter``): the prior gains its camera rows (``camera``) and the model carries the
             segmenter (``None``, the default: no camera rows).
+        prior_reliabilities: With the prior, TrajNet also takes r_img and r_point beside its rows
+            (:class:`~graspe.fusion.prior.GeometryPriorParams` ``reliabilities``; not in the paper).
         prior_tagged_levels: With the tagger, tagger thresholds that add one row each: the check
             against the returns tagged at that threshold (:class:`~graspe.fusion.prior.GeometryPriorParams`
             ``tagged_levels``; empty, the default: none).
@@ -151,6 +153,7 @@ class TrainConfig:
     prior_tagger: str | None = None
     prior_segmenter: str | None = None
     prior_tagged_levels: tuple[float, ...] = ()
+    prior_reliabilities: bool = False
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -163,6 +166,9 @@ class TrainConfig:
         if self.prior_tagger is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.prior_tagger: the tagged rows are rows of the geometric prior; "
                              "set geometry_prior too")
+        if self.prior_reliabilities and not self.geometry_prior:
+            raise ValueError("TrainConfig.prior_reliabilities: the reliabilities join the geometric prior's "
+                             "rows; set geometry_prior too")
         if self.geometry_prior_wide_m is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.geometry_prior_wide_m: the wide row is a row of the geometric "
                              "prior; set geometry_prior too")
@@ -517,7 +523,8 @@ def train(
     prior = GeometryPriorParams(enabled=config.geometry_prior, wide_margin_m=config.geometry_prior_wide_m,
                                 tagged=tagger is not None, camera=segmenter is not None,
                                 camera_width=8 if segmenter is None else segmenter.net.width,
-                                tagged_levels=config.prior_tagged_levels)
+                                tagged_levels=config.prior_tagged_levels,
+                                reliabilities=config.prior_reliabilities)
     if prior.enabled:
         train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger, segmenter)
         if val_set is not None:

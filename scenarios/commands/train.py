@@ -47,6 +47,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         prior_tagger=args.prior_tagger,
         prior_segmenter=args.prior_segmenter,
         prior_tagged_levels=args.prior_tagged_levels,
+        prior_reliabilities=args.prior_reliabilities,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -242,6 +243,12 @@ def _register_train(sub: Any) -> None:
         help="with --prior-tagger, one more row per tagger threshold (comma-separated, in (0, 1)): the "
         "check against the returns tagged at that threshold (with the camera's contacts when "
         "--prior-segmenter is given); the rows tell the model how sure the tagger is (not in the paper)",
+    )
+    p.add_argument(
+        "--prior-reliabilities",
+        action="store_true",
+        help="TrajNet also takes r_img and r_point beside the geometric prior's rows, so that a check read "
+        "off a covered lens or a scattered scan can be discounted (needs the prior; not in the paper)",
     )
     p.add_argument(
         "--optimizer",
