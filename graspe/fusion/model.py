@@ -194,13 +194,14 @@ class GraspeNet(nn.Module):
         """f_traj ``(S, 20)`` of the candidates' trajectory images ``(S, h, w)`` (and their geometric
         prior ``(S, 2 T)``, for a model that takes it; with the prior's ``reliabilities``, the
         candidates' ``(S,)`` r_img and r_point too)."""
-        return self.traj_net(trajectories.unsqueeze(1), self.trajectory_extra(prior, r_img, r_point))
+        extra = None if prior is None else self.trajectory_extra(prior, r_img, r_point)
+        return self.traj_net(trajectories.unsqueeze(1), extra)
 
-    def trajectory_extra(self, prior: Tensor | None, r_img: Tensor | float | None,
-                         r_point: Tensor | float | None) -> Tensor | None:
+    def trajectory_extra(self, prior: Tensor, r_img: Tensor | float | None,
+                         r_point: Tensor | float | None) -> Tensor:
         """TrajNet's extra input: the prior's rows ``(S, R T)``, and with the prior's ``reliabilities``
         two more columns, the variant's r_img and r_point (1 and 1 for ``no-reliability``)."""
-        if prior is None or not self.prior.reliabilities:
+        if not self.prior.reliabilities:
             return prior
         if r_img is None or r_point is None:
             raise ValueError("GraspeNet: this model's TrajNet takes r_img and r_point beside the prior")
