@@ -149,6 +149,63 @@ def test_training_with_the_wide_prior_row(data: Path, tmp_path: Path) -> None:
         TrainConfig(profile="tiny", geometry_prior_wide_m=0.25)
 
 
+def test_training_with_the_reliabilities_beside_the_prior(data: Path, tmp_path: Path) -> None:
+    """With ``prior_reliabilities`` TrajNet takes r_img and r_point after the prior's rows: the model
+    records it, its online predictor (with and without the second thread) gives the batched
+    evaluation's predictions, GrASPE's trajectory features move with r_img while the no-reliability
+    variant's extra columns are ones; the option needs the prior, and a checkpoint written before it
+    loads as a model without it."""
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.model import GraspeNet, get_profile
+    from graspe.fusion.prior import GeometryPriorParams
+    from graspe.fusion.train import predict_split, prepare_prior, prepare_split
+
+    out = tmp_path / "reliable.pt"
+    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_reliabilities=True)
+    train(data, out, cfg, progress=False)
+    ckpt = load_checkpoint(out)
+    t = ckpt.graph.horizon
+    assert ckpt.prior.reliabilities and ckpt.config["prior_reliabilities"] is True
+    predictor = ckpt.predictor()
+    assert predictor.net.traj_net.extra_features == 2 * t + 2
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior)
+    assert split.prior is not None and split.prior.shape[2] == 2 * t  # the cached rows are the rows
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(data, "test"))
+    obs = observation_from_record(shard, 0)
+    online = predictor.predict(obs, shard.candidates[0]).e_hat
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    serial_predictor = ckpt.predictor()
+    serial_predictor.overlap_reliability = False
+    serial = serial_predictor.predict(obs, shard.candidates[0]).e_hat
+    np.testing.assert_allclose(serial, online, atol=1e-6)
+
+    net = ckpt.build_net().eval()
+    traj = torch.zeros(3, *reversed(net.profile.trajectory_size), dtype=torch.uint8)
+    prior = torch.ones(3, 2 * t)
+    with torch.no_grad():
+        dark = net.encode_trajectories(traj, prior, torch.zeros(3), torch.ones(3))
+        lit = net.encode_trajectories(traj, prior, torch.ones(3), torch.ones(3))
+    assert not torch.allclose(dark, lit)
+    with pytest.raises(ValueError, match="r_img and r_point"):
+        net.encode_trajectories(traj, prior)
+    plain = GraspeNet(get_profile("tiny"), "no-reliability", prior=ckpt.prior)
+    extra = plain.trajectory_extra(prior, torch.zeros(3), torch.full((3,), 0.3))
+    assert extra.shape == (3, 2 * t + 2) and torch.equal(extra[:, -2:], torch.ones(3, 2))
+    with pytest.raises(ValueError, match="prior_reliabilities"):
+        TrainConfig(profile="tiny", prior_reliabilities=True)
+    with pytest.raises(ValueError, match="reliabilities"):
+        GeometryPriorParams(reliabilities=True)
+    before = tmp_path / "before.pt"  # a prior model as written before the option: no entry
+    train(data, before, TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True), progress=False)
+    d = torch.load(before, weights_only=True)
+    del d["prior"]["reliabilities"]
+    torch.save(d, before)
+    assert load_checkpoint(before).prior == GeometryPriorParams(enabled=True)
+
+
 def _plain_checkpoint(data: Path, tmp_path: Path) -> Path:
     """A tiny checkpoint with its ``prior`` entry removed, as written before the prior existed."""
     out = tmp_path / "plain.pt"
