@@ -482,7 +482,7 @@ class GraspePredictor:
                 f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1))  # GraspeNet.encode_trajectories
             else:
                 extra = torch.from_numpy(np.ascontiguousarray(prior(), dtype=np.float32))
-                if net.prior.reliabilities:  # TrajNet takes them: awaited here instead of before the graph
+                if net.prior.reliabilities:  # awaited here instead of before the graph (in traj_net's time)
                     extra = net.trajectory_extra(extra, *reliabilities())
                 f_traj = run("traj_net", net.traj_net, traj.unsqueeze(1), extra)
             t3 = time.perf_counter()

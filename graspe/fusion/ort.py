@@ -51,9 +51,9 @@ the calibration did not cover the input (the session is dropped, the module runs
 INT8_OPERATORS: tuple[str, ...] = ("Conv", "Relu", "Add")
 """The operators an int8 session quantizes: the convolutions, and the ReLUs and residual sums between
 them, so that a residual block's activations stay uint8 from one convolution to the next instead of
-being dequantized and quantized again around each (ImgNet's int8 session took 22.0-25.7 ms against
-26.7-28.9 ms with the convolutions alone, `paper` profile, 2 threads). CBAM's pooling, sigmoid and
-products stay float32."""
+being dequantized and quantized again around each (ImgNet's int8 session took 0.91 of the time of one
+with the convolutions alone: medians of 150 interleaved pairs, 25.5 and 23.6 ms against 28.1 and 26.2
+ms in two runs, `paper` profile, 2 threads). CBAM's pooling, sigmoid and products stay float32."""
 
 _log = logging.getLogger(__name__)
 
