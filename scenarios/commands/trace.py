@@ -22,11 +22,17 @@ def _bits(flags: list[bool]) -> str:
     return "".join("1" if f else "0" for f in flags)
 
 
+def _number(v: float | None, width: int) -> str:
+    return f"{'-' if v is None else f'{v:.3f}':>{width}}"
+
+
 def summary_rows(cycles: list[dict[str, Any]]) -> list[str]:
-    """One text line per cycle: time, true pose, mode, command, r_point and the LiDAR switch, and per
-    candidate (in the planner's order) admissible, passing the gate and truly free as bit strings,
-    then the nearest obstacle."""
-    lines = [f"{'t':>6} {'x':>7} {'y':>7} {'yaw':>6} {'mode':<14} {'v':>5} {'w':>6} {'r_point':>7} lidar  "
+    """One text line per cycle: time, true pose, mode, command, r_img, r_point and the LiDAR switch,
+    the chosen candidate's min(E_hat) (``-`` without a predictor or a choice), and per candidate (in the
+    planner's order) admissible, passing the gate and truly free as bit strings, then the nearest
+    obstacle."""
+    lines = [f"{'t':>6} {'x':>7} {'y':>7} {'yaw':>6} {'mode':<14} {'v':>5} {'w':>6} {'r_img':>6} "
+             f"{'r_point':>7} lidar {'e_min':>6}  "
              "admissible / passes e_th / free (labels)   nearest obstacle"]
     for c in cycles:
         d = c["decision"]
@@ -37,12 +43,14 @@ def summary_rows(cycles: list[dict[str, Any]]) -> list[str]:
         free = _bits([min(lab) >= 1.0 for lab in c.get("labels", [])]) or "-"
         near = c["nearest"][0] if c.get("nearest") else None
         near_s = f"{near['tag']} at {near['distance_m']:.2f} m" if near else "-"
-        rp = d.get("r_point")
+        chosen = d.get("chosen")
+        e_min = cands[chosen]["e_min"] if chosen is not None and chosen < len(cands) else None
         x, y, yaw = c["true_pose"]
         lines.append(
             f"{c['t']:6.1f} {x:7.2f} {y:7.2f} {yaw:6.2f} {d['mode']:<14} "
-            f"{d['v_mps']:5.2f} {d['w_radps']:6.2f} "
-            f"{'-' if rp is None else f'{rp:.3f}':>7} {'on ' if d['lidar_trusted'] else 'off'}    "
+            f"{d['v_mps']:5.2f} {d['w_radps']:6.2f} {_number(d.get('r_img'), 6)} "
+            f"{_number(d.get('r_point'), 7)} "
+            f"{'on ' if d['lidar_trusted'] else 'off'}   {_number(e_min, 6)}  "
             f"{adm} / {gate} / {free}   {near_s}"
         )
     return lines

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -101,6 +102,29 @@ def test_trace_writes_every_cycle_in_full(tmp_path: Path, capsys) -> None:  # ty
         assert all(n["tag"] not in ("grass", "plant", "leaves") for n in c["nearest"])
     shown = capsys.readouterr().out
     assert "s3-grass-v1 dwa trial 1 (seed 4)" in shown and len(shown.strip().splitlines()) == 1 + 1 + 3
+
+
+def test_trace_table_shows_the_reliabilities_and_the_chosen_candidates_score() -> None:
+    """The trace's table: one header and one line per cycle, r_img, r_point and the chosen candidate's
+    min(E_hat) in their columns, ``-`` where the cycle has none (no predictor, no choice)."""
+    from scenarios.commands.trace import summary_rows
+
+    def cycle(chosen: int | None, e_min: float | None, r_img: float | None) -> dict[str, Any]:
+        cand = [{"admissible": True, "passes_e_th": None if e_min is None else e_min >= 0.56,
+                 "e_min": e_min} for _ in range(2)]
+        if e_min is not None:
+            cand[1].update(e_min=0.1, passes_e_th=False)
+        decision = {"mode": "best_q", "v_mps": 0.5, "w_radps": 0.0, "r_img": r_img, "r_point": 0.25,
+                    "lidar_trusted": False, "chosen": chosen, "candidates": cand}
+        return {"t": 1.0, "true_pose": [0.0, 0.0, 0.0], "decision": decision, "labels": [[1.0], [0.0]],
+                "nearest": [{"tag": "bush", "distance_m": 1.5}]}
+
+    header, scored, unscored = summary_rows([cycle(0, 0.87, 0.42), cycle(None, None, None)])
+    names = header.split()
+    assert names[:11] == ["t", "x", "y", "yaw", "mode", "v", "w", "r_img", "r_point", "lidar", "e_min"]
+    row = scored.split()
+    assert row[7:11] == ["0.420", "0.250", "off", "0.870"] and "11 / 10 / 10" in scored
+    assert unscored.split()[7:11] == ["-", "0.250", "off", "-"] and "/ - /" in unscored
 
 
 def test_trace_runs_the_episode_of_the_planner_asked_for(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
