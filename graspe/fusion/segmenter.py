@@ -317,6 +317,7 @@ class _Split:
     images: np.ndarray  # (M, H, W, 3) uint8
     target: np.ndarray  # (M, h, w) bool
     usable: np.ndarray  # (M, h, w) bool
+    condition: np.ndarray  # (M,) index into graspe.fusion.dataset.CONDITIONS
 
 
 def _load_split(data_dir: Path, split: str, scale: int, progress: bool, every: int = 1) -> _Split:
@@ -326,7 +327,7 @@ def _load_split(data_dir: Path, split: str, scale: int, progress: bool, every: i
 
     shards = read_manifest(data_dir).shards
     total = sum(int(s.splits.get(split, {}).get("observations", 0)) for s in shards)
-    images, targets, usable = [], [], []
+    images, targets, usable, condition = [], [], [], []
     with tqdm(total=total, desc=f"images {split}", unit="obs", disable=not progress, file=sys.stderr) as bar:
         for part in iter_shards(data_dir, (split,)):
             names = LidarTagNames.from_meta(part.meta)
@@ -339,11 +340,13 @@ def _load_split(data_dir: Path, split: str, scale: int, progress: bool, every: i
             images.append(part.image[keep])
             targets.append(t)
             usable.append(u)
+            condition.append(part.condition[keep])
             bar.update(len(part))
     if not images:
         empty = np.zeros((0, 1, 1), bool)
-        return _Split(np.zeros((0, 1, 1, 3), np.uint8), empty, empty)
-    return _Split(np.concatenate(images), np.concatenate(targets), np.concatenate(usable))
+        return _Split(np.zeros((0, 1, 1, 3), np.uint8), empty, empty, np.zeros(0, np.int8))
+    return _Split(np.concatenate(images), np.concatenate(targets), np.concatenate(usable),
+                  np.concatenate(condition))
 
 
 def _batches(n: int, batch: int) -> Iterator[slice]:
@@ -364,7 +367,8 @@ def train_segmenter(data_dir: str | os.PathLike[str], config: SegmenterConfig | 
                     tagger: ReturnTagger | None = None, progress: bool = True,
                     threads: int | None = None) -> ObstacleSegmenter:
     """Train a segmenter on the ``train`` split's images; its report scores the ``val`` and ``test``
-    images per pixel (precision, recall, IoU) and, with ``tagger``, the planner's collision check given
+    images per pixel (precision, recall, IoU; also ``by_condition``: clear, low light, occlusion, grass)
+    and, with ``tagger``, the planner's collision check given
     the tagger's non-pliable returns alone, with the segmenter's contact points, and with the contact
     points of a perfect segmentation (on val also for other thresholds and run lengths).
 
@@ -417,8 +421,14 @@ def train_segmenter(data_dir: str | os.PathLike[str], config: SegmenterConfig | 
         if not len(data.images):
             continue
         prob = np.concatenate([seg.probabilities(data.images[b]) for b in _batches(len(data.images), 64)])
-        entry: dict[str, Any] = {"pixels": _pixel_rates((prob >= seg.threshold)[data.usable],
-                                                        data.target[data.usable])}
+        from graspe.fusion.dataset import CONDITIONS
+
+        marked = prob >= seg.threshold
+        entry: dict[str, Any] = {"pixels": _pixel_rates(marked[data.usable], data.target[data.usable])}
+        entry["by_condition"] = {  # the hanging leaves cost the segmenter most of its recall
+            name: _pixel_rates(marked[m][data.usable[m]], data.target[m][data.usable[m]])
+            for i, name in enumerate(CONDITIONS) if (m := data.condition == i).any()
+        }
         if tagger is not None:
             entry["check"] = _check_report(data_dir, split, seg, prob, tagger, settings=split == "val")
         report[split] = entry

@@ -92,6 +92,9 @@ def test_a_trained_segmenter_finds_trunks_and_rocks(segmenter_file: Path) -> Non
     assert history[-1]["train_loss"] < 0.7 * history[0]["train_loss"]
     px = seg.report["test"]["pixels"]
     assert px["recall"] > 0.6 and px["precision"] > 0.6
+    by = seg.report["test"]["by_condition"]  # the same rates per condition, which add up to the whole
+    assert by and set(by) <= {"clear", "low_light", "occlusion", "grass"}
+    assert sum(c["pixels"] for c in by.values()) == px["pixels"]
 
 
 def test_the_segmenter_file_round_trips_and_bad_files_are_named(segmenter_file: Path, tmp_path: Path) -> None:
