@@ -377,6 +377,8 @@ def train_segmenter(data_dir: str | os.PathLike[str], config: SegmenterConfig | 
     """
     from tqdm import tqdm
 
+    from graspe.fusion.dataset import CONDITIONS
+
     cfg = config or SegmenterConfig()
     data_dir = Path(data_dir)
     if threads is not None:
@@ -421,11 +423,9 @@ def train_segmenter(data_dir: str | os.PathLike[str], config: SegmenterConfig | 
         if not len(data.images):
             continue
         prob = np.concatenate([seg.probabilities(data.images[b]) for b in _batches(len(data.images), 64)])
-        from graspe.fusion.dataset import CONDITIONS
-
         marked = prob >= seg.threshold
         entry: dict[str, Any] = {"pixels": _pixel_rates(marked[data.usable], data.target[data.usable])}
-        entry["by_condition"] = {  # the hanging leaves cost the segmenter most of its recall
+        entry["by_condition"] = {
             name: _pixel_rates(marked[m][data.usable[m]], data.target[m][data.usable[m]])
             for i, name in enumerate(CONDITIONS) if (m := data.condition == i).any()
         }

@@ -44,7 +44,7 @@ def summary_rows(cycles: list[dict[str, Any]]) -> list[str]:
         near = c["nearest"][0] if c.get("nearest") else None
         near_s = f"{near['tag']} at {near['distance_m']:.2f} m" if near else "-"
         chosen = d.get("chosen")
-        e_min = cands[chosen]["e_min"] if chosen is not None and chosen < len(cands) else None
+        e_min = None if chosen is None else cands[chosen]["e_min"]
         x, y, yaw = c["true_pose"]
         lines.append(
             f"{c['t']:6.1f} {x:7.2f} {y:7.2f} {yaw:6.2f} {d['mode']:<14} "
