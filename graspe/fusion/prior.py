@@ -25,6 +25,11 @@ With ``tagged_levels``, one more row per level: the check at the planner's margi
 the tagger marks at that threshold instead of its own (joined by the camera's contacts with
 ``camera``), so that the model sees how sure the tagger is of what blocks a candidate: a trunk blocks
 it at every level, a curtain of leaves the tagger half takes for one only at the low ones.
+With ``near_body_m`` (and ``camera``), a last row: the camera rows' check at the planner's margin
+without the points that lie within ``near_body_m`` of the body's outline where the robot stands now.
+Nothing hard can be there (the robot would already be touching it; the failure detector's margin is
+0.05 m): what the scan shows so close is the grass and the leaves it walks through, which block every
+candidate from its first step in the other rows, whichever way it turns.
 What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
 """
@@ -44,8 +49,8 @@ if TYPE_CHECKING:
     from graspe.interfaces import CameraFrame, LidarScan
     from graspe.planner.dwa import DWAConfig
 
-__all__ = ["CAMERA_CHECKS", "PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK", "GeometryPriorParams",
-           "geometry_prior"]
+__all__ = ["CAMERA_CHECKS", "NEAR_BODY_CHECK", "PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK",
+           "GeometryPriorParams", "geometry_prior", "off_body"]
 
 PRIOR_CHECKS: tuple[str, ...] = ("all_returns", "solid_returns")
 """The checks of the prior, in the order of its rows (without ``wide_margin_m``)."""
@@ -60,6 +65,9 @@ TAGGED_CHECKS: tuple[str, str] = ("tagged_returns", "tagged_returns_wide")
 CAMERA_CHECKS: tuple[str, str] = ("camera_contact", "camera_contact_wide")
 """The camera rows' checks: the tagged returns and the segmenter's ground contacts together, at the
 planner's margin and (with ``wide_margin_m``) at the wide margin."""
+
+NEAR_BODY_CHECK = "camera_contact_off_body"
+"""The ``near_body_m`` row's check: the camera rows' points beyond ``near_body_m`` of the body."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +90,9 @@ class GeometryPriorParams:
             read the sensors too (the camera rows the image, the others the scan), and without the
             reliabilities the model cannot tell a check made on a covered lens or a scattered scan
             from one it may trust.
+        near_body_m: ``None`` (the default): no such row. A distance in (0, 0.5] m (needs ``camera``):
+            a last row, the camera check at the planner's margin without the points within this
+            distance of the body's outline at the current pose (:func:`off_body`).
     """
 
     enabled: bool = False
@@ -91,6 +102,7 @@ class GeometryPriorParams:
     camera_width: int = 8
     tagged_levels: tuple[float, ...] = ()
     reliabilities: bool = False
+    near_body_m: float | None = None
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
@@ -117,6 +129,14 @@ class GeometryPriorParams:
             raise ValueError("GeometryPriorParams.tagged_levels: the level rows check tagged returns; "
                              "set tagged")
         object.__setattr__(self, "tagged_levels", levels)  # a JSON list read back is the same tuple
+        d = self.near_body_m
+        if d is not None:
+            if not (isinstance(d, int | float) and not isinstance(d, bool) and 0.0 < d <= 0.5):
+                raise ValueError(f"GeometryPriorParams.near_body_m: expected None or a distance in "
+                                 f"(0, 0.5] m, got {d!r}")
+            if not self.camera:
+                raise ValueError("GeometryPriorParams.near_body_m: the row leaves points out of the camera "
+                                 "rows' check; set camera")
         if not (isinstance(self.camera_width, int) and self.camera_width >= 1):
             raise ValueError(f"GeometryPriorParams.camera_width: expected a positive int, "
                              f"got {self.camera_width!r}")
@@ -129,7 +149,8 @@ class GeometryPriorParams:
         camera = CAMERA_CHECKS[: 1 + int(wide)] if self.camera else ()
         stem = CAMERA_CHECKS[0] if self.camera else TAGGED_CHECKS[0]
         levels = tuple(f"{stem}_at_{v:.3g}" for v in self.tagged_levels)
-        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera + levels
+        near = (NEAR_BODY_CHECK,) if self.near_body_m is not None else ()
+        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera + levels + near
 
     def features(self, horizon: int) -> int:
         """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off): the rows, and the two
@@ -156,7 +177,8 @@ def geometry_prior(
     ``params.wide_margin_m``, the solid-returns check's with that margin, then with ``params.tagged``
     the tagged returns' check (and with the wide margin), then with ``params.camera`` the check of the
     tagged returns and the image's ground contacts (and with the wide margin), then one row per
-    ``params.tagged_levels``; C is ``len(params.checks)``.
+    ``params.tagged_levels``, then with ``params.near_body_m`` the camera check without the points
+    near the body; C is ``len(params.checks)``.
 
     Args:
         scan: The observation's scan (``None``: nothing in the way, all ones).
@@ -217,15 +239,28 @@ def geometry_prior(
         if wide_cfg is not None:
             checks.append((points[tagged], wide_cfg))
     found = contacts() if p.camera else None
+    camera_points = np.zeros((0, 2))
     if p.camera:
-        seen = points[tagged] if found is None else np.concatenate([points[tagged], found])
-        checks.append((seen, cfg))
+        camera_points = points[tagged] if found is None else np.concatenate([points[tagged], found])
+        checks.append((camera_points, cfg))
         if wide_cfg is not None:
-            checks.append((seen, wide_cfg))
+            checks.append((camera_points, wide_cfg))
     for marked in levels:
         seen = points[marked] if found is None else np.concatenate([points[marked], found])
         checks.append((seen, cfg))
+    if p.near_body_m is not None:
+        checks.append((camera_points[off_body(camera_points, cfg, p.near_body_m)], cfg))
     for row, (pts, check) in enumerate(checks):
         first = collision_index(trajectories, pts, check)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)
     return out.reshape(cand.shape[0], rows * t)
+
+
+def off_body(points_xy: np.ndarray, config: DWAConfig, distance_m: float) -> np.ndarray:
+    """``(N,)`` bool: which of the footprint-frame points ``(N, 2)`` [m] lie more than ``distance_m``
+    beyond the body's outline (``footprint_length_m`` x ``footprint_width_m``, without the margin) on
+    either axis."""
+    hx = 0.5 * config.footprint_length_m + float(distance_m)
+    hy = 0.5 * config.footprint_width_m + float(distance_m)
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    return (np.abs(pts[:, 0]) > hx) | (np.abs(pts[:, 1]) > hy)

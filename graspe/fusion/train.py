@@ -132,6 +132,9 @@ class TrainConfig:
         prior_tagged_levels: With the tagger, tagger thresholds that add one row each: the check
             against the returns tagged at that threshold (:class:`~graspe.fusion.prior.GeometryPriorParams`
             ``tagged_levels``; empty, the default: none).
+        prior_near_body_m: With the segmenter, a last row: the camera check without the points within
+            this distance of the body (:class:`~graspe.fusion.prior.GeometryPriorParams`
+            ``near_body_m``; ``None``, the default: none).
     """
 
     profile: str = "cpu"
@@ -154,6 +157,7 @@ class TrainConfig:
     prior_segmenter: str | None = None
     prior_tagged_levels: tuple[float, ...] = ()
     prior_reliabilities: bool = False
+    prior_near_body_m: float | None = None
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -169,12 +173,17 @@ class TrainConfig:
         if self.prior_reliabilities and not self.geometry_prior:
             raise ValueError("TrainConfig.prior_reliabilities: the reliabilities join the geometric prior's "
                              "rows; set geometry_prior too")
+        if self.prior_near_body_m is not None and self.prior_segmenter is None:
+            raise ValueError("TrainConfig.prior_near_body_m: the row leaves points out of the camera rows' "
+                             "check; set prior_segmenter too")
         if self.geometry_prior_wide_m is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.geometry_prior_wide_m: the wide row is a row of the geometric "
                              "prior; set geometry_prior too")
         levels = GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.geometry_prior_wide_m,
                                      tagged=self.prior_tagger is not None,
-                                     tagged_levels=tuple(self.prior_tagged_levels)).tagged_levels
+                                     camera=self.prior_segmenter is not None,
+                                     tagged_levels=tuple(self.prior_tagged_levels),
+                                     near_body_m=self.prior_near_body_m).tagged_levels
         object.__setattr__(self, "prior_tagged_levels", levels)
         if not (math.isfinite(self.rank_weight) and self.rank_weight >= 0.0):
             raise ParameterError(
@@ -357,6 +366,8 @@ def prepare_prior(
         key["segmenter"] = segmenter.digest()
     if params is not None and params.tagged_levels:
         key["tagged_levels"] = list(params.tagged_levels)
+    if params is not None and params.near_body_m is not None:
+        key["near_body_m"] = params.near_body_m
     cache = _cache_file(data_dir, cache_dir, "prior", split, key)
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as npz:
@@ -524,7 +535,8 @@ def train(
                                 tagged=tagger is not None, camera=segmenter is not None,
                                 camera_width=8 if segmenter is None else segmenter.net.width,
                                 tagged_levels=config.prior_tagged_levels,
-                                reliabilities=config.prior_reliabilities)
+                                reliabilities=config.prior_reliabilities,
+                                near_body_m=config.prior_near_body_m)
     if prior.enabled:
         train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger, segmenter)
         if val_set is not None:
@@ -590,6 +602,8 @@ def train(
             "prior_tagger_digest": None,
             "prior_segmenter_digest": None,
             "prior_tagged_levels": [],
+            "prior_reliabilities": False,
+            "prior_near_body_m": None,
         }
         keys = (
             "profile",
@@ -609,6 +623,8 @@ def train(
             "prior_tagger_digest",
             "prior_segmenter_digest",
             "prior_tagged_levels",
+            "prior_reliabilities",
+            "prior_near_body_m",
         )
         same = {k: _plain(old.config.get(k, defaults.get(k))) == _plain(run_config.get(k)) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

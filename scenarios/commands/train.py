@@ -48,6 +48,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         prior_segmenter=args.prior_segmenter,
         prior_tagged_levels=args.prior_tagged_levels,
         prior_reliabilities=args.prior_reliabilities,
+        prior_near_body_m=args.prior_near_body,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -249,6 +250,15 @@ def _register_train(sub: Any) -> None:
         action="store_true",
         help="TrajNet also takes r_img and r_point beside the geometric prior's rows, so that a check read "
         "off a covered lens or a scattered scan can be discounted (needs the prior; not in the paper)",
+    )
+    p.add_argument(
+        "--prior-near-body",
+        type=float,
+        default=None,
+        metavar="M",
+        help="with --prior-segmenter, a last row: the camera check without the points within M metres of "
+        "the body where the robot stands (0.1, the planner's margin: what is that close is what the robot "
+        "walks through, grass and leaves, never a trunk it has not touched; not in the paper)",
     )
     p.add_argument(
         "--optimizer",

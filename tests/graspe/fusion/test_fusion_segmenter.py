@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 import torch
 
-from graspe.fusion.prior import CAMERA_CHECKS, TAGGED_CHECKS, GeometryPriorParams, geometry_prior
+from graspe.fusion.prior import (
+    CAMERA_CHECKS,
+    NEAR_BODY_CHECK,
+    TAGGED_CHECKS,
+    GeometryPriorParams,
+    geometry_prior,
+    off_body,
+)
 from graspe.fusion.segmenter import (
     ObstacleSegmenter,
     SegmenterConfig,
@@ -33,6 +40,7 @@ from graspe.fusion.synthetic import (
     synthetic_scene_image,
 )
 from graspe.interfaces import CameraFrame
+from graspe.planner.dwa import DWAConfig
 
 torch.set_num_threads(1)
 T, DT = 10, 0.3
@@ -170,6 +178,40 @@ def test_the_camera_rows_add_the_ground_contacts_to_the_tagged_returns() -> None
         GeometryPriorParams(enabled=True, camera=True)
 
 
+def test_the_near_body_row_leaves_out_what_the_robot_stands_in() -> None:
+    """With ``near_body_m`` a last row checks the camera rows' points without those within that
+    distance of the body's outline: a leaf 0.07 m beside the body blocks every candidate, standing
+    still too, in the camera row and none in the last; a trunk 2 m ahead blocks the forward
+    candidate in both rows at the same step. The row needs the camera rows and a distance in (0, 0.5]."""
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    scan, _ = synthetic_scan_with_tags(np.random.default_rng(3))  # open ground: no return in the way
+    ahead = np.array([[0.8, 0.0], [0.0, 0.0], [0.3, 0.9]])
+    params = GeometryPriorParams(enabled=True, tagged=True, camera=True, camera_width=2, near_body_m=0.1)
+    assert params.checks[-2:] == (CAMERA_CHECKS[0], NEAR_BODY_CHECK) and params.features(T) == 5 * T
+    tagger = _constant_tagger(False)
+    leaf, trunk = np.array([[0.0, 0.32]]), np.array([[2.0, 0.0]])
+
+    def rows(points: np.ndarray) -> np.ndarray:
+        g = geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger,  # type: ignore[arg-type]
+                           contacts=lambda: points)
+        return g.reshape(len(ahead), 5, T)
+
+    g = rows(leaf)
+    assert not g[:, 3].any() and g[:, 4].all()  # the camera row blocked from step 0, the last one free
+    both, alone = rows(np.concatenate([leaf, trunk])), rows(trunk)
+    np.testing.assert_array_equal(both[:, 4], alone[:, 3])
+    first = int(np.argmin(alone[0, 3]))
+    assert 0 < first < T and both[1:, 4].all()
+    np.testing.assert_array_equal(off_body(np.array([[0.0, 0.32], [0.0, 0.36], [0.64, 0.0], [0.66, 0.0]]),
+                                           DWAConfig(), 0.1), [False, True, False, True])
+    with pytest.raises(ValueError, match="set camera"):
+        GeometryPriorParams(enabled=True, tagged=True, near_body_m=0.1)
+    for bad in (0.0, 0.6, float("nan"), True):
+        with pytest.raises(ValueError, match="near_body_m"):
+            GeometryPriorParams(enabled=True, tagged=True, camera=True, near_body_m=bad)  # type: ignore[arg-type]
+
+
 def test_a_model_trained_with_the_segmenter_carries_it(data: Path, segmenter_file: Path,
                                                        tmp_path: Path) -> None:
     """The checkpoint holds the segmenter it was trained with, its predictor computes the camera rows
@@ -253,3 +295,36 @@ def test_the_train_segmenter_command(data: Path, tmp_path: Path, capsys: pytest.
     synthetic_dataset(str(plain), np.random.default_rng(1), observations=4, candidates=3, worlds=4)
     assert main(["train-segmenter", "--data", str(plain), "--out", str(bad), "--quiet"]) == 2
     assert "image_tags" in capsys.readouterr().err
+
+
+def test_a_model_with_the_near_body_row(data: Path, segmenter_file: Path, tmp_path: Path) -> None:
+    """``prior_near_body_m`` trains a model with the last row, its checkpoint records the distance, and
+    its online prediction is the batched evaluation's; the option needs the segmenter."""
+    from graspe.fusion.checkpoint import load_checkpoint
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.tagger import save_tagger
+    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    tagger_file = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
+    out = tmp_path / "near.pt"
+    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_tagger=str(tagger_file),
+                      prior_segmenter=str(segmenter_file), prior_near_body_m=0.1)
+    train(data, out, cfg, progress=False)
+    ckpt = load_checkpoint(out)
+    assert ckpt.prior.near_body_m == 0.1 and ckpt.prior.checks[-1] == NEAR_BODY_CHECK
+    predictor = ckpt.predictor()
+    assert predictor.net.traj_net.extra_features == 5 * ckpt.graph.horizon
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior, tagger=predictor.tagger,
+                                segmenter=predictor.segmenter)
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(data, "test"))
+    online = predictor.predict(observation_from_record(shard, 0), shard.candidates[0]).e_hat
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    with pytest.raises(ValueError, match="prior_near_body_m"):
+        TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file), prior_near_body_m=0.1)
+    with pytest.raises(ValueError, match="near_body_m"):
+        TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file),
+                    prior_segmenter=str(segmenter_file), prior_near_body_m=0.7)
