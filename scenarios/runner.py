@@ -80,7 +80,9 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
         return (" with the geometric prior" + rows + (" and tagged rows" if prior.tagged else "")
                 + (" and camera rows" if prior.camera else "")
                 + (" and level rows at " + ", ".join(f"{v:g}" for v in prior.tagged_levels)
-                   if prior.tagged_levels else ""))
+                   if prior.tagged_levels else "")
+                + (f" and a near-body row at {prior.near_body_m:g} m"
+                   if prior.near_body_m is not None else ""))
 
     if (net.variant, net.prior) != (method.variant, method.prior):
         raise HarnessError(

@@ -15,11 +15,17 @@ that slower candidates fail less often scores as well as the ``slower_is_safer``
 planner's own LiDAR collision check on the same candidates: what a learned model has to beat;
 with ``pliable_returns=False`` it gets the ground truth's non-pliable returns only, which bounds what
 any reading of the scan alone could reach.
+
+``operating_points`` reads the same curve at the target rates (not in the paper): the FPR where the
+threshold is set for an FNR of 0.15, and the FNR where it is set for an FPR of 0.10, with those
+thresholds. Two models whose rates at e_th differ may lie on one curve; these
+figures tell a model that moves along it from one that moves it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -40,6 +46,7 @@ __all__ = [
     "evaluate_checkpoint",
     "evaluate_predictions",
     "lidar_reference",
+    "operating_points",
     "roc_auc",
     "scan_without",
     "traversability_rates",
@@ -133,6 +140,51 @@ def roc_auc(e_hat: np.ndarray, labels: np.ndarray) -> float | None:
     return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
+TARGET_FNR, TARGET_FPR = 0.15, 0.10
+"""The rates :func:`operating_points` reads the ROC curve at (the test-set targets: FNR <= 0.15 and
+FPR <= 0.10)."""
+
+
+def operating_points(e_hat: np.ndarray, labels: np.ndarray, fnr: float = TARGET_FNR,
+                     fpr: float = TARGET_FPR) -> dict[str, Any]:
+    """The ROC curve of ``min_t E_hat_t`` at a chosen FNR and at a chosen FPR.
+
+    ``e_th_at_fnr`` is the highest threshold whose FNR (traversable candidates scoring below it) is at
+    most ``fnr``, and ``fpr_at_fnr`` the FPR there (non-traversable candidates scoring at or above
+    it); ``e_th_at_fpr`` is the lowest threshold whose FPR is at most ``fpr``, and ``fnr_at_fpr`` the
+    FNR there. The values are ``None`` when a class is absent.
+
+    Args:
+        e_hat, labels: Predictions and labels of one shape ``(..., T)``.
+        fnr, fpr: The rates to read the curve at, in [0, 1].
+    """
+    for name, v in (("fnr", fnr), ("fpr", fpr)):
+        if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
+            raise ValueError(f"operating_points: expected {name} in [0, 1] (got {v!r})")
+    e = np.asarray(e_hat, np.float64)
+    y = np.asarray(labels)
+    if e.shape != y.shape or e.ndim < 1:
+        raise ValueError(f"operating_points: expected e_hat and labels of one shape (..., T) "
+                         f"(got {e.shape} and {y.shape})")
+    score = e.reshape(-1, e.shape[-1]).min(axis=1)
+    positive = (y.reshape(-1, y.shape[-1]) >= 0.5).all(axis=1)
+    pos, neg = np.sort(score[positive]), np.sort(score[~positive])[::-1]
+    out: dict[str, Any] = {"fnr": float(fnr), "e_th_at_fnr": None, "fpr_at_fnr": None,
+                           "fpr": float(fpr), "e_th_at_fpr": None, "fnr_at_fpr": None}
+    if pos.size == 0 or neg.size == 0:
+        return out
+    k = int(np.floor(fnr * pos.size + 1e-9))  # at most k traversable candidates below the threshold
+    # (above every traversable score when all may be missed: a finite threshold keeps the JSON valid)
+    th = float(np.nextafter(pos[-1], math.inf)) if k >= pos.size else float(pos[k])
+    out["e_th_at_fnr"] = th
+    out["fpr_at_fnr"] = float((neg >= th).mean())
+    m = int(np.floor(fpr * neg.size + 1e-9))  # at most m non-traversable candidates at or above it
+    th = float(neg[-1]) if m >= neg.size else float(np.nextafter(neg[m], math.inf))
+    out["e_th_at_fpr"] = th
+    out["fnr_at_fpr"] = float((pos < th).mean())
+    return out
+
+
 def within_observation_auc(e_hat: np.ndarray, labels: np.ndarray) -> float | None:
     """ROC area of ``min_t E_hat_t`` over the pairs of candidates of one observation.
 
@@ -166,6 +218,7 @@ def _scores(e_hat: np.ndarray, labels: np.ndarray, e_th: float) -> dict[str, Any
         **traversability_rates(e_hat, labels, e_th).to_dict(),
         "auc": roc_auc(e_hat, labels),
         "auc_within_observation": within_observation_auc(e_hat, labels) if e_hat.ndim == 3 else None,
+        "operating_points": operating_points(e_hat, labels),
     }
 
 

@@ -46,17 +46,22 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(results))
         return 0
-    print(f"{'method':<24} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'AUC-o':>5} {'samples':>8}")
+    print(f"{'method':<24} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'AUC-o':>5} {'FPR*':>5} "
+          f"{'FNR*':>5} {'samples':>8}")
     for name, r in results.items():
         rows = [("all", r), *r["by_condition"].items()]
         for i, (cond, c) in enumerate(rows):
+            op = c.get("operating_points") or {}
             print(f"{name if i == 0 else '':<24} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} "
-                  f"{_fmt(c['auc'])} {_fmt(c['auc_within_observation'])} {c['samples']:>8}")
+                  f"{_fmt(c['auc'])} {_fmt(c['auc_within_observation'])} {_fmt(op.get('fpr_at_fnr'))} "
+                  f"{_fmt(op.get('fnr_at_fpr'))} {c['samples']:>8}")
     ref = results[args.checkpoint[0][0]]["slower_is_safer"]
     print(f"{'slower is safer (-v)':<24} {'all':<10} {'':>5} {'':>5} {_fmt(ref['auc'])} "
           f"{_fmt(ref['auc_within_observation'])}")
     print("AUC-o: ROC area over pairs of candidates of one observation (which of the candidates in front of "
           "the robot are safe)")
+    print("FPR*: the FPR with the threshold set for an FNR of 0.15; FNR*: the FNR with it set for an FPR of "
+          "0.10 (the curve at the targets, whatever e_th does)")
     return 0
 
 

@@ -17,6 +17,7 @@ from graspe.fusion.evaluate import (
     evaluate_checkpoint,
     evaluate_predictions,
     lidar_reference,
+    operating_points,
     roc_auc,
     traversability_rates,
     within_observation_auc,
@@ -360,6 +361,35 @@ def test_auc_ranks_traversable_above_non_traversable() -> None:
     labels = np.array([[1.0], [0.0], [1.0], [0.0]])
     assert roc_auc(e_hat, labels) == 0.875
     assert roc_auc(e_hat[:1], labels[:1]) is None
+
+
+def test_operating_points_read_the_curve_at_the_target_rates() -> None:
+    """With 20 traversable candidates scoring 0.05, 0.10, ..., 1.00 and 10 non-traversable ones scoring
+    0.03, 0.13, ..., 0.93: the threshold for an FNR of at most 0.15 is the 4th traversable score (3
+    below it), where 8 of the 10 non-traversable ones pass; the threshold for an FPR of at most 0.10 lies
+    just above the 2nd-highest non-traversable score (one passes), where 16 traversable ones fail.
+    The rates there agree with :func:`traversability_rates` at those thresholds."""
+    pos = np.arange(1, 21) * 0.05
+    neg = np.arange(10) * 0.1 + 0.03
+    e_hat = np.concatenate([pos, neg])[:, None] * np.ones(2)
+    labels = np.concatenate([np.ones(20), np.zeros(10)])[:, None] * np.ones(2)
+    op = operating_points(e_hat, labels)
+    assert op["fnr"] == 0.15 and op["fpr"] == 0.10
+    assert op["e_th_at_fnr"] == pytest.approx(0.20) and op["fpr_at_fnr"] == pytest.approx(0.8)
+    assert 0.83 < op["e_th_at_fpr"] < 0.8300001 and op["fnr_at_fpr"] == pytest.approx(16 / 20)
+    for th, rate_fpr, rate_fnr in ((op["e_th_at_fnr"], op["fpr_at_fnr"], None),
+                                   (op["e_th_at_fpr"], None, op["fnr_at_fpr"])):
+        r = traversability_rates(e_hat, labels, th)
+        assert (rate_fpr is None or r.fpr == pytest.approx(rate_fpr)) and (rate_fnr is None or
+                                                                            r.fnr == pytest.approx(rate_fnr))
+    assert operating_points(e_hat[:20], labels[:20])["fpr_at_fnr"] is None  # one class only
+    every = operating_points(e_hat, labels, fnr=1.0, fpr=1.0)  # all may fail, all may pass
+    assert every["fpr_at_fnr"] == 0.0 and every["fnr_at_fpr"] == 0.0
+    assert json.loads(json.dumps(every, allow_nan=False)) == every  # finite thresholds: valid JSON
+    out = evaluate_predictions(e_hat[:, None], labels[:, None], np.zeros(30, int))
+    assert out["operating_points"] == op and out["by_condition"]["clear"]["operating_points"] == op
+    with pytest.raises(ValueError, match="fnr"):
+        operating_points(e_hat, labels, fnr=1.5)
 
 
 def test_within_observation_auc_compares_candidates_of_one_observation_only() -> None:
