@@ -13,8 +13,9 @@ def _cmd_bench_inference(args: argparse.Namespace) -> int:
 
     from graspe.fusion.bench import bench_inference
 
-    torch.set_num_threads(args.threads)
     predictor = _predictor_from_args(args)
+    threads = args.threads if args.threads is not None else INFERENCE_THREADS.get(predictor.profile.name, 1)
+    torch.set_num_threads(threads)
     result = bench_inference(predictor, args.candidates, args.repeats, args.warmup, args.seed)
     result["checkpoint"] = args.checkpoint
     if predictor.precision != "float32" or predictor.runtime != "torch":
@@ -24,6 +25,13 @@ def _cmd_bench_inference(args: argparse.Namespace) -> int:
         result["against_float32"] = compare_predictors(predictor, reference, args.candidates, seed=args.seed)
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
+
+
+INFERENCE_THREADS = {"paper": 2}
+"""``bench inference``'s torch threads by profile when ``--threads`` is not given (1 for the others): on
+two cores the paper profile's convolutions gain from a second thread, while the cpu profile's small
+layers run about twice as fast on one as on two, whose hand-offs cost more than they share (the
+predictor's own side thread computes the reliabilities and the geometry beside them)."""
 
 
 def _predictor_from_args(
@@ -89,7 +97,9 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--variant", choices=VARIANTS, default="graspe", help="variant of an untrained model")
     p.add_argument("--candidates", type=int, default=16, help="K candidates per cycle (default 16)")
     p.add_argument("--checkpoint", default=None, help="a trained checkpoint (random weights otherwise)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch CPU threads (default 2 for the paper profile, 1 for the others: the faster on "
+                        "two cores)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32",
                    help=precision_help + "; prints against_float32, how far E_hat moves")
     p.add_argument("--runtime", choices=RUNTIMES, default=None,

@@ -548,6 +548,9 @@ def test_commands_train_evaluate_bench(
     assert main([*tiny, "--threads", "1", "--precision", "bfloat16", "--json"]) == 0
     bench = json.loads(capsys.readouterr().out)
     assert bench["precision"] == "bfloat16" and bench["against_float32"]["gate_candidates"] == 8 * 4
+    torch.set_num_threads(2)
+    assert main([*tiny, "--json"]) == 0  # without --threads: one thread for the small profiles
+    assert json.loads(capsys.readouterr().out)["threads"] == 1 == torch.get_num_threads()
     assert (
         main(["evaluate", "--data", str(data), "--checkpoint", f"x={tmp_path / 'missing.pt'}", "--json"]) == 2
     )
