@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -212,15 +213,32 @@ def test_the_near_body_row_leaves_out_what_the_robot_stands_in() -> None:
             GeometryPriorParams(enabled=True, tagged=True, camera=True, near_body_m=bad)  # type: ignore[arg-type]
 
 
+def _online_is_batched(data: Path, ckpt: Any, predictor: Any) -> tuple[Any, Any, np.ndarray]:
+    """The test split's first shard, its first observation and the online E_hat of its first candidates,
+    after checking that E_hat against the batched evaluation of the split with the checkpoint's prior."""
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.train import predict_split, prepare_prior, prepare_split
+
+    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior, tagger=predictor.tagger,
+                                segmenter=predictor.segmenter)
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(data, "test"))
+    obs0 = observation_from_record(shard, 0)
+    online = predictor.predict(obs0, shard.candidates[0]).e_hat
+    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    return shard, obs0, online
+
+
 def test_a_model_trained_with_the_segmenter_carries_it(data: Path, segmenter_file: Path,
                                                        tmp_path: Path) -> None:
     """The checkpoint holds the segmenter it was trained with, its predictor computes the camera rows
     with it, and the online prediction is the batched evaluation's."""
     from graspe.fusion.checkpoint import load_checkpoint
-    from graspe.fusion.dataset import iter_shards, observation_from_record
     from graspe.fusion.evaluate import evaluate_checkpoint
     from graspe.fusion.tagger import save_tagger
-    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
+    from graspe.fusion.train import TrainConfig, train
     from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
 
     tagger_file = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
@@ -234,15 +252,7 @@ def test_a_model_trained_with_the_segmenter_carries_it(data: Path, segmenter_fil
     predictor = ckpt.predictor()
     assert predictor.segmenter is not None and predictor.segmenter.digest() == seg.digest()
     assert predictor.net.traj_net.extra_features == 4 * ckpt.graph.horizon
-    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
-    assert split is not None
-    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior, tagger=predictor.tagger,
-                                segmenter=predictor.segmenter)
-    batched = predict_split(predictor.net, predictor.rasteriser, split)
-    shard = next(iter_shards(data, "test"))
-    obs0 = observation_from_record(shard, 0)
-    online = predictor.predict(obs0, shard.candidates[0]).e_hat
-    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    shard, obs0, online = _online_is_batched(data, ckpt, predictor)
     # in ONNX Runtime the segmenter runs in a session on the caller's thread beside the scan's prior
     ort = ckpt.predictor(runtime="onnxruntime")
     assert ort.segmenter is not None and ort.segmenter.digest() == seg.digest()
@@ -301,9 +311,8 @@ def test_a_model_with_the_near_body_row(data: Path, segmenter_file: Path, tmp_pa
     """``prior_near_body_m`` trains a model with the last row, its checkpoint records the distance, and
     its online prediction is the batched evaluation's; the option needs the segmenter."""
     from graspe.fusion.checkpoint import load_checkpoint
-    from graspe.fusion.dataset import iter_shards, observation_from_record
     from graspe.fusion.tagger import save_tagger
-    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
+    from graspe.fusion.train import TrainConfig, train
     from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
 
     tagger_file = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
@@ -315,14 +324,7 @@ def test_a_model_with_the_near_body_row(data: Path, segmenter_file: Path, tmp_pa
     assert ckpt.prior.near_body_m == 0.1 and ckpt.prior.checks[-1] == NEAR_BODY_CHECK
     predictor = ckpt.predictor()
     assert predictor.net.traj_net.extra_features == 5 * ckpt.graph.horizon
-    split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
-    assert split is not None
-    split.prior = prepare_prior(data, "test", "", progress=False, params=ckpt.prior, tagger=predictor.tagger,
-                                segmenter=predictor.segmenter)
-    batched = predict_split(predictor.net, predictor.rasteriser, split)
-    shard = next(iter_shards(data, "test"))
-    online = predictor.predict(observation_from_record(shard, 0), shard.candidates[0]).e_hat
-    np.testing.assert_allclose(online, batched[0], atol=2e-5)
+    _online_is_batched(data, ckpt, predictor)
     with pytest.raises(ValueError, match="prior_near_body_m"):
         TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file), prior_near_body_m=0.1)
     with pytest.raises(ValueError, match="near_body_m"):
