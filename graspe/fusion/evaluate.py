@@ -95,18 +95,22 @@ class Rates:
         }
 
 
-def traversability_rates(e_hat: np.ndarray, labels: np.ndarray, e_th: float = PlannerParams().e_th) -> Rates:
-    """Rates of predictions ``e_hat`` against ``labels``, both ``(..., T)``."""
+def _candidate_scores(e_hat: np.ndarray, labels: np.ndarray, caller: str) -> tuple[np.ndarray, np.ndarray]:
+    """Each candidate's score ``min_t E_hat_t`` and whether it is traversable (every label 1), both
+    ``(N,)``, from ``e_hat`` and ``labels`` of one shape ``(..., T)``; a ``ValueError`` naming
+    ``caller`` otherwise."""
     e = np.asarray(e_hat, np.float64)
     y = np.asarray(labels)
     if e.shape != y.shape or e.ndim < 1:
-        raise ValueError(
-            f"traversability_rates: expected e_hat and labels of one shape (..., T) "
-            f"(got {e.shape} and {y.shape})"
-        )
-    e, y = e.reshape(-1, e.shape[-1]), y.reshape(-1, y.shape[-1])
-    positive = (y >= 0.5).all(axis=1)
-    predicted = e.min(axis=1) >= e_th
+        raise ValueError(f"{caller}: expected e_hat and labels of one shape (..., T) "
+                         f"(got {e.shape} and {y.shape})")
+    return e.reshape(-1, e.shape[-1]).min(axis=1), np.asarray((y.reshape(-1, y.shape[-1]) >= 0.5).all(axis=1))
+
+
+def traversability_rates(e_hat: np.ndarray, labels: np.ndarray, e_th: float = PlannerParams().e_th) -> Rates:
+    """Rates of predictions ``e_hat`` against ``labels``, both ``(..., T)``."""
+    score, positive = _candidate_scores(e_hat, labels, "traversability_rates")
+    predicted = score >= e_th
     return Rates(
         int(positive.size),
         int(positive.sum()),
@@ -123,10 +127,7 @@ def roc_auc(e_hat: np.ndarray, labels: np.ndarray) -> float | None:
     count half); ``None`` when either class is absent. Not in the paper: it tells whether a model
     ranks candidates well even when its probabilities sit on one side of e_th.
     """
-    e = np.asarray(e_hat, np.float64)
-    y = np.asarray(labels)
-    score = e.reshape(-1, e.shape[-1]).min(axis=1)
-    positive = (y.reshape(-1, y.shape[-1]) >= 0.5).all(axis=1)
+    score, positive = _candidate_scores(e_hat, labels, "roc_auc")
     n_pos, n_neg = int(positive.sum()), int((~positive).sum())
     if n_pos == 0 or n_neg == 0:
         return None
@@ -161,13 +162,7 @@ def operating_points(e_hat: np.ndarray, labels: np.ndarray, fnr: float = TARGET_
     for name, v in (("fnr", fnr), ("fpr", fpr)):
         if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
             raise ValueError(f"operating_points: expected {name} in [0, 1] (got {v!r})")
-    e = np.asarray(e_hat, np.float64)
-    y = np.asarray(labels)
-    if e.shape != y.shape or e.ndim < 1:
-        raise ValueError(f"operating_points: expected e_hat and labels of one shape (..., T) "
-                         f"(got {e.shape} and {y.shape})")
-    score = e.reshape(-1, e.shape[-1]).min(axis=1)
-    positive = (y.reshape(-1, y.shape[-1]) >= 0.5).all(axis=1)
+    score, positive = _candidate_scores(e_hat, labels, "operating_points")
     pos, neg = np.sort(score[positive]), np.sort(score[~positive])[::-1]
     out: dict[str, Any] = {"fnr": float(fnr), "e_th_at_fnr": None, "fpr_at_fnr": None,
                            "fpr": float(fpr), "e_th_at_fpr": None, "fnr_at_fpr": None}
