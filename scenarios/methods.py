@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from graspe.fusion.prior import GeometryPriorParams
+from graspe.fusion.tagger import RING_FEATURES
 from harness.errors import HarnessError
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -46,6 +47,9 @@ class Method:
             carries its tagger).
         prior_camera: Whether the prior has the camera rows (:mod:`graspe.fusion.segmenter`; the model
             carries its obstacle segmenter).
+        prior_tagger_features: The features its model's return tagger takes (with ``prior_tagged``):
+            :data:`~graspe.fusion.tagger.RING_FEATURES` (the taggers before stop 33) or
+            :data:`~graspe.fusion.tagger.FEATURES` (with the metric features).
     """
 
     name: str
@@ -57,6 +61,7 @@ class Method:
     prior_wide_m: float | None = None
     prior_tagged: bool = False
     prior_camera: bool = False
+    prior_tagger_features: int = RING_FEATURES
 
     @property
     def train_flags(self) -> str:
@@ -65,7 +70,9 @@ class Method:
         if self.prior_wide_m is not None:
             flags += f" --geometry-prior-wide {self.prior_wide_m:g}"
         if self.prior_tagged:
-            flags += " --prior-tagger TAGGER.npz"
+            ring = self.prior_tagger_features == RING_FEATURES
+            flags += " --prior-tagger " + ("TAGGER.npz (graspe train-tagger --ring-features-only)" if ring
+                                           else "TAGGER.npz")
         if self.prior_camera:
             flags += " --prior-segmenter SEGMENTER.pt"
         return flags
@@ -74,7 +81,8 @@ class Method:
     def prior(self) -> GeometryPriorParams:
         """The geometric prior its model must take (rows and margin; off for the paper's models)."""
         return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m,
-                                   tagged=self.prior_tagged, camera=self.prior_camera)
+                                   tagged=self.prior_tagged, camera=self.prior_camera,
+                                   tagger_features=self.prior_tagger_features)
 
     @property
     def uses_predictor(self) -> bool:

@@ -77,7 +77,8 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
             return " without the geometric prior"
         wide = prior.wide_margin_m
         rows = " of two rows" if wide is None else f" and a {wide:g} m wide row"
-        return (" with the geometric prior" + rows + (" and tagged rows" if prior.tagged else "")
+        tagged = f" and tagged rows (a tagger of {prior.tagger_features} features)"
+        return (" with the geometric prior" + rows + (tagged if prior.tagged else "")
                 + (" and camera rows" if prior.camera else "")
                 + (" and level rows at " + ", ".join(f"{v:g}" for v in prior.tagged_levels)
                    if prior.tagged_levels else "")

@@ -50,7 +50,7 @@ from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_v
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, cpu_bf16, keep_heap_pad
 from graspe.fusion.segmenter import SegmenterModule
-from graspe.fusion.tagger import FEATURES, HIDDEN, ReturnTagger
+from graspe.fusion.tagger import HIDDEN, RING_FEATURES, ReturnTagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
@@ -99,13 +99,17 @@ class SensorGeometry:
 class TaggerBuffers(nn.Module):
     """The return tagger (:class:`~graspe.fusion.tagger.ReturnTagger`) as buffers of the model, so that
     a checkpoint carries the tagger its model was trained with. Not trained with the model: it is
-    trained first (``graspe train-tagger``) and copied in (:meth:`load_tagger_`)."""
+    trained first (``graspe train-tagger``) and copied in (:meth:`load_tagger_`).
 
-    def __init__(self) -> None:
+    Args:
+        features: The features the tagger takes (:attr:`GeometryPriorParams.tagger_features`).
+    """
+
+    def __init__(self, features: int = RING_FEATURES) -> None:
         super().__init__()
-        widths = [FEATURES, *HIDDEN, 1]
-        self.register_buffer("mean", torch.zeros(FEATURES))
-        self.register_buffer("std", torch.ones(FEATURES))
+        widths = [features, *HIDDEN, 1]
+        self.register_buffer("mean", torch.zeros(features))
+        self.register_buffer("std", torch.ones(features))
         self.register_buffer("threshold", torch.tensor(0.5))
         self.register_buffer("min_neighbours", torch.tensor(0.0))
         for i, (a, b) in enumerate(itertools.pairwise(widths)):
@@ -113,7 +117,15 @@ class TaggerBuffers(nn.Module):
             self.register_buffer(f"b{i}", torch.zeros(b))
 
     def load_tagger_(self, tagger: ReturnTagger) -> None:
-        """Copy ``tagger``'s arrays in."""
+        """Copy ``tagger``'s arrays in.
+
+        Raises:
+            ValueError: If the tagger takes another number of features than the buffers hold.
+        """
+        held = int(self.get_buffer("mean").numel())
+        if tagger.features != held:
+            raise ValueError(f"TaggerBuffers: the tagger takes {tagger.features} features, the model's "
+                             f"buffers hold a tagger of {held} (GeometryPriorParams.tagger_features)")
         with torch.no_grad():
             for name, value in tagger.arrays().items():
                 getattr(self, name).copy_(torch.as_tensor(np.asarray(value, np.float32)))
@@ -170,7 +182,7 @@ class GraspeNet(nn.Module):
         tw, th = p.trajectory_size
         self.traj_net = TrajNet(th, tw, p.traj_channels, lay.n_traj, self.prior.features(t))
         self.vel_net = VelNet(p.vel_channels, history_steps, lay.n_vel)
-        self.return_tagger = TaggerBuffers() if self.prior.tagged else None
+        self.return_tagger = TaggerBuffers(self.prior.tagger_features) if self.prior.tagged else None
         self.obstacle_segmenter = SegmenterModule(self.prior.camera_width) if self.prior.camera else None
         self.head: AGNN | ConvHead
         if self.variant == "no-agnn":

@@ -41,6 +41,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from graspe.fusion.tagger import FEATURES, RING_FEATURES
+
 if TYPE_CHECKING:
     from collections.abc import Callable
 
@@ -93,6 +95,9 @@ class GeometryPriorParams:
         near_body_m: ``None`` (the default): no such row. A distance in (0, 0.5] m (needs ``camera``):
             a last row, the camera check at the planner's margin without the points within this
             distance of the body's outline at the current pose (:func:`off_body`).
+        tagger_features: How many features the model's return tagger takes (with ``tagged``):
+            :data:`~graspe.fusion.tagger.RING_FEATURES` (63, the default: the taggers before stop 33)
+            or :data:`~graspe.fusion.tagger.FEATURES` (90, with the metric features).
     """
 
     enabled: bool = False
@@ -103,6 +108,7 @@ class GeometryPriorParams:
     tagged_levels: tuple[float, ...] = ()
     reliabilities: bool = False
     near_body_m: float | None = None
+    tagger_features: int = 63
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
@@ -137,6 +143,9 @@ class GeometryPriorParams:
             if not self.camera:
                 raise ValueError("GeometryPriorParams.near_body_m: the row leaves points out of the camera "
                                  "rows' check; set camera")
+        if self.tagger_features not in (RING_FEATURES, FEATURES) or isinstance(self.tagger_features, bool):
+            raise ValueError(f"GeometryPriorParams.tagger_features: expected {RING_FEATURES} or {FEATURES}, "
+                             f"got {self.tagger_features!r}")
         if not (isinstance(self.camera_width, int) and self.camera_width >= 1):
             raise ValueError(f"GeometryPriorParams.camera_width: expected a positive int, "
                              f"got {self.camera_width!r}")

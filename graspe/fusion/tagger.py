@@ -12,7 +12,15 @@ to 0.03 at the same margin). The tagger learns that split from the collection's 
 - its ring: the range steps to the returns 1, 2, 3, 5, 8 and 12 columns to each side (and whether
   they exist), and the spread and density of the returns within 6 columns;
 - its column: the range step to the return of every ring (a curtain of leaves lets the lower beams
-  through; a trunk stops all of them at the same range).
+  through; a trunk stops all of them at the same range);
+- with the metric features (the default since stop 33; a tagger of the 63 ring features above reads
+  as before): the same neighbourhood at fixed lateral distances instead of fixed columns. A column is
+  0.2 degrees, so 12 columns span 4 cm at 1 m and 42 cm at 10 m; near the robot, where a false mark
+  blocks most, the ring features see a plant stem, a trunk and a leaf curtain all as a flat surface.
+  The metric features are the range steps to the returns 0.05, 0.1, 0.2, 0.35 and 0.5 m to each side
+  (and whether they exist), the width of the run of returns continuous with this one along its ring
+  (to either side and in all, in metres), and of the rings in its column that meet the same object, the
+  highest and lowest height, their share, and whether a ring above passes over it.
 
 Its features are numpy arithmetic and its products run in torch on the caller's threads (a few
 thousand returns a scan); it trains in about three minutes on two cores (:func:`train_tagger`). Its
@@ -29,7 +37,7 @@ import itertools
 import math
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -49,6 +57,9 @@ __all__ = [
     "COLUMN_OFFSETS",
     "FEATURES",
     "HIDDEN",
+    "LATERAL_OFFSETS_M",
+    "METRIC_FEATURES",
+    "RING_FEATURES",
     "TAGGER_FORMAT",
     "ReturnTagger",
     "TaggerConfig",
@@ -76,16 +87,27 @@ HIDDEN: tuple[int, ...] = (64, 64)
 _NON_OBSTACLE_NAMES = ("ground", "robot")
 
 
-def _n_features(rings: int) -> int:
-    return 5 + 4 * len(COLUMN_OFFSETS) + 2 + 2 * rings
+LATERAL_OFFSETS_M: tuple[float, ...] = (0.05, 0.1, 0.2, 0.35, 0.5)
+"""Lateral distances to each side of a return whose range step is a metric feature [m]."""
+
+_RUN_STEP_M = 0.15  # neighbours along a ring closer in range than this continue the return's run
+_SAME_OBJECT_M = 0.3  # rings of the column within this range of the return meet the same object
+METRIC_FEATURES = 4 * len(LATERAL_OFFSETS_M) + 3 + 4
+"""The metric features' count (:func:`return_features` with ``metric``)."""
+
+
+def _n_features(rings: int, metric: bool = True) -> int:
+    return 5 + 4 * len(COLUMN_OFFSETS) + 2 + 2 * rings + (METRIC_FEATURES if metric else 0)
 
 
 FEATURES = _n_features(16)
-"""Features of a return of a 16-ring scan (:func:`return_features`)."""
+"""Features of a return of a 16-ring scan (:func:`return_features`), the metric ones included."""
+RING_FEATURES = _n_features(16, metric=False)
+"""Features of a return of a 16-ring scan without the metric ones (the taggers before stop 33)."""
 
 
 def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: np.ndarray,
-                    xy: np.ndarray, z: np.ndarray) -> np.ndarray:
+                    xy: np.ndarray, z: np.ndarray, metric: bool = True) -> np.ndarray:
     """``(N, F)`` float32 features of the returns at ``(rows, cols)`` (see the module docstring).
 
     Args:
@@ -93,16 +115,18 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
         rows, cols: ``(N,)`` the returns' cells (:func:`~graspe.planner.dwa.obstacle_cells`).
         solid: ``(N,)`` the solid test's verdicts.
         xy, z: ``(N, 2)`` and ``(N,)`` the returns in the footprint frame [m].
+        metric: Append the metric features (:data:`METRIC_FEATURES` columns after the ring ones,
+            which are the same either way).
     """
     ranges = np.asarray(scan.ranges_m, dtype=np.float32)
     n_rings, n_cols = ranges.shape
     rows = np.asarray(rows, dtype=np.int64)
     cols = np.asarray(cols, dtype=np.int64)
     n = rows.size
-    out = np.empty((n, _n_features(n_rings)), dtype=np.float32)
+    out = np.empty((n, _n_features(n_rings, metric)), dtype=np.float32)
     if n == 0:
         return out
-    _, circular = scan.azimuth_step()
+    step, circular = scan.azimuth_step()
     r0 = ranges[rows, cols]
     out[:, 0] = r0
     out[:, 1] = z
@@ -142,7 +166,54 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
     out[:, k : k + n_rings] = np.where(there, np.clip(column - r0[:, None], -_STEP_CLIP_M, _STEP_CLIP_M),
                                        _STEP_CLIP_M)
     out[:, k + n_rings : k + 2 * n_rings] = there
+    if metric:
+        _metric_features(out[:, k + 2 * n_rings :], ranges, np.asarray(scan.elevation_rad, np.float32),
+                         rows, cols, r0, np.asarray(z, np.float32), step, at)
     return out
+
+
+def _metric_features(out: np.ndarray, ranges: np.ndarray, elevation: np.ndarray, rows: np.ndarray,
+                     cols: np.ndarray, r0: np.ndarray, z: np.ndarray, step: float,
+                     at: Callable[[np.ndarray], np.ndarray]) -> None:
+    """Write the :data:`METRIC_FEATURES` columns of :func:`return_features` into ``out``."""
+    n_rings, n_cols = ranges.shape
+    # the arc a column spans at the return's horizontal distance (at least at 5 cm)
+    arc = np.maximum(r0 * np.cos(elevation[rows]), 0.05) * np.float32(step)
+    k = 0
+    for d in LATERAL_OFFSETS_M:
+        offset = np.clip(np.rint(d / arc), 1, n_cols // 4).astype(np.int64)
+        for sign in (-1, 1):
+            r = at(cols + sign * offset)
+            there = np.isfinite(r)
+            out[:, k] = np.where(there, np.clip(r - r0, -_STEP_CLIP_M, _STEP_CLIP_M), _STEP_CLIP_M)
+            out[:, k + 1] = there
+            k += 2
+    # the run along the ring: neighbours closer in range than _RUN_STEP_M continue it (not across the
+    # ends of a circular ring: a run that long is wider than any width the features tell apart)
+    with np.errstate(invalid="ignore"):
+        breaks = ~(np.abs(ranges[:, 1:] - ranges[:, :-1]) < _RUN_STEP_M)  # between column j and j + 1
+    j = np.arange(n_cols - 1)
+    after = np.minimum.accumulate(np.where(breaks, j, n_cols - 1)[:, ::-1], axis=1)[:, ::-1]
+    after = np.concatenate([after, np.full((n_rings, 1), n_cols - 1)], axis=1)
+    before = np.maximum.accumulate(np.where(breaks, j, -1), axis=1)
+    before = np.concatenate([np.full((n_rings, 1), -1), before], axis=1)
+    left, right = cols - (before[rows, cols] + 1), after[rows, cols] - cols
+    out[:, k] = np.minimum(left * arc, _STEP_CLIP_M)
+    out[:, k + 1] = np.minimum(right * arc, _STEP_CLIP_M)
+    out[:, k + 2] = np.minimum((left + right + 1) * arc, _STEP_CLIP_M)
+    k += 3
+    # the rings of the column that meet the same object: their heights (from the return's own, by the
+    # elevations), their share, and whether a ring above the highest passes over the object
+    column = ranges[:, cols].T  # (N, rings)
+    with np.errstate(invalid="ignore"):
+        same = np.abs(column - r0[:, None]) < _SAME_OBJECT_M
+    sin = np.sin(elevation)
+    rise = np.where(np.isfinite(column), column, 0.0) * sin[None, :] - (r0 * sin[rows])[:, None]
+    heights = z[:, None] + rise
+    out[:, k] = np.clip(np.where(same, heights, -np.inf).max(axis=1), -1.0, 3.0)
+    out[:, k + 1] = np.clip(np.where(same, heights, np.inf).min(axis=1), -1.0, 3.0)
+    out[:, k + 2] = same.sum(axis=1) / n_rings
+    out[:, k + 3] = (n_rings - 1 - np.argmax(same[:, ::-1], axis=1)) < n_rings - 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,6 +272,19 @@ class ReturnTagger:
     def features(self) -> int:
         """F, the features it takes."""
         return int(self.mean.size)
+
+    def metric(self, scan: LidarScan) -> bool:
+        """Whether it takes the metric features of :func:`return_features` for ``scan``.
+
+        Raises:
+            ValueError: If it takes neither count of features for the scan's rings.
+        """
+        rings = int(np.asarray(scan.ranges_m).shape[0])
+        full, ring = _n_features(rings), _n_features(rings, metric=False)
+        if self.features not in (full, ring):
+            raise ValueError(f"ReturnTagger: takes {self.features} features; for a scan of {rings} rings "
+                             f"this code computes {full} (or {ring} without the metric ones)")
+        return self.features == full
 
     def logits(self, features: np.ndarray) -> np.ndarray:
         """``(N,)`` log-odds of non-pliable for ``(N, F)`` features.
@@ -285,7 +369,7 @@ class ReturnTagger:
                 and all(np.array_equal(a, b) for a, b in zip(last[2], given, strict=True))):
             out: np.ndarray = last[3]
             return out
-        logits = self.logits(return_features(scan, rows, cols, solid, xy, z))
+        logits = self.logits(return_features(scan, rows, cols, solid, xy, z, self.metric(scan)))
         shape = np.asarray(scan.ranges_m).shape
         grid, circular = (shape[0], shape[1]), scan.azimuth_step()[1]
         marks = [self.marks(logits, rows, cols, grid, circular, p) for p in (None, *levels)]
@@ -363,8 +447,9 @@ def load_tagger(path: str | os.PathLike[str]) -> ReturnTagger:
         tagger = ReturnTagger.from_arrays(d, report)
     except (KeyError, ValueError, TypeError) as exc:
         raise TaggerError(path, f"malformed ({exc})") from exc
-    if tagger.features != FEATURES:
-        raise TaggerError(path, f"takes {tagger.features} features, this code computes {FEATURES}")
+    if tagger.features not in (FEATURES, RING_FEATURES):
+        raise TaggerError(path, f"takes {tagger.features} features, this code computes {FEATURES} "
+                                f"({RING_FEATURES} without the metric ones)")
     return tagger
 
 
@@ -395,6 +480,8 @@ class TaggerConfig:
         seed: Sampling, initialisation and order.
         threshold: Probability from which a return counts as non-pliable (0.9).
         min_neighbours: Marked returns it needs beside it to count (:class:`ReturnTagger`; 2).
+        metric: Learn from the metric features too (:func:`return_features`; ``False``: the ring
+            features alone, as the taggers before stop 33, ``scenarios/models/tagger.npz`` among them).
     """
 
     epochs: int = 8
@@ -404,6 +491,7 @@ class TaggerConfig:
     seed: int = 0
     threshold: float = 0.9
     min_neighbours: int = 2
+    metric: bool = True
 
     def __post_init__(self) -> None:
         require_positive_int("TaggerConfig", "epochs", self.epochs)
@@ -437,9 +525,9 @@ class _ScanReturns:
 
 
 def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.random.Generator | None,
-                   progress: bool) -> Iterator[_ScanReturns]:
+                   progress: bool, metric: bool = True) -> Iterator[_ScanReturns]:
     """The obstacle returns of each observation of ``split`` that has a scan (a random ``per_scan``
-    of them when given)."""
+    of them when given), with the metric features when ``metric``."""
     from tqdm import tqdm
 
     from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record, read_manifest
@@ -468,7 +556,7 @@ def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.ran
                     rows, cols, xy, z = rows[pick], cols[pick], xy[pick], z[pick]
                 solid = solid_returns(scan, rows, cols, config)
                 target, usable = tagger_targets(part.lidar_tags[row][rows, cols], names.names, names.pliable)
-                features = return_features(scan, rows, cols, solid, xy, z)
+                features = return_features(scan, rows, cols, solid, xy, z, metric)
                 r, c = np.asarray(scan.ranges_m).shape
                 cand = part.candidates[row].astype(np.float64)
                 times = np.arange(1, part.labels.shape[2] + 1) * float(part.meta.step_dt_s)
@@ -537,7 +625,7 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
     data_dir = Path(data_dir)
     rng = np.random.default_rng(cfg.seed)
     xs, ys = [], []
-    for s in _split_returns(data_dir, "train", cfg.returns_per_scan, rng, progress):
+    for s in _split_returns(data_dir, "train", cfg.returns_per_scan, rng, progress, cfg.metric):
         xs.append(s.features[s.usable])
         ys.append(s.target[s.usable])
     if not xs or not sum(len(y) for y in ys):
@@ -595,7 +683,7 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
         "history": history,
     }
     for split in ("val", "test"):
-        scans = list(_split_returns(data_dir, split, None, None, progress))
+        scans = list(_split_returns(data_dir, split, None, None, progress, cfg.metric))
         if not scans:
             continue
         t = np.concatenate([s.target[s.usable] for s in scans])

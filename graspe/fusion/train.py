@@ -52,7 +52,7 @@ from graspe.fusion.preprocess import Preprocessor
 from graspe.fusion.prior import GeometryPriorParams
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.segmenter import ObstacleSegmenter, load_segmenter
-from graspe.fusion.tagger import ReturnTagger, load_tagger
+from graspe.fusion.tagger import RING_FEATURES, ReturnTagger, load_tagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams, TrainingParams
 from graspe.validation import require_positive, require_positive_int
@@ -536,7 +536,8 @@ def train(
                                 camera_width=8 if segmenter is None else segmenter.net.width,
                                 tagged_levels=config.prior_tagged_levels,
                                 reliabilities=config.prior_reliabilities,
-                                near_body_m=config.prior_near_body_m)
+                                near_body_m=config.prior_near_body_m,
+                                tagger_features=RING_FEATURES if tagger is None else tagger.features)
     if prior.enabled:
         train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger, segmenter)
         if val_set is not None:

@@ -145,7 +145,8 @@ def _cmd_train_tagger(args: argparse.Namespace) -> int:
     from graspe.fusion.tagger import TaggerConfig, save_tagger, train_tagger
 
     config = TaggerConfig(epochs=args.epochs, returns_per_scan=args.returns_per_scan, seed=args.seed,
-                          threshold=args.threshold, min_neighbours=args.min_neighbours)
+                          threshold=args.threshold, min_neighbours=args.min_neighbours,
+                          metric=not args.ring_features_only)
     t0 = time.perf_counter()
     tagger = train_tagger(args.data, config, progress=not args.quiet, threads=args.threads)
     return _print_trained(args, save_tagger(args.out, tagger), t0, tagger.report)
@@ -167,6 +168,9 @@ def _register_train_tagger(sub: Any) -> None:
                    help="probability from which a return counts as non-pliable (default 0.9)")
     p.add_argument("--min-neighbours", type=int, default=2,
                    help="marked returns within 2 columns on its ring a return needs to count (default 2)")
+    p.add_argument("--ring-features-only", action="store_true",
+                   help="without the metric features (the neighbourhood at fixed lateral distances): the "
+                   "63 ring features of the taggers before stop 33, scenarios/models/tagger.npz among them")
     _add_run_options(p)
     p.set_defaults(func=_cmd_train_tagger)
 

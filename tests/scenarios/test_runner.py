@@ -174,7 +174,8 @@ def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> 
     # so are the tagged rows
     assert get_method("graspe-prior-tagged").prior.tagged
     shutil.copy(MODELS_DIR / "graspe-prior-wide.pt", tmp_path / "graspe-prior-tagged.pt")
-    with pytest.raises(HarnessError, match=r"wide row and tagged rows, but .* wide row; .*--prior-tagger"):
+    with pytest.raises(HarnessError, match=r"wide row and tagged rows \(a tagger of 63 features\), but .* "
+                                           r"wide row; .*--prior-tagger"):
         load_predictor("graspe-prior-tagged", tmp_path)
 
 

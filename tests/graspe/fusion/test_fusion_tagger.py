@@ -16,6 +16,8 @@ from graspe.fusion.synthetic import Cylinder, GrassVolume, synthetic_dataset, sy
 from graspe.fusion.tagger import (
     FEATURES,
     HIDDEN,
+    METRIC_FEATURES,
+    RING_FEATURES,
     ReturnTagger,
     TaggerConfig,
     TaggerError,
@@ -31,13 +33,13 @@ torch.set_num_threads(1)
 T, DT = 10, 0.3
 
 
-def _constant_tagger(non_pliable: bool) -> ReturnTagger:
+def _constant_tagger(non_pliable: bool, features: int = FEATURES) -> ReturnTagger:
     """A tagger whose verdict is the same for every return (zero weights, a large output bias)."""
-    widths = [FEATURES, *HIDDEN, 1]
+    widths = [features, *HIDDEN, 1]
     weights = tuple(np.zeros((a, b), np.float32) for a, b in itertools.pairwise(widths))
     biases = [np.zeros(b, np.float32) for b in widths[1:]]
     biases[-1][:] = 10.0 if non_pliable else -10.0
-    return ReturnTagger(np.zeros(FEATURES), np.ones(FEATURES), weights, tuple(biases))
+    return ReturnTagger(np.zeros(features), np.ones(features), weights, tuple(biases))
 
 
 def _scene(rng: np.random.Generator) -> tuple[object, np.ndarray]:
@@ -63,6 +65,36 @@ def test_features_describe_a_trunk_and_grass_apart() -> None:
     step = np.abs(f[:, 5:7:2]).mean(axis=1)  # the range step to the next column on either side
     assert np.median(step[trunk]) < 0.05 < np.median(step[grass])
     assert return_features(scan, rows[:0], cols[:0], solid[:0], xy[:0], z[:0]).shape == (0, FEATURES)  # type: ignore[arg-type]
+    # the ring features are the same with the metric ones after them or without
+    ring = return_features(scan, rows, cols, solid, xy, z, metric=False)  # type: ignore[arg-type]
+    assert ring.shape == (rows.size, RING_FEATURES) and FEATURES == RING_FEATURES + METRIC_FEATURES
+    np.testing.assert_array_equal(f[:, :RING_FEATURES], ring)
+    width = f[:, RING_FEATURES + 4 * 5 + 2]  # the run along the ring, in metres
+    assert np.median(width[trunk]) > 0.2 > 0.1 > np.median(width[grass])
+
+
+def test_the_metric_features_tell_a_stem_from_a_trunk_near_the_robot() -> None:
+    """0.9 m ahead a column spans 3 mm: the ring features of a stem's and a trunk's middle returns are
+    nearly the same flat surface (every step within 12 columns under 3 cm); the metric ones see the stem's
+    sides 5-10 cm away (range steps beyond it), the trunk's run nearly 0.4 m wide, and the stem's top."""
+    cfg = DWAConfig()
+    middles = []
+    for cyl in (Cylinder(0.9, 0.0, 0.06, 0.9), Cylinder(0.9, 0.0, 0.25, 3.0)):
+        scan, _ = synthetic_scan_with_tags(np.random.default_rng(0), cylinders=(cyl,))
+        rows, cols, xy, z = obstacle_cells(scan, cfg)
+        solid = solid_returns(scan, rows, cols, cfg)
+        f = return_features(scan, rows, cols, solid, xy, z)
+        ring = int(np.flatnonzero(np.asarray(scan.elevation_rad) >= 0.0)[0])  # the lowest ring at or above 0
+        on_ring = np.flatnonzero(rows == ring)
+        middles.append(f[on_ring[np.argmin(np.abs(xy[on_ring, 1]))]])
+    stem, trunk = middles
+    steps = slice(5, 5 + 4 * 6, 2)
+    assert np.abs(stem[steps]).max() < 0.03 and np.abs(trunk[steps]).max() < 0.03
+    lateral = stem[RING_FEATURES : RING_FEATURES + 20 : 2]  # range steps at 0.05 ... 0.5 m to each side
+    assert lateral[2:].min() > 0.5 and np.abs(trunk[RING_FEATURES : RING_FEATURES + 8 : 2]).max() < 0.1
+    k = RING_FEATURES + 20
+    assert stem[k + 2] < 0.15 < 0.3 < trunk[k + 2]  # the run's width [m]
+    assert stem[k + 6] == 1.0 and trunk[k + 6] == 0.0  # a ring above passes over the stem's top
 
 
 def test_targets_are_the_non_pliable_classes() -> None:
@@ -110,6 +142,16 @@ def test_the_tagger_file_round_trips_and_bad_files_are_named(tagger_file: Path, 
     np.savez(tmp_path / "other.npz", format=np.array("something-else"))
     with pytest.raises(TaggerError, match="format"):
         load_tagger(tmp_path / "other.npz")
+    # a tagger of the ring features alone (before stop 33) reads back and takes them alone
+    ring = load_tagger(save_tagger(tmp_path / "ring.npz", _constant_tagger(True, RING_FEATURES)))
+    scan, _ = _scene(np.random.default_rng(1))
+    assert ring.features == RING_FEATURES and not ring.metric(scan) and tagger.metric(scan)  # type: ignore[arg-type]
+    assert ring.tag_scan(scan, DWAConfig())[2].all()  # type: ignore[arg-type]
+    odd = save_tagger(tmp_path / "odd.npz", _constant_tagger(True, 40))
+    with pytest.raises(TaggerError, match="takes 40 features"):
+        load_tagger(odd)
+    with pytest.raises(ValueError, match="takes 40 features"):
+        _constant_tagger(True, 40).metric(scan)  # type: ignore[arg-type]
 
 
 def test_the_tagged_rows_check_the_returns_the_tagger_marks() -> None:
@@ -177,6 +219,7 @@ def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Pat
     from graspe.fusion.checkpoint import load_checkpoint
     from graspe.fusion.dataset import iter_shards, observation_from_record
     from graspe.fusion.evaluate import evaluate_checkpoint
+    from graspe.fusion.model import TaggerBuffers
     from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
 
     out = tmp_path / "tagged.pt"
@@ -185,6 +228,7 @@ def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Pat
     ckpt = load_checkpoint(out)
     tagger = load_tagger(tagger_file)
     assert ckpt.prior.tagged and ckpt.config["prior_tagger_digest"] == tagger.digest()
+    assert ckpt.prior.tagger_features == FEATURES == tagger.features
     predictor = ckpt.predictor()
     assert predictor.tagger == tagger and predictor.net.traj_net.extra_features == 3 * ckpt.graph.horizon
     split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
@@ -196,6 +240,10 @@ def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Pat
     np.testing.assert_allclose(online, batched[0], atol=2e-5)
     r = evaluate_checkpoint(out, data, "test", progress=False)
     assert r["samples"] == split.labels.shape[0] * split.labels.shape[1] and math.isfinite(r["mse"])
+    with pytest.raises(ValueError, match="buffers hold a tagger of 63"):
+        TaggerBuffers().load_tagger_(tagger)
+    with pytest.raises(ValueError, match="tagger_features"):
+        GeometryPriorParams(enabled=True, tagged=True, tagger_features=64)
     with pytest.raises(ValueError, match="geometry_prior"):
         TrainConfig(profile="tiny", prior_tagger=str(tagger_file))
     with pytest.raises(ValueError, match="prior_tagger"):
@@ -272,6 +320,11 @@ def test_the_train_tagger_command(data: Path, tmp_path: Path, capsys: pytest.Cap
     tagger = load_tagger(out)
     assert printed["out"] == str(out) and "check" in printed["test"]["tagger"]
     assert tagger.min_neighbours == 1 and abs(tagger.threshold - 0.8) < 1e-6
+    assert tagger.features == FEATURES and printed["config"]["metric"] is True
+    ring = tmp_path / "ring.npz"
+    assert main([*args[:4], str(ring), *args[5:], "--ring-features-only"]) == 0
+    capsys.readouterr()
+    assert load_tagger(ring).features == RING_FEATURES
     bad = tmp_path / "bad.npz"
     assert main(["train-tagger", "--data", str(data), "--out", str(bad), "--threshold", "1.5"]) == 2
     assert "threshold" in capsys.readouterr().err and not bad.exists()
