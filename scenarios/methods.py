@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from graspe.fusion.prior import GeometryPriorParams
-from graspe.fusion.tagger import RING_FEATURES
+from graspe.fusion.tagger import FEATURES, RING_FEATURES
 from harness.errors import HarnessError
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -140,6 +140,22 @@ _METHODS: dict[str, Method] = {
                "graspe-prior-tagged whose prior also checks where the obstacles its segmenter finds in the "
                "image meet the ground (graspe.fusion.segmenter; not in the paper)", in_paper=False,
                geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True),
+        Method("graspe-prior-metric-no-agnn",
+               "GrASPE with the camera-aided prior and the metric tagger, without A-GNN", "no-agnn",
+               "the no-agnn ablation with the camera-aided prior and the metric tagger (not in the paper)",
+               in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES),
+        Method("graspe-prior-metric-no-reliability",
+               "GrASPE with the camera-aided prior and the metric tagger, without Reliability",
+               "no-reliability",
+               "the no-reliability ablation with the camera-aided prior and the metric tagger (not in the "
+               "paper)", in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True,
+               prior_camera=True, prior_tagger_features=FEATURES),
+        Method("graspe-prior-metric", "GrASPE with the camera-aided prior and the metric tagger", "graspe",
+               "graspe-prior-camera whose return tagger also reads each return's neighbourhood at fixed "
+               "lateral distances (graspe.fusion.tagger; not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES),
     )
 }
 

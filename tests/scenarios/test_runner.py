@@ -177,6 +177,12 @@ def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> 
     with pytest.raises(HarnessError, match=r"wide row and tagged rows \(a tagger of 63 features\), but .* "
                                            r"wide row; .*--prior-tagger"):
         load_predictor("graspe-prior-tagged", tmp_path)
+    # and the features its tagger takes: a model with the ring-feature tagger does not serve a metric method
+    assert get_method("graspe-prior-metric").prior.tagger_features == 90
+    shutil.copy(MODELS_DIR / "graspe-prior-camera.pt", tmp_path / "graspe-prior-metric.pt")
+    with pytest.raises(HarnessError, match=r"a tagger of 90 features\) and camera rows, but .*\(a tagger of "
+                                           r"63 features\) and camera rows"):
+        load_predictor("graspe-prior-metric", tmp_path)
 
 
 def test_every_method_with_a_predictor_ships_a_model_that_fits_it() -> None:
