@@ -48,7 +48,7 @@ class Method:
         prior_camera: Whether the prior has the camera rows (:mod:`graspe.fusion.segmenter`; the model
             carries its obstacle segmenter).
         prior_tagger_features: The features its model's return tagger takes (with ``prior_tagged``):
-            :data:`~graspe.fusion.tagger.RING_FEATURES` (the taggers before stop 33) or
+            :data:`~graspe.fusion.tagger.RING_FEATURES` (the first taggers) or
             :data:`~graspe.fusion.tagger.FEATURES` (with the metric features).
     """
 

@@ -96,7 +96,7 @@ class GeometryPriorParams:
             a last row, the camera check at the planner's margin without the points within this
             distance of the body's outline at the current pose (:func:`off_body`).
         tagger_features: How many features the model's return tagger takes (with ``tagged``):
-            :data:`~graspe.fusion.tagger.RING_FEATURES` (63, the default: the taggers before stop 33)
+            :data:`~graspe.fusion.tagger.RING_FEATURES` (63, the default: the first taggers)
             or :data:`~graspe.fusion.tagger.FEATURES` (90, with the metric features).
     """
 
@@ -108,7 +108,7 @@ class GeometryPriorParams:
     tagged_levels: tuple[float, ...] = ()
     reliabilities: bool = False
     near_body_m: float | None = None
-    tagger_features: int = 63
+    tagger_features: int = RING_FEATURES
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m

@@ -13,7 +13,7 @@ to 0.03 at the same margin). The tagger learns that split from the collection's 
   they exist), and the spread and density of the returns within 6 columns;
 - its column: the range step to the return of every ring (a curtain of leaves lets the lower beams
   through; a trunk stops all of them at the same range);
-- with the metric features (the default since stop 33; a tagger of the 63 ring features above reads
+- with the metric features (the default; a tagger of the 63 ring features above alone reads and tags
   as before): the same neighbourhood at fixed lateral distances instead of fixed columns. A column is
   0.2 degrees, so 12 columns span 4 cm at 1 m and 42 cm at 10 m; near the robot, where a false mark
   blocks most, the ring features see a plant stem, a trunk and a leaf curtain all as a flat surface.
@@ -103,7 +103,7 @@ def _n_features(rings: int, metric: bool = True) -> int:
 FEATURES = _n_features(16)
 """Features of a return of a 16-ring scan (:func:`return_features`), the metric ones included."""
 RING_FEATURES = _n_features(16, metric=False)
-"""Features of a return of a 16-ring scan without the metric ones (the taggers before stop 33)."""
+"""Features of a return of a 16-ring scan without the metric ones (the first taggers)."""
 
 
 def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: np.ndarray,
@@ -481,7 +481,7 @@ class TaggerConfig:
         threshold: Probability from which a return counts as non-pliable (0.9).
         min_neighbours: Marked returns it needs beside it to count (:class:`ReturnTagger`; 2).
         metric: Learn from the metric features too (:func:`return_features`; ``False``: the ring
-            features alone, as the taggers before stop 33, ``scenarios/models/tagger.npz`` among them).
+            features alone, as the first taggers, ``scenarios/models/tagger.npz`` among them).
     """
 
     epochs: int = 8

@@ -170,7 +170,7 @@ def _register_train_tagger(sub: Any) -> None:
                    help="marked returns within 2 columns on its ring a return needs to count (default 2)")
     p.add_argument("--ring-features-only", action="store_true",
                    help="without the metric features (the neighbourhood at fixed lateral distances): the "
-                   "63 ring features of the taggers before stop 33, scenarios/models/tagger.npz among them")
+                   "63 ring features of the first taggers, scenarios/models/tagger.npz among them")
     _add_run_options(p)
     p.set_defaults(func=_cmd_train_tagger)
 
