@@ -70,9 +70,7 @@ class Method:
         if self.prior_wide_m is not None:
             flags += f" --geometry-prior-wide {self.prior_wide_m:g}"
         if self.prior_tagged:
-            ring = self.prior_tagger_features == RING_FEATURES
-            flags += " --prior-tagger " + ("TAGGER.npz (graspe train-tagger --ring-features-only)" if ring
-                                           else "TAGGER.npz")
+            flags += " --prior-tagger TAGGER.npz"
         if self.prior_camera:
             flags += " --prior-segmenter SEGMENTER.pt"
         return flags

@@ -143,7 +143,7 @@ class GeometryPriorParams:
             if not self.camera:
                 raise ValueError("GeometryPriorParams.near_body_m: the row leaves points out of the camera "
                                  "rows' check; set camera")
-        if self.tagger_features not in (RING_FEATURES, FEATURES) or isinstance(self.tagger_features, bool):
+        if self.tagger_features not in (RING_FEATURES, FEATURES):
             raise ValueError(f"GeometryPriorParams.tagger_features: expected {RING_FEATURES} or {FEATURES}, "
                              f"got {self.tagger_features!r}")
         if not (isinstance(self.camera_width, int) and self.camera_width >= 1):

@@ -167,26 +167,24 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
                                        _STEP_CLIP_M)
     out[:, k + n_rings : k + 2 * n_rings] = there
     if metric:
-        _metric_features(out[:, k + 2 * n_rings :], ranges, np.asarray(scan.elevation_rad, np.float32),
-                         rows, cols, r0, np.asarray(z, np.float32), step, at)
+        _metric_features(out, k + 2 * n_rings, ranges, np.asarray(scan.elevation_rad, np.float32), rows,
+                         cols, r0, np.asarray(z, np.float32), step, lambda c, into: steps(at(c), into))
     return out
 
 
-def _metric_features(out: np.ndarray, ranges: np.ndarray, elevation: np.ndarray, rows: np.ndarray,
+def _metric_features(out: np.ndarray, k: int, ranges: np.ndarray, elevation: np.ndarray, rows: np.ndarray,
                      cols: np.ndarray, r0: np.ndarray, z: np.ndarray, step: float,
-                     at: Callable[[np.ndarray], np.ndarray]) -> None:
-    """Write the :data:`METRIC_FEATURES` columns of :func:`return_features` into ``out``."""
+                     steps_to: Callable[[np.ndarray, int], None]) -> None:
+    """Write the :data:`METRIC_FEATURES` columns of :func:`return_features` into ``out`` from column
+    ``k`` on; ``steps_to(c, j)`` writes the range steps to the returns in columns ``c`` of the returns'
+    rings, and whether they exist, into columns ``j`` and ``j + 1`` (as the ring features do)."""
     n_rings, n_cols = ranges.shape
     # the arc a column spans at the return's horizontal distance (at least at 5 cm)
     arc = np.maximum(r0 * np.cos(elevation[rows]), 0.05) * np.float32(step)
-    k = 0
     for d in LATERAL_OFFSETS_M:
         offset = np.clip(np.rint(d / arc), 1, n_cols // 4).astype(np.int64)
         for sign in (-1, 1):
-            r = at(cols + sign * offset)
-            there = np.isfinite(r)
-            out[:, k] = np.where(there, np.clip(r - r0, -_STEP_CLIP_M, _STEP_CLIP_M), _STEP_CLIP_M)
-            out[:, k + 1] = there
+            steps_to(cols + sign * offset, k)
             k += 2
     # the run along the ring: neighbours closer in range than _RUN_STEP_M continue it (not across the
     # ends of a circular ring: a run that long is wider than any width the features tell apart)
