@@ -308,7 +308,8 @@ def collect_world(cfg: CollectConfig, index: int, out_dir: str | Path | None = N
             world_seed=np.full(len(rows), wseed, np.int64),
             split=np.full(len(rows), split, np.int8), meta=meta,
             lidar_tags=np.stack([np.asarray(r.lidar_tags) for r in rows]),
-            image_tags=np.stack([np.asarray(r.image_tags) for r in rows]))
+            image_tags=np.stack([np.asarray(r.image_tags) for r in rows]),
+            odometry=np.stack([np.asarray(r.odometry) for r in rows]))
         summary["shard"] = info.to_dict()
     return summary
 

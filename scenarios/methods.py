@@ -50,6 +50,8 @@ class Method:
         prior_tagger_features: The features its model's return tagger takes (with ``prior_tagged``):
             :data:`~graspe.fusion.tagger.RING_FEATURES` (the first taggers) or
             :data:`~graspe.fusion.tagger.FEATURES` (with the metric features).
+        prior_memory_s: The memory of the prior's memory row [s] (``None``: no such row; the model
+            remembers the drive, :class:`~graspe.fusion.prior.PriorMemory`).
     """
 
     name: str
@@ -62,6 +64,7 @@ class Method:
     prior_tagged: bool = False
     prior_camera: bool = False
     prior_tagger_features: int = RING_FEATURES
+    prior_memory_s: float | None = None
 
     @property
     def train_flags(self) -> str:
@@ -73,6 +76,8 @@ class Method:
             flags += " --prior-tagger TAGGER.npz"
         if self.prior_camera:
             flags += " --prior-segmenter SEGMENTER.pt"
+        if self.prior_memory_s is not None:
+            flags += f" --prior-memory {self.prior_memory_s:g}"
         return flags
 
     @property
@@ -80,7 +85,7 @@ class Method:
         """The geometric prior its model must take (rows and margin; off for the paper's models)."""
         return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m,
                                    tagged=self.prior_tagged, camera=self.prior_camera,
-                                   tagger_features=self.prior_tagger_features)
+                                   tagger_features=self.prior_tagger_features, memory_s=self.prior_memory_s)
 
     @property
     def uses_predictor(self) -> bool:

@@ -83,7 +83,8 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
                 + (" and level rows at " + ", ".join(f"{v:g}" for v in prior.tagged_levels)
                    if prior.tagged_levels else "")
                 + (f" and a near-body row at {prior.near_body_m:g} m"
-                   if prior.near_body_m is not None else ""))
+                   if prior.near_body_m is not None else "")
+                + (f" and a memory row of {prior.memory_s:g} s" if prior.memory_s is not None else ""))
 
     if (net.variant, net.prior) != (method.variant, method.prior):
         raise HarnessError(

@@ -28,6 +28,8 @@ array               dtype, shape     meaning
 ``image_tags``      int8 (M,H,W)     optional ground truth: the semantic class of the surface each
                                      pixel shows, -1 for the sky and where there is no image (the
                                      same classes as ``lidar_tags``)
+``odometry``        float64 (M,4)    optional: the observation's stamp [s] and the robot's odometry
+                                     pose ``(x [m], y [m], yaw [rad])`` in the odometry frame
 =================== ================ ==========================================================
 
 ``lidar_tags`` is what a simulator knows and a robot does not: the class of the surface (or the
@@ -38,6 +40,11 @@ lets a reference check see what perfect point classification would give
 segmentation be trained on the same data; ``image_tags`` does the same for the image (the classes of
 the scene as rendered, before the camera's corruptions: a lens covered by leaves still has the scene's
 classes behind it).
+
+``odometry`` is what a robot knows too: where its odometry put it at each observation, and when.
+The rows of a shard are one drive in time order, so it lets a model read an observation together
+with the earlier ones (the geometric prior's memory row, :mod:`graspe.fusion.prior`). A shard without
+it (collected before it) gives every row the origin, as before.
 
 A *sample* is one (observation, candidate) pair; it is *positive* when all T labels are 1 (the
 candidate is traversable over the whole horizon) and negative otherwise.
@@ -84,6 +91,7 @@ __all__ = [
     "HISTORY_STEPS",
     "LIDAR_TAGS_KEY",
     "MANIFEST_NAME",
+    "ODOMETRY_NAME",
     "SCHEMA_VERSION",
     "SPLITS",
     "DatasetManifest",
@@ -126,6 +134,8 @@ LIDAR_TAGS_KEY = "lidar_tags"
 """Key of :class:`LidarTagNames` in ``ShardMeta.extra`` of a shard with ``lidar_tags`` or ``image_tags``."""
 TAG_NAMES: tuple[str, ...] = ("lidar_tags", "image_tags")
 """The optional ground-truth arrays of a shard."""
+ODOMETRY_NAME = "odometry"
+"""The optional ``(M, 4)`` array of stamps and odometry poses."""
 
 ARRAY_NAMES: tuple[str, ...] = (
     "image",
@@ -370,6 +380,7 @@ class ShardData:
     sources: tuple[str, ...] = ()
     lidar_tags: np.ndarray | None = None
     image_tags: np.ndarray | None = None
+    odometry: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.image.shape[0])
@@ -385,7 +396,8 @@ class ShardData:
         tags = {name: None if getattr(self, name) is None else getattr(self, name)[rows]
                 for name in TAG_NAMES}
         return ShardData(**arrays, meta=self.meta, sources=self.sources, lidar_tags=tags["lidar_tags"],
-                         image_tags=tags["image_tags"])
+                         image_tags=tags["image_tags"],
+                         odometry=None if self.odometry is None else self.odometry[rows])
 
     @staticmethod
     def concatenate(parts: Sequence[ShardData]) -> ShardData:
@@ -414,8 +426,10 @@ class ShardData:
             for name in TAG_NAMES
         }
         sources = tuple(s for p in parts for s in p.sources)
+        odometry = (np.concatenate([p.odometry for p in parts])
+                    if all(p.odometry is not None for p in parts) else None)
         return ShardData(**arrays, meta=first.meta, sources=sources, lidar_tags=tags["lidar_tags"],
-                         image_tags=tags["image_tags"])
+                         image_tags=tags["image_tags"], odometry=odometry)
 
     def positive(self) -> np.ndarray:
         """``(M, K)`` bool: the candidate's T labels are all 1."""
@@ -478,6 +492,16 @@ def _validate(
         if arrays.get(name) is not None:
             out[name] = _validate_tags(name, np.asarray(arrays[name]), meta, path, shape, symbolic,
                                        strict_dtypes)
+    if arrays.get(ODOMETRY_NAME) is not None:
+        odo = np.asarray(arrays[ODOMETRY_NAME])
+        if not strict_dtypes and odo.dtype.kind in "fiu":
+            odo = odo.astype(np.float64)
+        if odo.dtype != np.float64 or odo.shape != (m, 4):
+            raise DatasetError(path, ODOMETRY_NAME,
+                               f"expected float64 (M, 4) = {(m, 4)} (got {odo.dtype} {odo.shape})")
+        if not np.isfinite(odo).all():
+            raise DatasetError(path, ODOMETRY_NAME, "expected finite stamps and poses")
+        out[ODOMETRY_NAME] = odo
     for name, names in (("condition", CONDITIONS), ("split", SPLITS)):
         v = out[name]
         if v.size and (v.min() < 0 or v.max() >= len(names)):
@@ -795,13 +819,15 @@ def write_shard(
     meta: ShardMeta,
     lidar_tags: np.ndarray | None = None,
     image_tags: np.ndarray | None = None,
+    odometry: np.ndarray | None = None,
 ) -> ShardInfo:
     """Validate the arrays of one shard and write them atomically to ``path``.
 
     Arrays are cast to the documented dtypes where the cast is safe; rows without an image get
     zeros (and image tag -1) and rows without a scan get NaN (and tag -1). ``lidar_tags`` and
     ``image_tags`` are optional; with either, ``meta.extra`` must name the classes
-    (:class:`LidarTagNames`). Does not touch the manifest (see
+    (:class:`LidarTagNames`); so is ``odometry`` (``(M, 4)``: stamp, x, y, yaw).
+    Does not touch the manifest (see
     :func:`update_manifest`, or use :class:`ShardWriter`, which does both).
 
     Returns:
@@ -823,6 +849,8 @@ def write_shard(
     for name, tags in (("lidar_tags", lidar_tags), ("image_tags", image_tags)):
         if tags is not None:
             given[name] = tags
+    if odometry is not None:
+        given[ODOMETRY_NAME] = odometry
     arrays = _validate(
         given,
         meta,
@@ -856,6 +884,7 @@ class ObservationRecord:
         split: Split name or code (:data:`SPLITS`); see :func:`split_for_world_seed`.
         lidar_tags: ``(R, C)`` int8 ground-truth class of each return (-1: none), or ``None``.
         image_tags: ``(H, W)`` int8 ground-truth class of each pixel (-1: sky), or ``None``.
+        odometry: ``(4,)`` the observation's stamp [s] and odometry pose (x, y, yaw), or ``None``.
     """
 
     image: np.ndarray | None
@@ -868,6 +897,7 @@ class ObservationRecord:
     split: int | str
     lidar_tags: np.ndarray | None = None
     image_tags: np.ndarray | None = None
+    odometry: np.ndarray | None = None
 
 
 def record_from_observation(
@@ -883,7 +913,7 @@ def record_from_observation(
 ) -> ObservationRecord:
     """The shard row of an :class:`~graspe.interfaces.Observation` and its labelled candidates
     (``lidar_tags``, ``image_tags``: the ground-truth classes of the scan's returns and of the image's
-    pixels, where a simulator knows them)."""
+    pixels, where a simulator knows them). The row carries the observation's stamp and odometry pose."""
     if lidar_tags is not None and observation.lidar is None:
         raise ValueError("record_from_observation: lidar_tags given for an observation without a scan")
     if image_tags is not None and observation.camera is None:
@@ -899,6 +929,8 @@ def record_from_observation(
         split=split,
         lidar_tags=None if lidar_tags is None else np.asarray(lidar_tags),
         image_tags=None if image_tags is None else np.asarray(image_tags),
+        odometry=np.array([observation.stamp_s, observation.odometry.pose.x, observation.odometry.pose.y,
+                           observation.odometry.pose.yaw], np.float64),
     )
 
 
@@ -907,8 +939,9 @@ class ShardWriter:
 
     Each flush writes ``shard-NNNNN.npz`` atomically, then records it in the manifest, which
     :func:`init_dataset` must have created. A shard gets ``lidar_tags`` (``image_tags``) when its rows
-    carry them (every row with a scan (an image), or none). Used as a context manager it flushes the
-    last partial shard on a normal exit and drops it on an exception (a resumed run writes it again).
+    carry them (every row with a scan (an image), or none), and ``odometry`` when every row has it.
+    Used as a context manager it flushes the last partial shard on a normal exit and drops it on an
+    exception (a resumed run writes it again).
 
     Args:
         directory: The data set directory.
@@ -1004,6 +1037,8 @@ class ShardWriter:
                 world_seed=np.array([row.world_seed for row in rows], np.int64),
                 split=np.array([_code(row.split, SPLITS, "split") for row in rows], np.int8),
                 meta=self.meta,
+                odometry=(np.stack([np.asarray(row.odometry, np.float64) for row in rows])
+                          if all(row.odometry is not None for row in rows) else None),
                 **tags,
             )
         except ValueError as exc:
@@ -1114,15 +1149,20 @@ def load_dataset(
     return ShardData.concatenate(parts)
 
 
-def observation_from_record(data: ShardData, row: int, stamp_s: float = 0.0) -> Observation:
+def observation_from_record(data: ShardData, row: int, stamp_s: float | None = None) -> Observation:
     """Rebuild the :class:`~graspe.interfaces.Observation` of row ``row``.
 
     The camera frame and the scan carry the shard's geometry; a row without an image or scan
     gets ``None`` for it (as online, when a modality did not arrive). The odometry's twist is the
-    latest entry of the velocity history; the pose is the origin (the model does not use it).
+    latest entry of the velocity history; its pose and the stamp are the row's ``odometry`` where the
+    shard has it, else the origin and 0 (``stamp_s``, when given, replaces the stamp either way).
     """
     meta = data.meta
     vh = data.velocity_history[row]
+    odo = None if data.odometry is None else data.odometry[row]
+    if stamp_s is None:
+        stamp_s = 0.0 if odo is None else float(odo[0])
+    pose = Pose() if odo is None else Pose(x=float(odo[1]), y=float(odo[2]), yaw=float(odo[3]))
     camera = (
         CameraFrame(stamp_s, data.image[row], meta.camera_intrinsics, meta.camera_mount)
         if data.has_image[row]
@@ -1139,5 +1179,5 @@ def observation_from_record(data: ShardData, row: int, stamp_s: float = 0.0) -> 
         if data.has_lidar[row]
         else None
     )
-    odom = Odometry(stamp_s, Pose(), Twist(v_x=float(vh[-1, 0]), w_z=float(vh[-1, 1])))
+    odom = Odometry(stamp_s, pose, Twist(v_x=float(vh[-1, 0]), w_z=float(vh[-1, 1])))
     return Observation(stamp_s, odom, camera, lidar, vh)

@@ -45,7 +45,7 @@ from graspe.fusion.encoders import ImgNet, PointNet, TrajNet, VelNet, fold_batch
 from graspe.fusion.graph import FeatureLayout, adjacency, candidate_adjacency
 from graspe.fusion.ort import ORT_ENCODERS, RUNTIMES, OrtEncoder
 from graspe.fusion.preprocess import PreparedObservation, Preprocessor
-from graspe.fusion.prior import GeometryPriorParams, geometry_prior
+from graspe.fusion.prior import GeometryPriorParams, PriorMemory, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
 from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, cpu_bf16, keep_heap_pad
@@ -410,6 +410,8 @@ class GraspePredictor:
                           else None)
         if self.segmenter is not None and runtime == "onnxruntime":  # the camera rows' CNN, float32
             self.segmenter.runner = OrtEncoder(self.segmenter.net, "segmenter")
+        # a model with the prior's memory row remembers the drive (reset() forgets it)
+        self.prior_memory = PriorMemory(net.prior) if net.prior.memory_s is not None else None
         self.overlap_reliability = overlap_reliability
         # the sessions release the interpreter lock themselves (and a trace would freeze their output)
         self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
@@ -523,6 +525,12 @@ class GraspePredictor:
         )
         return Prediction(e_hat, r_img, r_point, timings)
 
+    def reset(self) -> None:
+        """Forget the drive: the prior's memory row starts empty (call at an episode's start; the
+        planner's ``reset`` does). A predictor without that row holds no state."""
+        if self.prior_memory is not None:
+            self.prior_memory.clear()
+
     def predict(self, observation: Observation, candidates: np.ndarray) -> Prediction:
         """E_hat ``(K, T)`` for ``candidates`` ``(K, 2)`` of (v [m/s], w [rad/s]).
 
@@ -534,7 +542,9 @@ class GraspePredictor:
         A model that takes the geometric prior has it computed from the scan first on the same
         thread (``prior``), awaited before TrajNet; with ``runtime="onnxruntime"`` the image's ground
         contacts for its camera rows are computed on the caller's thread meanwhile (``contacts``,
-        before the encoders).
+        before the encoders). A model with the prior's memory row takes the observation into its
+        memory (:class:`~graspe.fusion.prior.PriorMemory`; the same observation scored again gets the
+        same answer).
         """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
@@ -567,9 +577,12 @@ class GraspePredictor:
         def timed_prior() -> np.ndarray:
             t = time.perf_counter()
             g = self.net.graph_params
+            o = observation.odometry.pose
             out = geometry_prior(observation.lidar, c, g.horizon, g.step_dt_s, params=self.net.prior,
                                  tagger=self.tagger, image=observation.camera, segmenter=self.segmenter,
-                                 contacts=None if contacts is None else contacts.result)
+                                 contacts=None if contacts is None else contacts.result,
+                                 memory=self.prior_memory, stamp_s=observation.stamp_s,
+                                 pose=(o.x, o.y, o.yaw))
             timings["prior"] = (time.perf_counter() - t) * 1e3
             return out
 

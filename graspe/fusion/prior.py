@@ -30,6 +30,14 @@ without the points that lie within ``near_body_m`` of the body's outline where t
 Nothing hard can be there (the robot would already be touching it; the failure detector's margin is
 0.05 m): what the scan shows so close is the grass and the leaves it walks through, which block every
 candidate from its first step in the other rows, whichever way it turns.
+With ``memory_s`` (and ``camera``), a last row: the camera rows' check at the planner's margin joined by
+what the earlier observations of the drive showed (:class:`PriorMemory`: their tagged returns and
+ground contacts, carried by the odometry, confirmed by two of them, forgotten after ``memory_s``, when
+farther than the memory's radius, or when a beam of the scan passes through them). Under a curtain of
+leaves the lens is covered and the scan stops at the leaves; the trunk a metre on was seen on the way
+in. A model with the row is stateful: its predictor remembers (``GraspePredictor.reset`` forgets, the
+planner calls it at an episode's start), and its data must carry the rows' ``odometry``
+(:mod:`graspe.fusion.dataset`).
 What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
 """
@@ -51,8 +59,8 @@ if TYPE_CHECKING:
     from graspe.interfaces import CameraFrame, LidarScan
     from graspe.planner.dwa import DWAConfig
 
-__all__ = ["CAMERA_CHECKS", "NEAR_BODY_CHECK", "PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK",
-           "GeometryPriorParams", "geometry_prior", "off_body"]
+__all__ = ["CAMERA_CHECKS", "MEMORY_CHECK", "NEAR_BODY_CHECK", "PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK",
+           "GeometryPriorParams", "PriorMemory", "geometry_prior", "off_body"]
 
 PRIOR_CHECKS: tuple[str, ...] = ("all_returns", "solid_returns")
 """The checks of the prior, in the order of its rows (without ``wide_margin_m``)."""
@@ -70,6 +78,9 @@ planner's margin and (with ``wide_margin_m``) at the wide margin."""
 
 NEAR_BODY_CHECK = "camera_contact_off_body"
 """The ``near_body_m`` row's check: the camera rows' points beyond ``near_body_m`` of the body."""
+
+MEMORY_CHECK = "camera_contact_memory"
+"""The ``memory_s`` row's check: the camera rows' points and the remembered ones of earlier observations."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +109,11 @@ class GeometryPriorParams:
         tagger_features: How many features the model's return tagger takes (with ``tagged``):
             :data:`~graspe.fusion.tagger.RING_FEATURES` (63, the default: the first taggers)
             or :data:`~graspe.fusion.tagger.FEATURES` (90, with the metric features).
+        memory_s: ``None`` (the default): no memory. A time in (0, 60] s (needs ``camera``): a last row,
+            the camera check joined by the remembered points of the observations of the last
+            ``memory_s`` (:class:`PriorMemory`).
+        memory_period_s: The memory takes in one observation per this time [s] (0.5: the collection's
+            sample period, so that a robot's 10 Hz scans fill it as the training data did).
     """
 
     enabled: bool = False
@@ -109,6 +125,8 @@ class GeometryPriorParams:
     reliabilities: bool = False
     near_body_m: float | None = None
     tagger_features: int = RING_FEATURES
+    memory_s: float | None = None
+    memory_period_s: float = 0.5
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
@@ -143,6 +161,18 @@ class GeometryPriorParams:
             if not self.camera:
                 raise ValueError("GeometryPriorParams.near_body_m: the row leaves points out of the camera "
                                  "rows' check; set camera")
+        mem = self.memory_s
+        if mem is not None:
+            if not (isinstance(mem, int | float) and not isinstance(mem, bool) and 0.0 < mem <= 60.0):
+                raise ValueError(f"GeometryPriorParams.memory_s: expected None or a time in (0, 60] s, "
+                                 f"got {mem!r}")
+            if not self.camera:
+                raise ValueError("GeometryPriorParams.memory_s: the memory row joins the camera rows' "
+                                 "points; set camera")
+        per = self.memory_period_s
+        if not (isinstance(per, int | float) and not isinstance(per, bool) and 0.0 <= per <= 10.0):
+            raise ValueError(f"GeometryPriorParams.memory_period_s: expected a time in [0, 10] s, "
+                             f"got {per!r}")
         if self.tagger_features not in (RING_FEATURES, FEATURES):
             raise ValueError(f"GeometryPriorParams.tagger_features: expected {RING_FEATURES} or {FEATURES}, "
                              f"got {self.tagger_features!r}")
@@ -159,7 +189,8 @@ class GeometryPriorParams:
         stem = CAMERA_CHECKS[0] if self.camera else TAGGED_CHECKS[0]
         levels = tuple(f"{stem}_at_{v:.3g}" for v in self.tagged_levels)
         near = (NEAR_BODY_CHECK,) if self.near_body_m is not None else ()
-        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera + levels + near
+        memory = (MEMORY_CHECK,) if self.memory_s is not None else ()
+        return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera + levels + near + memory
 
     def features(self, horizon: int) -> int:
         """Extra TrajNet inputs for a horizon of ``horizon`` steps (0 when off): the rows, and the two
@@ -180,6 +211,9 @@ def geometry_prior(
     image: CameraFrame | None = None,
     segmenter: ObstacleSegmenter | None = None,
     contacts: Callable[[], np.ndarray | None] | None = None,
+    memory: PriorMemory | None = None,
+    stamp_s: float = 0.0,
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> np.ndarray:
     """``(K, C T)`` float32: per candidate, the all-returns check's T free flags, then the
     solid-returns check's (1 through the last free step, 0 from the first contact on), then, with
@@ -187,7 +221,8 @@ def geometry_prior(
     the tagged returns' check (and with the wide margin), then with ``params.camera`` the check of the
     tagged returns and the image's ground contacts (and with the wide margin), then one row per
     ``params.tagged_levels``, then with ``params.near_body_m`` the camera check without the points
-    near the body; C is ``len(params.checks)``.
+    near the body, then with ``params.memory_s`` the camera check joined by ``memory``'s remembered
+    points (the memory takes this observation's in); C is ``len(params.checks)``.
 
     Args:
         scan: The observation's scan (``None``: nothing in the way, all ones).
@@ -203,10 +238,13 @@ def geometry_prior(
         contacts: Where the image's ground contacts come from instead of ``segmenter.contact(image)``
             (computed elsewhere, the predictor's main thread, meanwhile): a callable giving the
             ``(M, 2)`` contacts (or ``None``: no image), called only once the scan's rows are done.
+        memory: The drive's :class:`PriorMemory`, for ``params.memory_s``.
+        stamp_s: The observation's stamp [s], for the memory.
+        pose: The robot's odometry pose ``(x [m], y [m], yaw [rad])`` at the observation, for the memory.
 
     Raises:
-        ValueError: If ``params.tagged`` is set and no ``tagger`` is given, or ``params.camera`` and
-            neither ``segmenter`` nor ``contacts``.
+        ValueError: If ``params.tagged`` is set and no ``tagger`` is given, ``params.camera`` and
+            neither ``segmenter`` nor ``contacts``, or ``params.memory_s`` and no ``memory``.
     """
     from dataclasses import replace
 
@@ -219,6 +257,8 @@ def geometry_prior(
         raise ValueError("geometry_prior: the prior's tagged rows need the model's return tagger")
     if p.camera and segmenter is None and contacts is None:
         raise ValueError("geometry_prior: the prior's camera rows need the model's obstacle segmenter")
+    if p.memory_s is not None and memory is None:
+        raise ValueError("geometry_prior: the prior's memory row needs the drive's PriorMemory")
     provided = contacts is not None
     rows = len(p.checks)
     cand = np.asarray(candidates, dtype=np.float64).reshape(-1, 2)
@@ -226,17 +266,19 @@ def geometry_prior(
     out = np.ones((cand.shape[0], rows, t), dtype=np.float32)
     if contacts is None:
         contacts = (lambda: None) if image is None else (lambda: segmenter.contact(image))  # type: ignore[union-attr]
-    if cand.shape[0] == 0 or (scan is None and not (p.camera and (image is not None or provided))):
+    if cand.shape[0] == 0 or (scan is None and not (p.camera and (image is not None or provided))
+                              and p.memory_s is None):
         return out.reshape(cand.shape[0], rows * t)
     trajectories = predict_trajectory(cand, np.arange(1, t + 1) * float(step_dt_s))
     steps = np.arange(t)
     wide_cfg = None if wide is None else replace(cfg, safety_margin_m=float(wide))
     levels = np.zeros((len(p.tagged_levels), 0), bool)
+    heights = np.zeros(0)
     if scan is None:
         points, solid, tagged = np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0, bool)
     elif p.tagged:
         assert tagger is not None
-        points, solid, marks = tagger.tag_scan_levels(scan, cfg, p.tagged_levels)
+        points, heights, solid, marks = tagger.tag_scan_heights(scan, cfg, p.tagged_levels)
         tagged, levels = marks[0], marks[1:]
     else:
         points, solid, _ = obstacle_returns(scan, cfg, with_solid=True)
@@ -259,6 +301,12 @@ def geometry_prior(
         checks.append((seen, cfg))
     if p.near_body_m is not None:
         checks.append((camera_points[off_body(camera_points, cfg, p.near_body_m)], cfg))
+    if p.memory_s is not None:
+        assert memory is not None
+        n_found = 0 if found is None else len(found)
+        z = np.concatenate([heights[tagged], np.zeros(n_found)]) if scan is not None else np.zeros(n_found)
+        earlier = memory.earlier(stamp_s, pose, scan, camera_points, z)
+        checks.append((np.concatenate([camera_points, earlier]), cfg))
     for row, (pts, check) in enumerate(checks):
         first = collision_index(trajectories, pts, check)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)
@@ -273,3 +321,62 @@ def off_body(points_xy: np.ndarray, config: DWAConfig, distance_m: float) -> np.
     hy = 0.5 * config.footprint_width_m + float(distance_m)
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
     return (np.abs(pts[:, 0]) > hx) | (np.abs(pts[:, 1]) > hy)
+
+
+class PriorMemory:
+    """The memory row's state over one drive: the camera rows' points (tagged returns and ground
+    contacts) of earlier observations, kept in the odometry frame (``GeometryPriorParams.memory_s``).
+
+    It is :class:`~graspe.planner.dwa.ObstacleMemory` (a point joins once two observations saw its grid
+    cell; forgotten after ``memory_s``, beyond the memory's radius, or when a beam of a later scan
+    passes through it) fed one observation per ``memory_period_s``: the collection's observations come
+    0.5 s apart, a robot's scans at 10 Hz, and the row should mean online what it meant in training.
+    Between two observations it takes in, a newer scan still makes it forget what it sees through.
+    The same observation asked again (the same stamp, pose, scan stamp and points) gets the same
+    answer; an observation older than the last one starts a new drive (the memory is cleared).
+    """
+
+    def __init__(self, params: GeometryPriorParams, config: DWAConfig | None = None) -> None:
+        from dataclasses import replace
+
+        from graspe.planner.dwa import DWAConfig, ObstacleMemory
+
+        if params.memory_s is None:
+            raise ValueError("PriorMemory: the prior has no memory row (GeometryPriorParams.memory_s is "
+                             "None)")
+        cfg = DWAConfig() if config is None else config
+        self.period_s = float(params.memory_period_s)
+        self._memory = ObstacleMemory(replace(cfg, memory_s=float(params.memory_s), memory_confirm_scans=2))
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget everything (the start of a drive)."""
+        self._memory.clear()
+        self._added_scan_s = -np.inf
+        self._stamp_s = -np.inf
+        self._last: tuple[tuple[float, tuple[float, ...], float | None], np.ndarray, np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return len(self._memory)
+
+    def earlier(self, stamp_s: float, pose: tuple[float, float, float], scan: LidarScan | None,
+                points: np.ndarray, heights: np.ndarray) -> np.ndarray:
+        """``(M, 2)`` the remembered points of earlier observations, in the footprint frame at ``pose``
+        [m]; then (once per ``memory_period_s`` of scan time) this observation's ``points`` ``(N, 2)``
+        (footprint frame, heights ``(N,)`` [m]) are taken in."""
+        pts = np.asarray(points, np.float64).reshape(-1, 2)
+        key = (float(stamp_s), tuple(float(v) for v in pose), None if scan is None else float(scan.stamp_s))
+        if self._last is not None and self._last[0] == key and np.array_equal(self._last[1], pts):
+            return self._last[2]
+        if stamp_s < self._stamp_s:
+            self.clear()
+        self._stamp_s = float(stamp_s)
+        remember = scan is not None and scan.stamp_s - self._added_scan_s >= self.period_s - 1e-6
+        out = self._memory.update(float(stamp_s), key[1], scan, pts, np.ones(len(pts), bool),  # type: ignore[arg-type]
+                                  np.asarray(heights, np.float64).reshape(-1), remember=remember)
+        if remember:
+            assert scan is not None
+            self._added_scan_s = float(scan.stamp_s)
+        out.setflags(write=False)
+        self._last = (key, pts, out)
+        return out

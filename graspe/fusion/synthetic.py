@@ -396,6 +396,7 @@ def synthetic_dataset(
     horizon: int = 10,
     step_dt_s: float = 0.3,
     image_tags: bool = False,
+    drive_period_s: float | None = None,
 ) -> None:
     """Write a synthetic data set in the collector's format (:mod:`graspe.fusion.dataset`).
 
@@ -406,7 +407,9 @@ def synthetic_dataset(
     the grass patch is near, low light and occlusion at random, with darker or occluded images).
     The shards carry each return's class (``lidar_tags``, :data:`SYNTHETIC_LIDAR_TAGS`); with
     ``image_tags`` the image is the scene's (:func:`synthetic_scene_image`) and the shards carry each
-    pixel's class too.
+    pixel's class too. Every row is stamped 0 at the odometry origin, or with ``drive_period_s`` the
+    observations of a world are a drive: stamped that far apart (the first at ``drive_period_s``) and
+    0.3 m further along x each (the scenes themselves stay independent draws).
     """
     from graspe.fusion.dataset import (
         CONDITIONS,
@@ -480,8 +483,11 @@ def synthetic_dataset(
                 ],
                 axis=1,
             ).astype(np.float32)
+            step = i - next(j for j in range(observations) if int(j * worlds // observations) == world)
+            stamp = 0.0 if drive_period_s is None else (step + 1) * float(drive_period_s)
+            pose = Pose() if drive_period_s is None else Pose(x=0.3 * step)
             obs = Observation(
-                0.0, Odometry(0.0, Pose(), Twist(float(vh[-1, 0]), 0.0, float(vh[-1, 1]))), frame, scan, vh
+                stamp, Odometry(stamp, pose, Twist(float(vh[-1, 0]), 0.0, float(vh[-1, 1]))), frame, scan, vh
             )
             cand = np.column_stack([rng.uniform(0.0, 1.5, candidates), rng.uniform(-1.0, 1.0, candidates)])
             labels = label_candidates(cand, boxes, cylinders, horizon, step_dt_s)

@@ -348,11 +348,17 @@ class ReturnTagger:
                         levels: tuple[float, ...] = ()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """As :meth:`tag_scan`, with the tags at the tagger's threshold and then at each of ``levels``
         (other thresholds, the same run cleaning) as ``(1 + L, N)`` bool: one pass of the perceptron."""
+        xy, _, solid, marks = self.tag_scan_heights(scan, config, levels)
+        return xy, solid, marks
+
+    def tag_scan_heights(self, scan: LidarScan, config: DWAConfig, levels: tuple[float, ...] = ()
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`tag_scan_levels`, with the returns' heights [m] ``(N,)`` after their xy."""
         from graspe.planner.dwa import obstacle_cells, solid_returns
 
         rows, cols, xy, z = obstacle_cells(scan, config)
         solid = solid_returns(scan, rows, cols, config)
-        return xy, solid, self.tag_returns(scan, rows, cols, xy, z, solid, levels)
+        return xy, z, solid, self.tag_returns(scan, rows, cols, xy, z, solid, levels)
 
     def tag_returns(self, scan: LidarScan, rows: np.ndarray, cols: np.ndarray, xy: np.ndarray,
                     z: np.ndarray, solid: np.ndarray, levels: tuple[float, ...] = ()) -> np.ndarray:

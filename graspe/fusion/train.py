@@ -38,6 +38,7 @@ from graspe.atomic import write_atomic
 from graspe.errors import ParameterError
 from graspe.fusion.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from graspe.fusion.dataset import (
+    MANIFEST_NAME,
     SCHEMA_VERSION,
     SPLITS,
     ShardMeta,
@@ -135,6 +136,9 @@ class TrainConfig:
         prior_near_body_m: With the segmenter, a last row: the camera check without the points within
             this distance of the body (:class:`~graspe.fusion.prior.GeometryPriorParams`
             ``near_body_m``; ``None``, the default: none).
+        prior_memory_s: With the segmenter, a last row: the camera check joined by the remembered points
+            of the drive's earlier observations (:class:`~graspe.fusion.prior.GeometryPriorParams`
+            ``memory_s``; the data set's shards must carry ``odometry``; ``None``, the default: none).
     """
 
     profile: str = "cpu"
@@ -158,6 +162,7 @@ class TrainConfig:
     prior_tagged_levels: tuple[float, ...] = ()
     prior_reliabilities: bool = False
     prior_near_body_m: float | None = None
+    prior_memory_s: float | None = None
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -176,6 +181,9 @@ class TrainConfig:
         if self.prior_near_body_m is not None and self.prior_segmenter is None:
             raise ValueError("TrainConfig.prior_near_body_m: the row leaves points out of the camera rows' "
                              "check; set prior_segmenter too")
+        if self.prior_memory_s is not None and self.prior_segmenter is None:
+            raise ValueError("TrainConfig.prior_memory_s: the memory row joins the camera rows' points; "
+                             "set prior_segmenter too")
         if self.geometry_prior_wide_m is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.geometry_prior_wide_m: the wide row is a row of the geometric "
                              "prior; set geometry_prior too")
@@ -183,7 +191,8 @@ class TrainConfig:
                                      tagged=self.prior_tagger is not None,
                                      camera=self.prior_segmenter is not None,
                                      tagged_levels=tuple(self.prior_tagged_levels),
-                                     near_body_m=self.prior_near_body_m).tagged_levels
+                                     near_body_m=self.prior_near_body_m,
+                                     memory_s=self.prior_memory_s).tagged_levels
         object.__setattr__(self, "prior_tagged_levels", levels)
         if not (math.isfinite(self.rank_weight) and self.rank_weight >= 0.0):
             raise ParameterError(
@@ -347,7 +356,7 @@ def prepare_prior(
     tagger's and segmenter's weights."""
     from tqdm import tqdm
 
-    from graspe.fusion.prior import geometry_prior
+    from graspe.fusion.prior import PriorMemory, geometry_prior
 
     data_dir = Path(data_dir)
     if split not in SPLITS:
@@ -368,6 +377,8 @@ def prepare_prior(
         key["tagged_levels"] = list(params.tagged_levels)
     if params is not None and params.near_body_m is not None:
         key["near_body_m"] = params.near_body_m
+    if params is not None and params.memory_s is not None:
+        key["memory"] = [params.memory_s, params.memory_period_s]
     cache = _cache_file(data_dir, cache_dir, "prior", split, key)
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as npz:
@@ -378,10 +389,19 @@ def prepare_prior(
     with tqdm(total=total, desc=f"prior {split}", unit="obs", disable=not progress, file=sys.stderr) as bar:
         for shard in iter_shards(data_dir, split):
             t, dt = int(shard.meta.horizon), float(shard.meta.step_dt_s)
+            memory = None
+            if params is not None and params.memory_s is not None:  # one drive per shard, rows in time order
+                if shard.odometry is None:
+                    where = data_dir / (shard.sources[0] if shard.sources else MANIFEST_NAME)
+                    raise DatasetError(where, "odometry", "the prior's memory row needs each row's odometry "
+                                       "(collected by this version of graspe collect)")
+                memory = PriorMemory(params)
             for i in range(len(shard)):
                 obs = observation_from_record(shard, i)
+                o = obs.odometry.pose
                 g = geometry_prior(obs.lidar, shard.candidates[i], t, dt, params=params, tagger=tagger,
-                                   image=obs.camera, segmenter=segmenter)
+                                   image=obs.camera, segmenter=segmenter, memory=memory, stamp_s=obs.stamp_s,
+                                   pose=(o.x, o.y, o.yaw))
                 rows.append(g.astype(np.uint8))
                 bar.update(1)
     if not rows:
@@ -537,6 +557,7 @@ def train(
                                 tagged_levels=config.prior_tagged_levels,
                                 reliabilities=config.prior_reliabilities,
                                 near_body_m=config.prior_near_body_m,
+                                memory_s=config.prior_memory_s,
                                 tagger_features=RING_FEATURES if tagger is None else tagger.features)
     if prior.enabled:
         train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger, segmenter)
@@ -605,6 +626,7 @@ def train(
             "prior_tagged_levels": [],
             "prior_reliabilities": False,
             "prior_near_body_m": None,
+            "prior_memory_s": None,
         }
         keys = (
             "profile",
@@ -626,6 +648,7 @@ def train(
             "prior_tagged_levels",
             "prior_reliabilities",
             "prior_near_body_m",
+            "prior_memory_s",
         )
         same = {k: _plain(old.config.get(k, defaults.get(k))) == _plain(run_config.get(k)) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

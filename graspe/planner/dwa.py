@@ -1144,7 +1144,7 @@ class ObstacleMemory:
 
     def update(
         self, now_s: float, pose: tuple[float, float, float], scan: LidarScan | None,
-        points: np.ndarray, solid: np.ndarray, height: np.ndarray,
+        points: np.ndarray, solid: np.ndarray, height: np.ndarray, remember: bool = True,
     ) -> np.ndarray:
         """Remember this scan's solid returns; return the confirmed earlier ones it cannot see.
 
@@ -1156,6 +1156,8 @@ class ObstacleMemory:
             points: ``(N, 2)`` this scan's obstacle returns, footprint frame [m].
             solid: ``(N,)`` which of them are solid.
             height: ``(N,)`` their heights [m].
+            remember: Add this scan's returns (``False``: only forget and answer; a later call may
+                still add the scan).
 
         Returns:
             ``(M, 2)`` the confirmed remembered returns outside the body's outline, footprint frame
@@ -1174,7 +1176,7 @@ class ObstacleMemory:
         )
         use = (self._seen >= c.memory_confirm_scans) & outside
         earlier = np.ascontiguousarray(local[use, :2])
-        if scan is not None and scan.stamp_s != self._last_scan_s:
+        if remember and scan is not None and scan.stamp_s != self._last_scan_s:
             self._last_scan_s = scan.stamp_s
             near = solid & (np.hypot(points[:, 0], points[:, 1]) <= c.memory_radius_m)
             new, z = points[near], height[near]

@@ -149,7 +149,8 @@ class Navigator:
         sensors: Where observations come from.
         planner: The planner (its ``config.period_s`` is the cycle period).
         predictor: GrASPE (or another predictor) handed to every plan call; ``None`` for the LiDAR-only
-            DWA.
+            DWA. One with a ``reset()`` (a model that remembers the drive) is reset at each episode's
+            start, as the planner is.
         limits: Twist limits of the command shaping.
         mode: ``lockstep`` or ``realtime``.
         advance: Lockstep: advances the simulation by a duration [s] (required in lockstep).
@@ -244,6 +245,9 @@ class Navigator:
         goal_t = (float(goal[0]), float(goal[1]))
         period = self.planner.config.period_s
         self.planner.reset()
+        forget = getattr(self.predictor, "reset", None)  # a predictor that remembers the drive forgets it
+        if callable(forget):
+            forget()
         streamer = CommandStreamer(self.base, self.limits, self.command_period_s, self.expiry_s)
         start_odom = self.base.odometry()
         streamer.shaper.reset(self._start_twist(start_odom.twist))

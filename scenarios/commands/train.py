@@ -49,6 +49,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         prior_tagged_levels=args.prior_tagged_levels,
         prior_reliabilities=args.prior_reliabilities,
         prior_near_body_m=args.prior_near_body,
+        prior_memory_s=args.prior_memory,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -263,6 +264,16 @@ def _register_train(sub: Any) -> None:
         help="with --prior-segmenter, a last row: the camera check without the points within M metres of "
         "the body where the robot stands (0.1, the planner's margin: what is that close is what the robot "
         "walks through, grass and leaves, never a trunk it has not touched; not in the paper)",
+    )
+    p.add_argument(
+        "--prior-memory",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --prior-segmenter, a last row: the camera check joined by what the drive's earlier "
+        "observations showed over the last S seconds (tagged returns and ground contacts carried by the "
+        "odometry; a trunk behind the leaves that cover the lens was seen on the way in). Needs a data set "
+        "whose shards carry odometry; the model remembers online (not in the paper)",
     )
     p.add_argument(
         "--optimizer",

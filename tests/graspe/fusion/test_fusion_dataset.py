@@ -338,3 +338,40 @@ def test_split_for_world_seed_is_stable_and_proportional() -> None:
     frac = np.bincount(splits, minlength=3) / splits.size
     np.testing.assert_allclose(frac, [0.8, 0.1, 0.1], atol=0.02)
     assert {split_for_world_seed(s, (0.0, 0.0, 1.0)) for s in range(50)} == {2}
+
+
+def test_odometry_travels_with_its_row_and_is_optional(tmp_path: Path) -> None:
+    """A row's stamp and odometry pose are written by the writer, read back bit for bit, kept by
+    ``select`` and ``concatenate`` (only where every part has them) and put into the rebuilt
+    observation; a shard without them gives the origin and stamp 0 as before; a malformed array is
+    refused by name."""
+    from graspe.interfaces import Odometry, Pose, Twist
+
+    init_dataset(tmp_path, {}, 0)
+    _, full = _observations()
+    labels = np.ones((3, 5), np.float32)
+    poses = [(0.5 * i, 2.0 + 0.1 * i, -0.3 * i) for i in range(3)]
+    with ShardWriter(tmp_path, META, shard_size=3) as w:
+        for i, (x, y, yaw) in enumerate(poses):
+            odom = Odometry(1.0 + 0.5 * i, Pose(x=x, y=y, yaw=yaw), Twist())
+            o = Observation(1.0 + 0.5 * i, odom, full.camera, full.lidar, full.velocity_history)
+            w.add(record_from_observation(o, np.zeros((3, 2)), labels, condition=0, world_seed=7, split=0))
+    data = read_shard(tmp_path / shard_name(0))
+    assert data.odometry is not None
+    np.testing.assert_array_equal(data.odometry, [[1.0 + 0.5 * i, *p] for i, p in enumerate(poses)])
+    obs = observation_from_record(data, 2)
+    assert obs.stamp_s == 2.0 and obs.lidar is not None and obs.lidar.stamp_s == 2.0
+    assert (obs.odometry.pose.x, obs.odometry.pose.y, obs.odometry.pose.yaw) == poses[2]
+    assert observation_from_record(data, 2, stamp_s=5.0).stamp_s == 5.0
+    np.testing.assert_array_equal(data.select(np.array([0, 2])).odometry, data.odometry[[0, 2]])  # type: ignore[index]
+    write_shard(tmp_path / "plain.npz", **_arrays(), meta=META)
+    plain = read_shard(tmp_path / "plain.npz")
+    assert plain.odometry is None and observation_from_record(plain, 0).odometry.pose == Pose()
+    assert observation_from_record(plain, 0).stamp_s == 0.0
+    assert ShardData.concatenate([data, plain]).odometry is None
+    assert ShardData.concatenate([data, data]).odometry.shape == (6, 4)  # type: ignore[union-attr]
+    arrays = _arrays()
+    for bad, match in ((np.zeros((len(arrays["image"]), 3)), r"odometry: expected float64 \(M, 4\)"),
+                       (np.full((len(arrays["image"]), 4), np.nan), "odometry: expected finite")):
+        with pytest.raises(DatasetError, match=match):
+            write_shard(tmp_path / "bad.npz", **arrays, meta=META, odometry=bad)

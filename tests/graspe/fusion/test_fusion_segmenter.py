@@ -13,9 +13,11 @@ import torch
 
 from graspe.fusion.prior import (
     CAMERA_CHECKS,
+    MEMORY_CHECK,
     NEAR_BODY_CHECK,
     TAGGED_CHECKS,
     GeometryPriorParams,
+    PriorMemory,
     geometry_prior,
     off_body,
 )
@@ -330,3 +332,120 @@ def test_a_model_with_the_near_body_row(data: Path, segmenter_file: Path, tmp_pa
     with pytest.raises(ValueError, match="near_body_m"):
         TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file),
                     prior_segmenter=str(segmenter_file), prior_near_body_m=0.7)
+
+
+def test_the_memory_row_keeps_what_earlier_observations_showed() -> None:
+    """With ``memory_s`` a last row checks the camera rows' points joined by the remembered ones: a
+    trunk 2 m ahead seen by two observations still blocks the forward candidate when the next scan
+    shows nothing (the lens and the rings covered by leaves) and the robot has walked on; the camera
+    row does not see it. One observation is not enough; the same observation asked again gets the
+    same rows; one within the memory's period is not taken in; the trunk is forgotten after
+    ``memory_s`` and when time runs backwards (a new drive). The row
+    needs a memory, the camera rows and a time in (0, 60] s."""
+    import dataclasses
+
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    trunk, _ = synthetic_scan_with_tags(np.random.default_rng(4), cylinders=(Cylinder(2.0, 0.0, 0.2, 2.0),))
+    blind = dataclasses.replace(trunk, ranges_m=np.full_like(trunk.ranges_m, np.nan))
+    ahead = np.array([[0.8, 0.0], [0.3, 0.9]])
+    params = GeometryPriorParams(enabled=True, tagged=True, camera=True, camera_width=2, memory_s=5.0)
+    assert params.checks[-2:] == (CAMERA_CHECKS[0], MEMORY_CHECK) and params.features(T) == 5 * T
+    tagger = _constant_tagger(True)
+    memory = PriorMemory(params)
+
+    def rows(scan: object, stamp: float, x: float = 0.0) -> np.ndarray:
+        g = geometry_prior(scan, ahead, T, DT, params=params, tagger=tagger,  # type: ignore[arg-type]
+                           contacts=lambda: np.zeros((0, 2)), memory=memory, stamp_s=stamp,
+                           pose=(x, 0.0, 0.0))
+        return g.reshape(len(ahead), 5, T)
+
+    def with_scan_stamp(scan: object, stamp: float) -> object:
+        return dataclasses.replace(scan, stamp_s=stamp)  # type: ignore[type-var]
+
+    for stamp in (0.5, 1.0):  # seen twice: nothing remembered yet at either
+        g = rows(with_scan_stamp(trunk, stamp), stamp)
+        assert not g[0, 3].all()
+        np.testing.assert_array_equal(g[:, 4], g[:, 3])
+    g = rows(with_scan_stamp(blind, 1.5), 1.5, 0.2)
+    assert g[:, 3].all() and not g[0, 4].all()  # the camera row free, the memory row blocked ahead
+    first = int(np.argmin(g[0, 4]))
+    np.testing.assert_array_equal(rows(with_scan_stamp(blind, 1.5), 1.5, 0.2), g)  # asked again
+    held = len(memory)
+    np.testing.assert_array_equal(rows(with_scan_stamp(blind, 1.6), 1.6, 0.2)[:, 4], g[:, 4])
+    assert len(memory) == held  # within the period: not taken in
+    assert rows(with_scan_stamp(blind, 8.0), 8.0, 0.2)[:, 4].all()  # older than memory_s: forgotten
+    assert 0 < first < T
+    memory.clear()
+    for stamp in (0.5, 1.0):
+        rows(with_scan_stamp(trunk, stamp), stamp)
+    assert not rows(with_scan_stamp(blind, 1.5), 1.5)[0, 4].all()
+    assert rows(with_scan_stamp(blind, 0.5), 0.5)[:, 4].all()  # back in time: a new drive
+    with pytest.raises(ValueError, match="PriorMemory"):
+        geometry_prior(trunk, ahead, T, DT, params=params, tagger=tagger,  # type: ignore[arg-type]
+                       contacts=lambda: np.zeros((0, 2)))
+    with pytest.raises(ValueError, match="no memory row"):
+        PriorMemory(GeometryPriorParams(enabled=True))
+    with pytest.raises(ValueError, match="set camera"):
+        GeometryPriorParams(enabled=True, tagged=True, memory_s=5.0)
+    for bad in (0.0, 61.0, float("nan"), True):
+        with pytest.raises(ValueError, match="memory_s"):
+            GeometryPriorParams(enabled=True, tagged=True, camera=True, memory_s=bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="memory_period_s"):
+        GeometryPriorParams(enabled=True, tagged=True, camera=True, memory_s=5.0, memory_period_s=-1.0)
+
+
+def test_a_model_with_the_memory_row_remembers_the_drive(segmenter_file: Path, tmp_path: Path) -> None:
+    """``prior_memory_s`` trains a model with the memory row on a data set of drives; its checkpoint
+    records the memory; online, the observations of a test drive scored in order (each twice) give the
+    batched evaluation's E_hat, and after ``reset`` the first one again gives its own; a navigator
+    resets it. A data set without odometry is refused by name."""
+    from graspe.fusion.checkpoint import load_checkpoint
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.errors import DatasetError
+    from graspe.fusion.tagger import save_tagger
+    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    drives = tmp_path / "drives"
+    synthetic_dataset(str(drives), np.random.default_rng(6), observations=96, candidates=5, shard_size=4,
+                      worlds=24, image_tags=True, drive_period_s=0.5)  # world 23's drive is the test split
+    tagger_file = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
+    out = tmp_path / "memory.pt"
+    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_tagger=str(tagger_file),
+                      prior_segmenter=str(segmenter_file), prior_memory_s=5.0)
+    train(drives, out, cfg, progress=False)
+    ckpt = load_checkpoint(out)
+    assert ckpt.prior.memory_s == 5.0 and ckpt.prior.checks[-1] == MEMORY_CHECK
+    predictor = ckpt.predictor()
+    assert predictor.net.traj_net.extra_features == 5 * ckpt.graph.horizon
+    split = prepare_split(drives, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(drives, "test", "", progress=False, params=ckpt.prior,
+                                tagger=predictor.tagger, segmenter=predictor.segmenter)
+    assert split.prior is not None
+    k = 5
+    remembered = split.prior.reshape(len(split.prior), k, -1, ckpt.graph.horizon)
+    assert (remembered[:, :, -1] != remembered[:, :, -2]).any()  # the memory row adds something
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(drives, "test"))
+    for row in range(len(shard)):
+        obs = observation_from_record(shard, row)
+        for _ in range(2):
+            np.testing.assert_allclose(predictor.predict(obs, shard.candidates[row]).e_hat, batched[row],
+                                       atol=2e-5)
+    predictor.reset()
+    assert predictor.prior_memory is not None and len(predictor.prior_memory) == 0
+    first = predictor.predict(observation_from_record(shard, 0), shard.candidates[0])
+    np.testing.assert_allclose(first.e_hat, batched[0], atol=2e-5)
+    with pytest.raises(ValueError, match="prior_memory_s"):
+        TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file), prior_memory_s=5.0)
+    plain = tmp_path / "plain"
+    synthetic_dataset(str(plain), np.random.default_rng(6), observations=8, candidates=5, shard_size=4,
+                      worlds=2, image_tags=True)
+    for f in sorted(plain.glob("shard-*.npz")):
+        with np.load(f) as npz:
+            arrays = {n: npz[n] for n in npz.files if n != "odometry"}
+        np.savez_compressed(f, **arrays)
+    with pytest.raises(DatasetError, match="odometry"):
+        train(plain, tmp_path / "refused.pt", cfg, progress=False)
