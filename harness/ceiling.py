@@ -24,11 +24,17 @@ planner's own collision check (:func:`graspe.planner.dwa.collision_index`, score
     the non-pliable returns, and the clean render's tree, bush and rock pixels placed where each
     column's run of them meets the ground (:func:`graspe.fusion.ground_contact.contact_points`): a
     perfect segmentation of the image read without depth, as a learnt segmenter would be read.
+``lidar-non-pliable-memory``
+    the non-pliable returns of this observation and of every earlier one of the drive, carried by the
+    true pose: a perfect classification of the points with a perfect memory (what the geometric prior's
+    memory row, :class:`graspe.fusion.prior.PriorMemory`, reaches for with the tagger's returns).
 
-What the last one still passes are obstacles neither sensor shows at the observation: low rocks under
-the lowest beam and outside the camera's view, trunks behind vegetation, obstacles the candidate only
-turns towards. Its FPR bounds from below what any model of those two sensors can reach with that
-check's footprint; each safety margin trades FPR for FNR.
+What ``lidar-camera-contact`` still passes are obstacles neither sensor shows at the observation: low
+rocks under the lowest beam and outside the camera's view, trunks behind vegetation, obstacles the
+candidate only turns towards. Its FPR bounds from below what any model of those two sensors can reach
+at one observation with that check's footprint; each safety margin trades FPR for FNR. A memory of the
+drive moves that bound: the trunk behind a leaf curtain was in view on the way in
+(``lidar-non-pliable-memory``).
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ if TYPE_CHECKING:
 __all__ = ["CHECKS", "ceiling_indices", "perception_ceiling", "score_world"]
 
 CHECKS: tuple[str, ...] = ("lidar", "lidar-solid", "lidar-non-pliable", "lidar-camera-non-pliable",
-                           "lidar-camera-contact")
+                           "lidar-camera-contact", "lidar-non-pliable-memory")
 """The point sets the check is given, from the sensors as they are to perfect perception."""
 
 _PLIABLE_CODES = [int(t) for t in PLIABLE]
@@ -94,6 +100,7 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
     dt = GraphParams().step_dt_s
     rows: list[tuple[np.ndarray, int, dict[tuple[float, str], np.ndarray], np.ndarray]] = []
     world_index: WorldIndex | None = None  # the labeller's index of the world, built on first use
+    drive: dict[int, np.ndarray] = {}  # per margin: the drive's non-pliable returns so far, world frame
 
     def observe(env: SimWorld, obs: Observation, cand: np.ndarray, labels: np.ndarray, cond: int) -> None:
         nonlocal world_index
@@ -109,10 +116,16 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
         cam += mount.translation()
         contact = contact_points(np.isin(camera.clean.tags, _OBSTACLE_CODES), camera.frame.intrinsics, mount)
         scores: dict[tuple[float, str], np.ndarray] = {}
-        for margin, config in zip(margins, configs, strict=True):
+        true = env.true_pose()
+        c_yaw, s_yaw = np.cos(true.yaw), np.sin(true.yaw)
+        rot = np.array([[c_yaw, -s_yaw], [s_yaw, c_yaw]])
+        for j, (margin, config) in enumerate(zip(margins, configs, strict=True)):
             low, high = config.obstacle_min_height_m, config.obstacle_max_height_m
             seen = cam[(cam[:, 2] > low) & (cam[:, 2] <= high), :2]
             truth_points = obstacle_points(truth, config)
+            world_points = truth_points @ rot.T + np.array([true.x, true.y])
+            drive[j] = np.concatenate([drive[j], world_points]) if j in drive else world_points
+            remembered = (drive[j] - np.array([true.x, true.y])) @ rot  # into the footprint frame now
             every, solid, _ = obstacle_returns(obs.lidar, config)
             points = {
                 "lidar": every,
@@ -120,11 +133,11 @@ def score_world(cfg: CollectConfig, index: int, margins: Sequence[float]) -> dic
                 "lidar-non-pliable": truth_points,
                 "lidar-camera-non-pliable": np.concatenate([truth_points, seen]),
                 "lidar-camera-contact": np.concatenate([truth_points, contact]),
+                "lidar-non-pliable-memory": remembered,
             }
             for name, p in points.items():
                 scores[(float(margin), name)] = collision_check_scores(trajectories, p, config, c[:, 0], t)
         world_index = world_index or WorldIndex(env.world)
-        true = env.true_pose()
         obstacle = _first_obstacle_tags(world_index, (true.x, true.y, true.yaw), c, t, dt)
         rows.append((np.asarray(labels, np.float32), int(cond), scores, obstacle))
 

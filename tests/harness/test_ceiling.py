@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from graspe.fusion.evaluate import lidar_reference
@@ -38,9 +39,10 @@ def test_the_replay_scores_what_the_data_set_scores(tmp_path: Path) -> None:
 
 
 def test_more_points_and_wider_margins_only_add_collisions() -> None:
-    """The camera's points can only make a candidate collide earlier, and so can a wider footprint:
-    the scores never rise from the LiDAR's truth to both sensors', from the solid returns to all of
-    them, or from one margin to a wider one."""
+    """The camera's points can only make a candidate collide earlier, and so can a wider footprint and
+    the drive's memory: the scores never rise from the LiDAR's truth to both sensors' or to its memory,
+    from the solid returns to all of them, or from one margin to a wider one; at the drive's first
+    observation the memory is that observation's own."""
     index = ceiling_indices(CFG, "train")[0]
     r = score_world(CFG, index, (0.1, 0.4))
     assert r["labels"].shape == (3, 6, 10) and r["obstacle"].shape == (3, 6)
@@ -51,6 +53,10 @@ def test_more_points_and_wider_margins_only_add_collisions() -> None:
         assert (r["scores"][(m, "lidar-camera-non-pliable")] <= r["scores"][(m, "lidar-non-pliable")]).all()
         assert (r["scores"][(m, "lidar-camera-contact")] <= r["scores"][(m, "lidar-non-pliable")]).all()
         assert (r["scores"][(m, "lidar")] <= r["scores"][(m, "lidar-solid")]).all()  # the solid are a subset
+        # the drive's memory holds this observation's non-pliable returns and the earlier ones
+        assert (r["scores"][(m, "lidar-non-pliable-memory")] <= r["scores"][(m, "lidar-non-pliable")]).all()
+    np.testing.assert_array_equal(r["scores"][(0.1, "lidar-non-pliable-memory")][0],
+                                  r["scores"][(0.1, "lidar-non-pliable")][0])  # nothing earlier to remember
     for name in CHECKS:
         assert (r["scores"][(0.4, name)] <= r["scores"][(0.1, name)]).all()
 
