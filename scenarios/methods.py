@@ -159,6 +159,23 @@ _METHODS: dict[str, Method] = {
                "lateral distances (graspe.fusion.tagger; not in the paper)", in_paper=False,
                geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
                prior_tagger_features=FEATURES),
+        Method("graspe-prior-memory-no-agnn",
+               "GrASPE with the camera-aided prior, the metric tagger and the memory row, without A-GNN",
+               "no-agnn", "the no-agnn ablation of graspe-prior-memory (not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-memory-no-reliability",
+               "GrASPE with the camera-aided prior, the metric tagger and the memory row, without "
+               "Reliability", "no-reliability",
+               "the no-reliability ablation of graspe-prior-memory (not in the paper)",
+               in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-memory",
+               "GrASPE with the camera-aided prior, the metric tagger and the memory row", "graspe",
+               "graspe-prior-metric whose prior also checks what the drive's earlier observations showed, "
+               "carried by the odometry (graspe.fusion.prior.PriorMemory; not in the paper)",
+               in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES, prior_memory_s=5.0),
     )
 }
 

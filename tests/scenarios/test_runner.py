@@ -183,6 +183,12 @@ def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> 
     with pytest.raises(HarnessError, match=r"a tagger of 90 features\) and camera rows, but .*\(a tagger of "
                                            r"63 features\) and camera rows"):
         load_predictor("graspe-prior-metric", tmp_path)
+    # and the memory row: a model without it does not serve a method with it
+    assert get_method("graspe-prior-memory").prior.memory_s == 5.0
+    assert "--prior-memory 5" in get_method("graspe-prior-memory").train_flags
+    shutil.copy(MODELS_DIR / "graspe-prior-metric.pt", tmp_path / "graspe-prior-memory.pt")
+    with pytest.raises(HarnessError, match=r"camera rows and a memory row of 5 s, but .* camera rows; "):
+        load_predictor("graspe-prior-memory", tmp_path)
 
 
 def test_every_method_with_a_predictor_ships_a_model_that_fits_it() -> None:
