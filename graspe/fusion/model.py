@@ -526,8 +526,8 @@ class GraspePredictor:
         return Prediction(e_hat, r_img, r_point, timings)
 
     def reset(self) -> None:
-        """Forget the drive: the prior's memory row starts empty (call at an episode's start; the
-        planner's ``reset`` does). A predictor without that row holds no state."""
+        """Forget the drive: the prior's memory row starts empty (call at an episode's start, as
+        :class:`~graspe.planner.navigator.Navigator` does). A predictor without that row holds no state."""
         if self.prior_memory is not None:
             self.prior_memory.clear()
 

@@ -36,7 +36,7 @@ ground contacts, carried by the odometry, confirmed by two of them, forgotten af
 farther than the memory's radius, or when a beam of the scan passes through them). Under a curtain of
 leaves the lens is covered and the scan stops at the leaves; the trunk a metre on was seen on the way
 in. A model with the row is stateful: its predictor remembers (``GraspePredictor.reset`` forgets, the
-planner calls it at an episode's start), and its data must carry the rows' ``odometry``
+navigator calls it at an episode's start), and its data must carry the rows' ``odometry``
 (:mod:`graspe.fusion.dataset`).
 What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
