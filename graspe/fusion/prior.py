@@ -153,22 +153,18 @@ class GeometryPriorParams:
             raise ValueError("GeometryPriorParams.tagged_levels: the level rows check tagged returns; "
                              "set tagged")
         object.__setattr__(self, "tagged_levels", levels)  # a JSON list read back is the same tuple
-        d = self.near_body_m
-        if d is not None:
-            if not (isinstance(d, int | float) and not isinstance(d, bool) and 0.0 < d <= 0.5):
-                raise ValueError(f"GeometryPriorParams.near_body_m: expected None or a distance in "
-                                 f"(0, 0.5] m, got {d!r}")
+        for name, high, unit, why in (
+            ("near_body_m", 0.5, "m", "the row leaves points out of the camera rows' check"),
+            ("memory_s", 60.0, "s", "the memory row joins the camera rows' points"),
+        ):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and 0.0 < v <= high):
+                raise ValueError(f"GeometryPriorParams.{name}: expected None or a value in "
+                                 f"(0, {high:g}] {unit}, got {v!r}")
             if not self.camera:
-                raise ValueError("GeometryPriorParams.near_body_m: the row leaves points out of the camera "
-                                 "rows' check; set camera")
-        mem = self.memory_s
-        if mem is not None:
-            if not (isinstance(mem, int | float) and not isinstance(mem, bool) and 0.0 < mem <= 60.0):
-                raise ValueError(f"GeometryPriorParams.memory_s: expected None or a time in (0, 60] s, "
-                                 f"got {mem!r}")
-            if not self.camera:
-                raise ValueError("GeometryPriorParams.memory_s: the memory row joins the camera rows' "
-                                 "points; set camera")
+                raise ValueError(f"GeometryPriorParams.{name}: {why}; set camera")
         per = self.memory_period_s
         if not (isinstance(per, int | float) and not isinstance(per, bool) and 0.0 <= per <= 10.0):
             raise ValueError(f"GeometryPriorParams.memory_period_s: expected a time in [0, 10] s, "

@@ -309,23 +309,36 @@ def test_the_train_segmenter_command(data: Path, tmp_path: Path, capsys: pytest.
     assert "image_tags" in capsys.readouterr().err
 
 
-def test_a_model_with_the_near_body_row(data: Path, segmenter_file: Path, tmp_path: Path) -> None:
-    """``prior_near_body_m`` trains a model with the last row, its checkpoint records the distance, and
-    its online prediction is the batched evaluation's; the option needs the segmenter."""
+def _train_with_a_last_row(data: Path, segmenter_file: Path, tmp_path: Path, check: str,
+                           **row: Any) -> tuple[Any, Any, Any, Path]:
+    """A tiny model trained on ``data`` with the camera rows and one more (``row``: TrainConfig's option
+    for it), whose last row is ``check`` (five rows in all): its config, checkpoint, predictor and the
+    tagger file."""
     from graspe.fusion.checkpoint import load_checkpoint
     from graspe.fusion.tagger import save_tagger
     from graspe.fusion.train import TrainConfig, train
     from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
 
     tagger_file = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
-    out = tmp_path / "near.pt"
+    out = tmp_path / f"{check}.pt"
     cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_tagger=str(tagger_file),
-                      prior_segmenter=str(segmenter_file), prior_near_body_m=0.1)
+                      prior_segmenter=str(segmenter_file), **row)
     train(data, out, cfg, progress=False)
     ckpt = load_checkpoint(out)
-    assert ckpt.prior.near_body_m == 0.1 and ckpt.prior.checks[-1] == NEAR_BODY_CHECK
     predictor = ckpt.predictor()
+    assert ckpt.prior.checks[-1] == check
     assert predictor.net.traj_net.extra_features == 5 * ckpt.graph.horizon
+    return cfg, ckpt, predictor, tagger_file
+
+
+def test_a_model_with_the_near_body_row(data: Path, segmenter_file: Path, tmp_path: Path) -> None:
+    """``prior_near_body_m`` trains a model with the last row, its checkpoint records the distance, and
+    its online prediction is the batched evaluation's; the option needs the segmenter."""
+    from graspe.fusion.train import TrainConfig
+
+    _, ckpt, predictor, tagger_file = _train_with_a_last_row(data, segmenter_file, tmp_path, NEAR_BODY_CHECK,
+                                                             prior_near_body_m=0.1)
+    assert ckpt.prior.near_body_m == 0.1
     _online_is_batched(data, ckpt, predictor)
     with pytest.raises(ValueError, match="prior_near_body_m"):
         TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file), prior_near_body_m=0.1)
@@ -400,25 +413,16 @@ def test_a_model_with_the_memory_row_remembers_the_drive(segmenter_file: Path, t
     records the memory; online, the observations of a test drive scored in order (each twice) give the
     batched evaluation's E_hat, and after ``reset`` the first one again gives its own; a navigator
     resets it. A data set without odometry is refused by name."""
-    from graspe.fusion.checkpoint import load_checkpoint
     from graspe.fusion.dataset import iter_shards, observation_from_record
     from graspe.fusion.errors import DatasetError
-    from graspe.fusion.tagger import save_tagger
     from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
-    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
 
     drives = tmp_path / "drives"
     synthetic_dataset(str(drives), np.random.default_rng(6), observations=96, candidates=5, shard_size=4,
                       worlds=24, image_tags=True, drive_period_s=0.5)  # world 23's drive is the test split
-    tagger_file = save_tagger(tmp_path / "tagger.npz", _constant_tagger(True))
-    out = tmp_path / "memory.pt"
-    cfg = TrainConfig(profile="tiny", epochs=1, seed=0, geometry_prior=True, prior_tagger=str(tagger_file),
-                      prior_segmenter=str(segmenter_file), prior_memory_s=5.0)
-    train(drives, out, cfg, progress=False)
-    ckpt = load_checkpoint(out)
-    assert ckpt.prior.memory_s == 5.0 and ckpt.prior.checks[-1] == MEMORY_CHECK
-    predictor = ckpt.predictor()
-    assert predictor.net.traj_net.extra_features == 5 * ckpt.graph.horizon
+    cfg, ckpt, predictor, tagger_file = _train_with_a_last_row(drives, segmenter_file, tmp_path, MEMORY_CHECK,
+                                                               prior_memory_s=5.0)
+    assert ckpt.prior.memory_s == 5.0
     split = prepare_split(drives, "test", predictor.preprocessor, "", progress=False)
     assert split is not None
     split.prior = prepare_prior(drives, "test", "", progress=False, params=ckpt.prior,
