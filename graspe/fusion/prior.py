@@ -299,8 +299,7 @@ def geometry_prior(
         checks.append((camera_points[off_body(camera_points, cfg, p.near_body_m)], cfg))
     if p.memory_s is not None:
         assert memory is not None
-        n_found = 0 if found is None else len(found)
-        z = np.concatenate([heights[tagged], np.zeros(n_found)]) if scan is not None else np.zeros(n_found)
+        z = np.concatenate([heights[tagged], np.zeros(0 if found is None else len(found))])
         earlier = memory.earlier(stamp_s, pose, scan, camera_points, z)
         checks.append((np.concatenate([camera_points, earlier]), cfg))
     for row, (pts, check) in enumerate(checks):
@@ -361,14 +360,15 @@ class PriorMemory:
         [m]; then (once per ``memory_period_s`` of scan time) this observation's ``points`` ``(N, 2)``
         (footprint frame, heights ``(N,)`` [m]) are taken in."""
         pts = np.asarray(points, np.float64).reshape(-1, 2)
-        key = (float(stamp_s), tuple(float(v) for v in pose), None if scan is None else float(scan.stamp_s))
+        at = (float(pose[0]), float(pose[1]), float(pose[2]))
+        key = (float(stamp_s), at, None if scan is None else float(scan.stamp_s))
         if self._last is not None and self._last[0] == key and np.array_equal(self._last[1], pts):
             return self._last[2]
         if stamp_s < self._stamp_s:
             self.clear()
         self._stamp_s = float(stamp_s)
         remember = scan is not None and scan.stamp_s - self._added_scan_s >= self.period_s - 1e-6
-        out = self._memory.update(float(stamp_s), key[1], scan, pts, np.ones(len(pts), bool),  # type: ignore[arg-type]
+        out = self._memory.update(float(stamp_s), at, scan, pts, np.ones(len(pts), bool),
                                   np.asarray(heights, np.float64).reshape(-1), remember=remember)
         if remember:
             assert scan is not None

@@ -440,8 +440,10 @@ def synthetic_dataset(
         },
     )
     with ShardWriter(directory, meta, shard_size) as writer:
+        step, last_world = 0, -1  # step: the row's place in its world's drive
         for i in range(observations):
             world = int(i * worlds // observations)
+            step, last_world = (step + 1 if world == last_world else 0), world
             cond = int(rng.integers(0, len(CONDITIONS)))
             cylinders = tuple(
                 Cylinder(
@@ -483,7 +485,6 @@ def synthetic_dataset(
                 ],
                 axis=1,
             ).astype(np.float32)
-            step = i - next(j for j in range(observations) if int(j * worlds // observations) == world)
             stamp = 0.0 if drive_period_s is None else (step + 1) * float(drive_period_s)
             pose = Pose() if drive_period_s is None else Pose(x=0.3 * step)
             obs = Observation(
