@@ -52,6 +52,8 @@ class Method:
             :data:`~graspe.fusion.tagger.FEATURES` (with the metric features).
         prior_memory_s: The memory of the prior's memory row [s] (``None``: no such row; the model
             remembers the drive, :class:`~graspe.fusion.prior.PriorMemory`).
+        prior_memory_margin_m: The margin of the row that checks the memory row's points once more [m]
+            (``None``: no such row).
     """
 
     name: str
@@ -65,6 +67,7 @@ class Method:
     prior_camera: bool = False
     prior_tagger_features: int = RING_FEATURES
     prior_memory_s: float | None = None
+    prior_memory_margin_m: float | None = None
 
     @property
     def train_flags(self) -> str:
@@ -78,6 +81,8 @@ class Method:
             flags += " --prior-segmenter SEGMENTER.pt"
         if self.prior_memory_s is not None:
             flags += f" --prior-memory {self.prior_memory_s:g}"
+        if self.prior_memory_margin_m is not None:
+            flags += f" --prior-memory-margin {self.prior_memory_margin_m:g}"
         return flags
 
     @property
@@ -85,7 +90,8 @@ class Method:
         """The geometric prior its model must take (rows and margin; off for the paper's models)."""
         return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m,
                                    tagged=self.prior_tagged, camera=self.prior_camera,
-                                   tagger_features=self.prior_tagger_features, memory_s=self.prior_memory_s)
+                                   tagger_features=self.prior_tagger_features, memory_s=self.prior_memory_s,
+                                   memory_margin_m=self.prior_memory_margin_m)
 
     @property
     def uses_predictor(self) -> bool:

@@ -84,7 +84,9 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
                    if prior.tagged_levels else "")
                 + (f" and a near-body row at {prior.near_body_m:g} m"
                    if prior.near_body_m is not None else "")
-                + (f" and a memory row of {prior.memory_s:g} s" if prior.memory_s is not None else ""))
+                + (f" and a memory row of {prior.memory_s:g} s" if prior.memory_s is not None else "")
+                + (f" and the memory row's points at a {prior.memory_margin_m:g} m margin"
+                   if prior.memory_margin_m is not None else ""))
 
     if (net.variant, net.prior) != (method.variant, method.prior):
         raise HarnessError(

@@ -38,6 +38,10 @@ leaves the lens is covered and the scan stops at the leaves; the trunk a metre o
 in. A model with the row is stateful: its predictor remembers (``GraspePredictor.reset`` forgets, the
 navigator calls it at an episode's start), and its data must carry the rows' ``odometry``
 (:mod:`graspe.fusion.dataset`).
+With ``memory_margin_m`` (and ``memory_s``), one more row: the memory row's points checked with that margin
+around the footprint instead of the planner's. Beside a trunk the planner's margin blocks candidates that
+pass it by a few centimetres (the collection's labels allow 0.05 m); the row tells the model which of the
+blocked ones brush the margin and which meet the obstacle.
 What the checks can reach with a perfect classification of the points is
 ``graspe ceiling``'s to measure; what they reach as they are is ``graspe evaluate --lidar-reference``.
 """
@@ -59,8 +63,8 @@ if TYPE_CHECKING:
     from graspe.interfaces import CameraFrame, LidarScan
     from graspe.planner.dwa import DWAConfig
 
-__all__ = ["CAMERA_CHECKS", "MEMORY_CHECK", "NEAR_BODY_CHECK", "PRIOR_CHECKS", "TAGGED_CHECKS", "WIDE_CHECK",
-           "GeometryPriorParams", "PriorMemory", "geometry_prior", "off_body"]
+__all__ = ["CAMERA_CHECKS", "MEMORY_CHECK", "MEMORY_MARGIN_CHECK", "NEAR_BODY_CHECK", "PRIOR_CHECKS",
+           "TAGGED_CHECKS", "WIDE_CHECK", "GeometryPriorParams", "PriorMemory", "geometry_prior", "off_body"]
 
 PRIOR_CHECKS: tuple[str, ...] = ("all_returns", "solid_returns")
 """The checks of the prior, in the order of its rows (without ``wide_margin_m``)."""
@@ -81,6 +85,9 @@ NEAR_BODY_CHECK = "camera_contact_off_body"
 
 MEMORY_CHECK = "camera_contact_memory"
 """The ``memory_s`` row's check: the camera rows' points and the remembered ones of earlier observations."""
+
+MEMORY_MARGIN_CHECK = "camera_contact_memory_margin"
+"""The ``memory_margin_m`` row's check: the memory row's points with that margin around the footprint."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +121,8 @@ class GeometryPriorParams:
             ``memory_s`` (:class:`PriorMemory`).
         memory_period_s: The memory takes in one observation per this time [s] (0.5: the collection's
             sample period, so that a robot's 10 Hz scans fill it as the training data did).
+        memory_margin_m: ``None`` (the default): no such row. A margin in [0, 1] m (needs ``memory_s``):
+            a last row, the memory row's check with this margin around the footprint.
     """
 
     enabled: bool = False
@@ -127,6 +136,7 @@ class GeometryPriorParams:
     tagger_features: int = RING_FEATURES
     memory_s: float | None = None
     memory_period_s: float = 0.5
+    memory_margin_m: float | None = None
 
     def __post_init__(self) -> None:
         m = self.wide_margin_m
@@ -165,6 +175,14 @@ class GeometryPriorParams:
                                  f"(0, {high:g}] {unit}, got {v!r}")
             if not self.camera:
                 raise ValueError(f"GeometryPriorParams.{name}: {why}; set camera")
+        mm = self.memory_margin_m
+        if mm is not None:
+            if not (isinstance(mm, int | float) and not isinstance(mm, bool) and 0.0 <= mm <= 1.0):
+                raise ValueError(f"GeometryPriorParams.memory_margin_m: expected None or a margin in "
+                                 f"[0, 1] m, got {mm!r}")
+            if self.memory_s is None:
+                raise ValueError("GeometryPriorParams.memory_margin_m: the row checks the memory row's "
+                                 "points; set memory_s")
         per = self.memory_period_s
         if not (isinstance(per, int | float) and not isinstance(per, bool) and 0.0 <= per <= 10.0):
             raise ValueError(f"GeometryPriorParams.memory_period_s: expected a time in [0, 10] s, "
@@ -185,7 +203,8 @@ class GeometryPriorParams:
         stem = CAMERA_CHECKS[0] if self.camera else TAGGED_CHECKS[0]
         levels = tuple(f"{stem}_at_{v:.3g}" for v in self.tagged_levels)
         near = (NEAR_BODY_CHECK,) if self.near_body_m is not None else ()
-        memory = (MEMORY_CHECK,) if self.memory_s is not None else ()
+        memory: tuple[str, ...] = (MEMORY_CHECK,) if self.memory_s is not None else ()
+        memory += (MEMORY_MARGIN_CHECK,) if self.memory_margin_m is not None else ()
         return PRIOR_CHECKS + ((WIDE_CHECK,) if wide else ()) + tagged + camera + levels + near + memory
 
     def features(self, horizon: int) -> int:
@@ -218,7 +237,8 @@ def geometry_prior(
     tagged returns and the image's ground contacts (and with the wide margin), then one row per
     ``params.tagged_levels``, then with ``params.near_body_m`` the camera check without the points
     near the body, then with ``params.memory_s`` the camera check joined by ``memory``'s remembered
-    points (the memory takes this observation's in); C is ``len(params.checks)``.
+    points (the memory takes this observation's in), then with ``params.memory_margin_m`` those points
+    with that margin; C is ``len(params.checks)``.
 
     Args:
         scan: The observation's scan (``None``: nothing in the way, all ones).
@@ -301,7 +321,10 @@ def geometry_prior(
         assert memory is not None
         z = np.concatenate([heights[tagged], np.zeros(0 if found is None else len(found))])
         earlier = memory.earlier(stamp_s, pose, scan, camera_points, z)
-        checks.append((np.concatenate([camera_points, earlier]), cfg))
+        remembered = np.concatenate([camera_points, earlier])
+        checks.append((remembered, cfg))
+        if p.memory_margin_m is not None:
+            checks.append((remembered, replace(cfg, safety_margin_m=float(p.memory_margin_m))))
     for row, (pts, check) in enumerate(checks):
         first = collision_index(trajectories, pts, check)
         out[:, row] = (steps[None, :] < first[:, None]).astype(np.float32)

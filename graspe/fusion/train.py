@@ -139,6 +139,9 @@ class TrainConfig:
         prior_memory_s: With the segmenter, a last row: the camera check joined by the remembered points
             of the drive's earlier observations (:class:`~graspe.fusion.prior.GeometryPriorParams`
             ``memory_s``; the data set's shards must carry ``odometry``; ``None``, the default: none).
+        prior_memory_margin_m: With the memory row, one more: its points checked with this margin around
+            the footprint (:class:`~graspe.fusion.prior.GeometryPriorParams` ``memory_margin_m``; ``None``,
+            the default: none).
     """
 
     profile: str = "cpu"
@@ -163,6 +166,7 @@ class TrainConfig:
     prior_reliabilities: bool = False
     prior_near_body_m: float | None = None
     prior_memory_s: float | None = None
+    prior_memory_margin_m: float | None = None
 
     def __post_init__(self) -> None:
         get_profile(self.profile)
@@ -184,6 +188,9 @@ class TrainConfig:
         if self.prior_memory_s is not None and self.prior_segmenter is None:
             raise ValueError("TrainConfig.prior_memory_s: the memory row joins the camera rows' points; "
                              "set prior_segmenter too")
+        if self.prior_memory_margin_m is not None and self.prior_memory_s is None:
+            raise ValueError("TrainConfig.prior_memory_margin_m: the row checks the memory row's points; "
+                             "set prior_memory_s too")
         if self.geometry_prior_wide_m is not None and not self.geometry_prior:
             raise ValueError("TrainConfig.geometry_prior_wide_m: the wide row is a row of the geometric "
                              "prior; set geometry_prior too")
@@ -192,7 +199,8 @@ class TrainConfig:
                                      camera=self.prior_segmenter is not None,
                                      tagged_levels=tuple(self.prior_tagged_levels),
                                      near_body_m=self.prior_near_body_m,
-                                     memory_s=self.prior_memory_s).tagged_levels
+                                     memory_s=self.prior_memory_s,
+                                     memory_margin_m=self.prior_memory_margin_m).tagged_levels
         object.__setattr__(self, "prior_tagged_levels", levels)
         if not (math.isfinite(self.rank_weight) and self.rank_weight >= 0.0):
             raise ParameterError(
@@ -379,6 +387,8 @@ def prepare_prior(
         key["near_body_m"] = params.near_body_m
     if params is not None and params.memory_s is not None:
         key["memory"] = [params.memory_s, params.memory_period_s]
+        if params.memory_margin_m is not None:
+            key["memory_margin_m"] = params.memory_margin_m
     cache = _cache_file(data_dir, cache_dir, "prior", split, key)
     if cache is not None and cache.is_file():
         with np.load(cache, allow_pickle=False) as npz:
@@ -558,6 +568,7 @@ def train(
                                 reliabilities=config.prior_reliabilities,
                                 near_body_m=config.prior_near_body_m,
                                 memory_s=config.prior_memory_s,
+                                memory_margin_m=config.prior_memory_margin_m,
                                 tagger_features=RING_FEATURES if tagger is None else tagger.features)
     if prior.enabled:
         train_set.prior = prepare_prior(data_dir, "train", cache_dir, progress, prior, tagger, segmenter)
@@ -627,6 +638,7 @@ def train(
             "prior_reliabilities": False,
             "prior_near_body_m": None,
             "prior_memory_s": None,
+            "prior_memory_margin_m": None,
         }
         keys = (
             "profile",
@@ -649,6 +661,7 @@ def train(
             "prior_reliabilities",
             "prior_near_body_m",
             "prior_memory_s",
+            "prior_memory_margin_m",
         )
         same = {k: _plain(old.config.get(k, defaults.get(k))) == _plain(run_config.get(k)) for k in keys}
         same["data"] = old.config.get("data", {}).get("shards") == run_config["data"]["shards"]

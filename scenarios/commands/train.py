@@ -50,6 +50,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         prior_reliabilities=args.prior_reliabilities,
         prior_near_body_m=args.prior_near_body,
         prior_memory_s=args.prior_memory,
+        prior_memory_margin_m=args.prior_memory_margin,
     )
     t0 = time.perf_counter()
     ckpt = train(
@@ -274,6 +275,16 @@ def _register_train(sub: Any) -> None:
         "observations showed over the last S seconds (tagged returns and ground contacts carried by the "
         "odometry; a trunk behind the leaves that cover the lens was seen on the way in). Needs a data set "
         "whose shards carry odometry; the model remembers online (not in the paper)",
+    )
+    p.add_argument(
+        "--prior-memory-margin",
+        type=float,
+        default=None,
+        metavar="M",
+        help="with --prior-memory, one more row: the memory row's points checked with a margin of M metres "
+        "around the footprint instead of the planner's 0.1 (0.05, the labels' margin: the row tells a "
+        "candidate that brushes the planner's margin beside a trunk from one that meets the trunk; not in "
+        "the paper)",
     )
     p.add_argument(
         "--optimizer",

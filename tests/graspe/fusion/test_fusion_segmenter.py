@@ -14,6 +14,7 @@ import torch
 from graspe.fusion.prior import (
     CAMERA_CHECKS,
     MEMORY_CHECK,
+    MEMORY_MARGIN_CHECK,
     NEAR_BODY_CHECK,
     TAGGED_CHECKS,
     GeometryPriorParams,
@@ -309,11 +310,11 @@ def test_the_train_segmenter_command(data: Path, tmp_path: Path, capsys: pytest.
     assert "image_tags" in capsys.readouterr().err
 
 
-def _train_with_a_last_row(data: Path, segmenter_file: Path, tmp_path: Path, check: str,
+def _train_with_a_last_row(data: Path, segmenter_file: Path, tmp_path: Path, check: str, rows: int = 5,
                            **row: Any) -> tuple[Any, Any, Any, Path]:
-    """A tiny model trained on ``data`` with the camera rows and one more (``row``: TrainConfig's option
-    for it), whose last row is ``check`` (five rows in all): its config, checkpoint, predictor and the
-    tagger file."""
+    """A tiny model trained on ``data`` with the camera rows and more (``row``: TrainConfig's options
+    for them), whose last row is ``check`` (``rows`` rows in all): its config, checkpoint, predictor and
+    the tagger file."""
     from graspe.fusion.checkpoint import load_checkpoint
     from graspe.fusion.tagger import save_tagger
     from graspe.fusion.train import TrainConfig, train
@@ -327,7 +328,7 @@ def _train_with_a_last_row(data: Path, segmenter_file: Path, tmp_path: Path, che
     ckpt = load_checkpoint(out)
     predictor = ckpt.predictor()
     assert ckpt.prior.checks[-1] == check
-    assert predictor.net.traj_net.extra_features == 5 * ckpt.graph.horizon
+    assert predictor.net.traj_net.extra_features == rows * ckpt.graph.horizon
     return cfg, ckpt, predictor, tagger_file
 
 
@@ -408,6 +409,44 @@ def test_the_memory_row_keeps_what_earlier_observations_showed() -> None:
         GeometryPriorParams(enabled=True, tagged=True, camera=True, memory_s=5.0, memory_period_s=-1.0)
 
 
+def test_the_memory_margin_row_checks_the_memory_rows_points_with_its_margin() -> None:
+    """With ``memory_margin_m`` one more row checks the memory row's points with that margin: a trunk
+    whose edge a straight candidate passes 9 cm beside the body blocks it at the planner's 0.1 m and
+    leaves it free at 0.05 m; one 3 cm beside blocks it in both; the other rows are those without
+    it. The row needs the memory row and a margin in [0, 1] m. (A far point fixes the check's grid, whose
+    cells are 5 cm, so that neither edge falls on a cell boundary.)"""
+    from tests.graspe.fusion.test_fusion_tagger import _constant_tagger
+
+    tagger = _constant_tagger(True)
+    cfg = DWAConfig()
+    half_width = 0.5 * cfg.footprint_width_m
+    base = GeometryPriorParams(enabled=True, tagged=True, camera=True, camera_width=2, memory_s=5.0)
+    params = GeometryPriorParams(enabled=True, tagged=True, camera=True, camera_width=2, memory_s=5.0,
+                                 memory_margin_m=0.05)
+    assert params.checks == (*base.checks, MEMORY_MARGIN_CHECK) and params.features(T) == 6 * T
+    ahead = np.array([[0.5, 0.0]])
+
+    def rows(p: GeometryPriorParams, y: float) -> np.ndarray:
+        g = geometry_prior(None, ahead, T, DT, cfg, params=p, tagger=tagger,
+                           contacts=lambda: np.array([[1.0, y], [5.0, -3.013]]), memory=PriorMemory(p),
+                           stamp_s=1.0)
+        return g.reshape(len(ahead), len(p.checks), T)
+
+    brushing = rows(params, half_width + 0.09)
+    assert not brushing[0, -2].all() and brushing[0, -1].all()
+    np.testing.assert_array_equal(brushing[:, :-1], rows(base, half_width + 0.09))
+    touching = rows(params, half_width + 0.03)
+    assert not touching[0, -2].all() and not touching[0, -1].all()
+    with pytest.raises(ValueError, match="set memory_s"):
+        GeometryPriorParams(enabled=True, tagged=True, camera=True, memory_margin_m=0.05)
+    for bad in (-0.01, 1.5, float("nan"), True):
+        with pytest.raises(ValueError, match="memory_margin_m"):
+            GeometryPriorParams(enabled=True, tagged=True, camera=True, memory_s=5.0,
+                                memory_margin_m=bad)  # type: ignore[arg-type]
+    assert GeometryPriorParams(enabled=True, tagged=True, camera=True, memory_s=5.0,
+                               memory_margin_m=0.0).checks[-1] == MEMORY_MARGIN_CHECK
+
+
 def test_a_model_with_the_memory_row_remembers_the_drive(segmenter_file: Path, tmp_path: Path) -> None:
     """``prior_memory_s`` trains a model with the memory row on a data set of drives; its checkpoint
     records the memory; online, the observations of a test drive scored in order (each twice) give the
@@ -453,3 +492,32 @@ def test_a_model_with_the_memory_row_remembers_the_drive(segmenter_file: Path, t
         np.savez_compressed(f, **arrays)
     with pytest.raises(DatasetError, match="odometry"):
         train(plain, tmp_path / "refused.pt", cfg, progress=False)
+
+
+def test_a_model_with_the_memory_margin_row(segmenter_file: Path, tmp_path: Path) -> None:
+    """``prior_memory_margin_m`` trains a model with the memory row and its margin row, its checkpoint
+    records the margin, online prediction remembers as the batched evaluation does; the option needs the
+    memory row."""
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split
+
+    drives = tmp_path / "drives"
+    synthetic_dataset(str(drives), np.random.default_rng(6), observations=96, candidates=5, shard_size=4,
+                      worlds=24, image_tags=True, drive_period_s=0.5)  # world 23's drive is the test split
+    _, ckpt, predictor, tagger_file = _train_with_a_last_row(drives, segmenter_file, tmp_path,
+                                                             MEMORY_MARGIN_CHECK, rows=6, prior_memory_s=5.0,
+                                                             prior_memory_margin_m=0.05)
+    assert ckpt.prior.memory_margin_m == 0.05 and ckpt.config["prior_memory_margin_m"] == 0.05
+    split = prepare_split(drives, "test", predictor.preprocessor, "", progress=False)
+    assert split is not None
+    split.prior = prepare_prior(drives, "test", "", progress=False, params=ckpt.prior,
+                                tagger=predictor.tagger, segmenter=predictor.segmenter)
+    batched = predict_split(predictor.net, predictor.rasteriser, split)
+    shard = next(iter_shards(drives, "test"))
+    for row in range(len(shard)):
+        obs = observation_from_record(shard, row)
+        e_hat = predictor.predict(obs, shard.candidates[row]).e_hat
+        np.testing.assert_allclose(e_hat, batched[row], atol=2e-5)
+    with pytest.raises(ValueError, match="prior_memory_margin_m"):
+        TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file),
+                    prior_segmenter=str(segmenter_file), prior_memory_margin_m=0.05)
