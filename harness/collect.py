@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, wait
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -86,6 +86,11 @@ class CollectConfig:
         grass_lookahead_m: An observation is ``grass`` when grass lies within this distance ahead [m].
         camera_renderer: The camera's renderer (:data:`harness.sensor_models.RENDERERS`). A data
             set whose manifest predates this field was drawn by ``"tinyrenderer"``.
+        random_low_light_azimuth: Whether a low-light world's sun stands at an azimuth drawn over the
+            whole circle (True, the default), from a stream of its own so that every other draw of the
+            world is the one of before; False: at the default 0.6 rad, ahead of the robot's way east,
+            as in every data set whose manifest predates this field. A camera trained on those alone
+            has only seen dusk against the light.
     """
 
     worlds: int = 160
@@ -102,6 +107,7 @@ class CollectConfig:
     low_light_threshold: float = 0.4
     grass_lookahead_m: float = 3.0
     camera_renderer: str = "embree"
+    random_low_light_azimuth: bool = True
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -124,11 +130,11 @@ class CollectConfig:
                                    f"expected one of {RENDERERS}")
 
 
-def _predates_renderer(out: Path) -> bool:
-    """Whether the data set in ``out`` has a manifest whose collect settings lack ``camera_renderer``."""
+def _predates(out: Path, field: str) -> bool:
+    """Whether the data set in ``out`` has a manifest whose collect settings lack ``field``."""
     if not (out / MANIFEST_NAME).exists():
         return False
-    return "camera_renderer" not in read_manifest(out).config.get("collect", {})
+    return field not in read_manifest(out).config.get("collect", {})
 
 
 def world_seed(seed: int, index: int) -> int:
@@ -147,6 +153,9 @@ def random_world_config(rng: np.random.Generator, seed: int, cfg: CollectConfig)
     if u() < cfg.low_light_fraction:
         lighting = Lighting(level=float(u(0.06, 0.3)), sun_elevation_rad=float(u(0.05, 0.3)),
                             ambient=float(u(0.15, 0.35)))
+        if cfg.random_low_light_azimuth:  # its own stream: the world's other draws stay as they were
+            azimuth = np.random.default_rng([seed, 17]).uniform(-math.pi, math.pi)
+            lighting = replace(lighting, sun_azimuth_rad=float(azimuth))
     else:
         lighting = Lighting(level=float(u(0.6, 1.0)), sun_elevation_rad=float(u(0.4, 1.3)),
                             sun_azimuth_rad=float(u(-math.pi, math.pi)), ambient=float(u(0.45, 0.7)))
@@ -340,8 +349,10 @@ def collect(cfg: CollectConfig, out_dir: str | Path, workers: int = 2,
     out = Path(out_dir)
     settings = asdict(cfg)
     settings.pop("worlds")  # a resumed collection may ask for more worlds of the same kind
-    if cfg.camera_renderer == "tinyrenderer" and _predates_renderer(out):
+    if cfg.camera_renderer == "tinyrenderer" and _predates(out, "camera_renderer"):
         settings.pop("camera_renderer")  # a data set from before the field: TinyRenderer drew it
+    if not cfg.random_low_light_azimuth and _predates(out, "random_low_light_azimuth"):
+        settings.pop("random_low_light_azimuth")  # from before the field: the sun at 0.6 rad
     init_dataset(out, {"collect": settings}, cfg.seed)
     todo = _pending_indices(cfg, out)
 

@@ -18,7 +18,8 @@ def collect_config(args: argparse.Namespace) -> Any:
 
     return CollectConfig(worlds=args.worlds, observations_per_world=args.observations,
                          candidates=args.candidates, mode=args.mode, seed=args.seed,
-                         camera_renderer=args.camera_renderer)
+                         camera_renderer=args.camera_renderer,
+                         random_low_light_azimuth=not args.fixed_low_light_azimuth)
 
 
 def add_collection_args(p: argparse.ArgumentParser) -> None:
@@ -31,6 +32,10 @@ def add_collection_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera-renderer", choices=RENDERERS, default="embree",
                    help="the camera's renderer (default embree; the shipped models' data set was drawn "
                         "by tinyrenderer, before embree was the default)")
+    p.add_argument("--fixed-low-light-azimuth", action="store_true",
+                   help="every low-light world's sun at the default azimuth, 0.6 rad, ahead of the way "
+                        "(the data sets collected before the azimuth was drawn; default: drawn over the "
+                        "whole circle)")
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:

@@ -71,3 +71,45 @@ def test_a_data_set_is_resumed_only_with_the_renderer_that_drew_it(tmp_path: Pat
     assert len(collect(old, tmp_path, workers=1)["shards"]) == 1
     with pytest.raises(WorldConfigError, match="camera_renderer"):
         CollectConfig(camera_renderer="opengl")
+
+
+def test_low_light_worlds_draw_the_suns_azimuth_from_a_stream_of_their_own() -> None:
+    """A low-light world's sun stands at an azimuth drawn over the whole circle, and every other draw of
+    the world is the one with the azimuth fixed at the default 0.6 rad (the data sets before it); a
+    daylight world is the same either way."""
+    from harness.worlds.world import Lighting
+
+    fixed = CollectConfig(random_low_light_azimuth=False)
+    drawn, dark, day = [], 0, 0
+    for s in range(40):
+        a = random_world_config(np.random.default_rng(s), s, CollectConfig())
+        b = random_world_config(np.random.default_rng(s), s, fixed)
+        assert replace(a, lighting=replace(a.lighting, sun_azimuth_rad=b.lighting.sun_azimuth_rad)) == b
+        if a.lighting.level < 0.4:
+            dark += 1
+            assert b.lighting.sun_azimuth_rad == Lighting().sun_azimuth_rad == 0.6
+            drawn.append(a.lighting.sun_azimuth_rad)
+        else:
+            day += 1
+            assert a == b
+    assert dark >= 5 and day >= 5
+    assert min(drawn) < -1.5 and max(drawn) > 1.5 and len(set(drawn)) == len(drawn)
+
+
+def test_a_data_set_from_before_the_drawn_azimuth_resumes_with_the_fixed_one(tmp_path: Path) -> None:
+    """The manifest records the azimuth setting; a data set from before the field resumes with
+    ``random_low_light_azimuth=False`` and is refused with the default."""
+    import pytest
+
+    from graspe.fusion.dataset import DatasetError
+
+    cfg = CollectConfig(worlds=1, observations_per_world=1, candidates=2, seed=4)
+    collect(cfg, tmp_path, workers=1)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["config"]["collect"]["random_low_light_azimuth"] is True
+    del manifest["config"]["collect"]["random_low_light_azimuth"]
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(DatasetError, match="config"):
+        collect(cfg, tmp_path, workers=1)
+    old = replace(cfg, random_low_light_azimuth=False)
+    assert len(collect(old, tmp_path, workers=1)["shards"]) == 1
