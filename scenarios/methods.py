@@ -182,6 +182,22 @@ _METHODS: dict[str, Method] = {
                "carried by the odometry (graspe.fusion.prior.PriorMemory; not in the paper)",
                in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
                prior_tagger_features=FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-sun-no-agnn",
+               "GrASPE with the memory row, trained with the low sun on every side, without A-GNN",
+               "no-agnn",
+               "the no-agnn ablation of graspe-prior-sun (not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-sun-no-reliability",
+               "GrASPE with the memory row, trained with the low sun on every side, without Reliability",
+               "no-reliability", "the no-reliability ablation of graspe-prior-sun (not in the paper)",
+               in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-sun", "GrASPE with the memory row, trained with the low sun on every side",
+               "graspe", "graspe-prior-memory trained, with its obstacle segmenter, on a collection whose "
+               "low-light worlds have the sun at any azimuth, not only ahead (not in the paper)",
+               in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=FEATURES, prior_memory_s=5.0),
     )
 }
 
