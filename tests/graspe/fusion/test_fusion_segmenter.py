@@ -447,36 +447,53 @@ def test_the_memory_margin_row_checks_the_memory_rows_points_with_its_margin() -
                                memory_margin_m=0.0).checks[-1] == MEMORY_MARGIN_CHECK
 
 
-def test_a_model_with_the_memory_row_remembers_the_drive(segmenter_file: Path, tmp_path: Path) -> None:
-    """``prior_memory_s`` trains a model with the memory row on a data set of drives; its checkpoint
-    records the memory; online, the observations of a test drive scored in order (each twice) give the
-    batched evaluation's E_hat, and after ``reset`` the first one again gives its own; a navigator
-    resets it. A data set without odometry is refused by name."""
-    from graspe.fusion.dataset import iter_shards, observation_from_record
-    from graspe.fusion.errors import DatasetError
-    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split, train
-
+def _drives(tmp_path: Path) -> Path:
+    """A synthetic data set of drives 0.5 s apart (world 23's drive is the test split)."""
     drives = tmp_path / "drives"
     synthetic_dataset(str(drives), np.random.default_rng(6), observations=96, candidates=5, shard_size=4,
-                      worlds=24, image_tags=True, drive_period_s=0.5)  # world 23's drive is the test split
-    cfg, ckpt, predictor, tagger_file = _train_with_a_last_row(drives, segmenter_file, tmp_path, MEMORY_CHECK,
-                                                               prior_memory_s=5.0)
-    assert ckpt.prior.memory_s == 5.0
+                      worlds=24, image_tags=True, drive_period_s=0.5)
+    return drives
+
+
+def _drive_is_batched(drives: Path, ckpt: Any, predictor: Any,
+                      repeats: int = 1) -> tuple[Any, Any, np.ndarray]:
+    """The test split (with the checkpoint's prior), its first shard and the batched E_hat, after checking
+    that the observations of that drive scored online in order, each ``repeats`` times, give it."""
+    from graspe.fusion.dataset import iter_shards, observation_from_record
+    from graspe.fusion.train import predict_split, prepare_prior, prepare_split
+
     split = prepare_split(drives, "test", predictor.preprocessor, "", progress=False)
     assert split is not None
     split.prior = prepare_prior(drives, "test", "", progress=False, params=ckpt.prior,
                                 tagger=predictor.tagger, segmenter=predictor.segmenter)
     assert split.prior is not None
-    k = 5
-    remembered = split.prior.reshape(len(split.prior), k, -1, ckpt.graph.horizon)
-    assert (remembered[:, :, -1] != remembered[:, :, -2]).any()  # the memory row adds something
     batched = predict_split(predictor.net, predictor.rasteriser, split)
     shard = next(iter_shards(drives, "test"))
     for row in range(len(shard)):
         obs = observation_from_record(shard, row)
-        for _ in range(2):
-            np.testing.assert_allclose(predictor.predict(obs, shard.candidates[row]).e_hat, batched[row],
-                                       atol=2e-5)
+        for _ in range(repeats):
+            e_hat = predictor.predict(obs, shard.candidates[row]).e_hat
+            np.testing.assert_allclose(e_hat, batched[row], atol=2e-5)
+    return split, shard, batched
+
+
+def test_a_model_with_the_memory_row_remembers_the_drive(segmenter_file: Path, tmp_path: Path) -> None:
+    """``prior_memory_s`` trains a model with the memory row on a data set of drives; its checkpoint
+    records the memory; online, the observations of a test drive scored in order (each twice) give the
+    batched evaluation's E_hat, and after ``reset`` the first one again gives its own; a navigator
+    resets it. A data set without odometry is refused by name."""
+    from graspe.fusion.dataset import observation_from_record
+    from graspe.fusion.errors import DatasetError
+    from graspe.fusion.train import TrainConfig, train
+
+    drives = _drives(tmp_path)
+    cfg, ckpt, predictor, tagger_file = _train_with_a_last_row(drives, segmenter_file, tmp_path, MEMORY_CHECK,
+                                                               prior_memory_s=5.0)
+    assert ckpt.prior.memory_s == 5.0
+    split, shard, batched = _drive_is_batched(drives, ckpt, predictor, repeats=2)
+    k = 5
+    remembered = split.prior.reshape(len(split.prior), k, -1, ckpt.graph.horizon)
+    assert (remembered[:, :, -1] != remembered[:, :, -2]).any()  # the memory row adds something
     predictor.reset()
     assert predictor.prior_memory is not None and len(predictor.prior_memory) == 0
     first = predictor.predict(observation_from_record(shard, 0), shard.candidates[0])
@@ -498,26 +515,14 @@ def test_a_model_with_the_memory_margin_row(segmenter_file: Path, tmp_path: Path
     """``prior_memory_margin_m`` trains a model with the memory row and its margin row, its checkpoint
     records the margin, online prediction remembers as the batched evaluation does; the option needs the
     memory row."""
-    from graspe.fusion.dataset import iter_shards, observation_from_record
-    from graspe.fusion.train import TrainConfig, predict_split, prepare_prior, prepare_split
+    from graspe.fusion.train import TrainConfig
 
-    drives = tmp_path / "drives"
-    synthetic_dataset(str(drives), np.random.default_rng(6), observations=96, candidates=5, shard_size=4,
-                      worlds=24, image_tags=True, drive_period_s=0.5)  # world 23's drive is the test split
+    drives = _drives(tmp_path)
     _, ckpt, predictor, tagger_file = _train_with_a_last_row(drives, segmenter_file, tmp_path,
                                                              MEMORY_MARGIN_CHECK, rows=6, prior_memory_s=5.0,
                                                              prior_memory_margin_m=0.05)
     assert ckpt.prior.memory_margin_m == 0.05 and ckpt.config["prior_memory_margin_m"] == 0.05
-    split = prepare_split(drives, "test", predictor.preprocessor, "", progress=False)
-    assert split is not None
-    split.prior = prepare_prior(drives, "test", "", progress=False, params=ckpt.prior,
-                                tagger=predictor.tagger, segmenter=predictor.segmenter)
-    batched = predict_split(predictor.net, predictor.rasteriser, split)
-    shard = next(iter_shards(drives, "test"))
-    for row in range(len(shard)):
-        obs = observation_from_record(shard, row)
-        e_hat = predictor.predict(obs, shard.candidates[row]).e_hat
-        np.testing.assert_allclose(e_hat, batched[row], atol=2e-5)
+    _drive_is_batched(drives, ckpt, predictor)
     with pytest.raises(ValueError, match="prior_memory_margin_m"):
         TrainConfig(profile="tiny", geometry_prior=True, prior_tagger=str(tagger_file),
                     prior_segmenter=str(segmenter_file), prior_memory_margin_m=0.05)
