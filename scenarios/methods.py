@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from graspe.fusion.prior import GeometryPriorParams
-from graspe.fusion.tagger import FEATURES, RING_FEATURES
+from graspe.fusion.tagger import FEATURES, LAYERED_FEATURES, RING_FEATURES
 from harness.errors import HarnessError
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -198,6 +198,21 @@ _METHODS: dict[str, Method] = {
                "low-light worlds have the sun at any azimuth, not only ahead (not in the paper)",
                in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
                prior_tagger_features=FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-layer-no-agnn",
+               "GrASPE with the layer tagger, without A-GNN", "no-agnn",
+               "the no-agnn ablation of graspe-prior-layer (not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=LAYERED_FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-layer-no-reliability",
+               "GrASPE with the layer tagger, without Reliability", "no-reliability",
+               "the no-reliability ablation of graspe-prior-layer (not in the paper)", in_paper=False,
+               geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=LAYERED_FEATURES, prior_memory_s=5.0),
+        Method("graspe-prior-layer", "GrASPE with the layer tagger", "graspe",
+               "graspe-prior-sun whose return tagger also reads where each return lies in range among those "
+               "around it and was trained to find what stands behind tall grass (not in the paper)",
+               in_paper=False, geometry_prior=True, prior_wide_m=0.2, prior_tagged=True, prior_camera=True,
+               prior_tagger_features=LAYERED_FEATURES, prior_memory_s=5.0),
     )
 }
 

@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from graspe.fusion.tagger import FEATURES, RING_FEATURES
+from graspe.fusion.tagger import FEATURES, LAYERED_FEATURES, RING_FEATURES
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -115,7 +115,8 @@ class GeometryPriorParams:
             distance of the body's outline at the current pose (:func:`off_body`).
         tagger_features: How many features the model's return tagger takes (with ``tagged``):
             :data:`~graspe.fusion.tagger.RING_FEATURES` (63, the default: the first taggers)
-            or :data:`~graspe.fusion.tagger.FEATURES` (90, with the metric features).
+            or :data:`~graspe.fusion.tagger.FEATURES` (90, with the metric features) or
+            :data:`~graspe.fusion.tagger.LAYERED_FEATURES` (99, with the layer features too).
         memory_s: ``None`` (the default): no memory. A time in (0, 60] s (needs ``camera``): a last row,
             the camera check joined by the remembered points of the observations of the last
             ``memory_s`` (:class:`PriorMemory`).
@@ -187,9 +188,9 @@ class GeometryPriorParams:
         if not (isinstance(per, int | float) and not isinstance(per, bool) and 0.0 <= per <= 10.0):
             raise ValueError(f"GeometryPriorParams.memory_period_s: expected a time in [0, 10] s, "
                              f"got {per!r}")
-        if self.tagger_features not in (RING_FEATURES, FEATURES):
-            raise ValueError(f"GeometryPriorParams.tagger_features: expected {RING_FEATURES} or {FEATURES}, "
-                             f"got {self.tagger_features!r}")
+        if self.tagger_features not in (RING_FEATURES, FEATURES, LAYERED_FEATURES):
+            raise ValueError(f"GeometryPriorParams.tagger_features: expected {RING_FEATURES}, {FEATURES} or "
+                             f"{LAYERED_FEATURES}, got {self.tagger_features!r}")
         if not (isinstance(self.camera_width, int) and self.camera_width >= 1):
             raise ValueError(f"GeometryPriorParams.camera_width: expected a positive int, "
                              f"got {self.camera_width!r}")

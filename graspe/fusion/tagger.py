@@ -58,12 +58,17 @@ __all__ = [
     "FEATURES",
     "HIDDEN",
     "LATERAL_OFFSETS_M",
+    "LAYERED_FEATURES",
+    "LAYER_FEATURES",
+    "LAYER_RUN_COLUMNS",
+    "LAYER_WINDOWS",
     "METRIC_FEATURES",
     "RING_FEATURES",
     "TAGGER_FORMAT",
     "ReturnTagger",
     "TaggerConfig",
     "TaggerError",
+    "behind_vegetation",
     "load_tagger",
     "return_features",
     "save_tagger",
@@ -80,6 +85,10 @@ COLUMN_OFFSETS: tuple[int, ...] = (1, 2, 3, 5, 8, 12)
 _WINDOW = 6  # columns to each side for the spread and density
 RUN_COLUMNS = 2
 """Columns to each side of a return whose marks :attr:`ReturnTagger.min_neighbours` counts."""
+LAYER_RUN_COLUMNS = 6
+"""Columns to each side of a return, on its ring and the rings above and below, whose marks in its layer
+:attr:`ReturnTagger.min_neighbours` counts for a tagger of the layer features."""
+_LAYER_RUN_M = 0.3  # marked returns within this range of a return lie in its layer
 _STEP_CLIP_M = 3.0  # range steps are clipped to +-3 m; a missing return counts as +3 m
 HIDDEN: tuple[int, ...] = (64, 64)
 """Widths of the perceptron's hidden layers."""
@@ -96,18 +105,30 @@ METRIC_FEATURES = 4 * len(LATERAL_OFFSETS_M) + 3 + 4
 """The metric features' count (:func:`return_features` with ``metric``)."""
 
 
-def _n_features(rings: int, metric: bool = True) -> int:
-    return 5 + 4 * len(COLUMN_OFFSETS) + 2 + 2 * rings + (METRIC_FEATURES if metric else 0)
+LAYER_WINDOWS: tuple[int, ...] = (6, 24)
+"""Columns to each side of a return over which the layer features count its ring's returns."""
+_LAYER_FAR_M = 0.15  # a neighbour this much farther in range lies behind the return
+_LAYER_SAME_M = 0.05  # a neighbour within this range of the return lies in its layer
+_LAYER_RING_WINDOW = 6  # columns to each side counted on the rings above and below
+LAYER_FEATURES = 3 * len(LAYER_WINDOWS) + 2 + 1
+"""The layer features' count (:func:`return_features` with ``layer``)."""
+
+
+def _n_features(rings: int, metric: bool = True, layer: bool = False) -> int:
+    return (5 + 4 * len(COLUMN_OFFSETS) + 2 + 2 * rings + (METRIC_FEATURES if metric else 0)
+            + (LAYER_FEATURES if layer else 0))
 
 
 FEATURES = _n_features(16)
 """Features of a return of a 16-ring scan (:func:`return_features`), the metric ones included."""
 RING_FEATURES = _n_features(16, metric=False)
 """Features of a return of a 16-ring scan without the metric ones (the first taggers)."""
+LAYERED_FEATURES = _n_features(16, layer=True)
+"""Features of a return of a 16-ring scan with the metric and the layer ones."""
 
 
 def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: np.ndarray,
-                    xy: np.ndarray, z: np.ndarray, metric: bool = True) -> np.ndarray:
+                    xy: np.ndarray, z: np.ndarray, metric: bool = True, layer: bool = False) -> np.ndarray:
     """``(N, F)`` float32 features of the returns at ``(rows, cols)`` (see the module docstring).
 
     Args:
@@ -117,13 +138,20 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
         xy, z: ``(N, 2)`` and ``(N,)`` the returns in the footprint frame [m].
         metric: Append the metric features (:data:`METRIC_FEATURES` columns after the ring ones,
             which are the same either way).
+        layer: Append the layer features (:data:`LAYER_FEATURES` columns after the metric ones;
+            needs ``metric``).
+
+    Raises:
+        ValueError: If ``layer`` is asked for without ``metric``.
     """
+    if layer and not metric:
+        raise ValueError("return_features: the layer features follow the metric ones; set metric")
     ranges = np.asarray(scan.ranges_m, dtype=np.float32)
     n_rings, n_cols = ranges.shape
     rows = np.asarray(rows, dtype=np.int64)
     cols = np.asarray(cols, dtype=np.int64)
     n = rows.size
-    out = np.empty((n, _n_features(n_rings, metric)), dtype=np.float32)
+    out = np.empty((n, _n_features(n_rings, metric, layer)), dtype=np.float32)
     if n == 0:
         return out
     step, circular = scan.azimuth_step()
@@ -169,7 +197,64 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
     if metric:
         _metric_features(out, k + 2 * n_rings, ranges, np.asarray(scan.elevation_rad, np.float32), rows,
                          cols, r0, np.asarray(z, np.float32), step, lambda c, into: steps(at(c), into))
+    if layer:
+        _layer_features(out, _n_features(n_rings, metric), ranges, rows, cols, r0, circular)
     return out
+
+
+def _layer_features(out: np.ndarray, k: int, ranges: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                    r0: np.ndarray, circular: bool) -> None:
+    """Write the :data:`LAYER_FEATURES` columns of :func:`return_features` into ``out`` from column ``k``
+    on: where the return lies among the returns around it in range. A ray into tall grass returns
+    from a random depth of it, or passes through to what stands behind; the returns of a bush behind
+    the grass are the farthest of their neighbourhood and share one range, the grass's have returns
+    behind them. For each of :data:`LAYER_WINDOWS`: the shares of the window's columns on the ring
+    whose returns lie behind the return, at its range, and that have a return at all; then the
+    shares behind it and at its range among the returns of the rings above and below within
+    ``_LAYER_RING_WINDOW`` columns; then how far behind it the farthest return of the widest window
+    lies (clipped to 3 m)."""
+    n_rings, n_cols = ranges.shape
+
+    def window(ring: np.ndarray, w: int) -> np.ndarray:
+        offsets = np.array([o for o in range(-w, w + 1) if o != 0])
+        c = cols[:, None] + offsets[None, :]
+        if circular:
+            return ranges[ring[:, None], c % n_cols]
+        inside = (c >= 0) & (c < n_cols) & (ring >= 0)[:, None] & (ring < n_rings)[:, None]
+        got = ranges[np.clip(ring, 0, n_rings - 1)[:, None], np.clip(c, 0, n_cols - 1)]
+        return np.where(inside, got, np.float32(np.nan))
+
+    def shares(win: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        there = np.isfinite(win)
+        with np.errstate(invalid="ignore"):
+            step = win - r0[:, None]
+            far = (there & (step > _LAYER_FAR_M)).sum(axis=1) / slots
+            same = (there & (np.abs(step) < _LAYER_SAME_M)).sum(axis=1) / slots
+        return far, same, there.sum(axis=1) / slots
+
+    widest = None
+    for w in LAYER_WINDOWS:
+        win = window(rows, w)
+        out[:, k], out[:, k + 1], out[:, k + 2] = shares(win, 2 * w)
+        k += 3
+        widest = win
+    slots = 0
+    wins = []
+    for d in (-1, 1):
+        ring = rows + d
+        if circular:  # the rings above the top and below the bottom one have no returns
+            win = window(np.clip(ring, 0, n_rings - 1), _LAYER_RING_WINDOW)
+            win = np.where(((ring >= 0) & (ring < n_rings))[:, None], win, np.float32(np.nan))
+        else:
+            win = window(ring, _LAYER_RING_WINDOW)
+        wins.append(win)
+        slots += 2 * _LAYER_RING_WINDOW
+    far, same, _ = shares(np.concatenate(wins, axis=1), slots)
+    out[:, k], out[:, k + 1] = far, same
+    assert widest is not None
+    with np.errstate(invalid="ignore"):
+        behind = np.where(np.isfinite(widest), widest - r0[:, None], 0.0).max(axis=1)
+    out[:, k + 2] = np.clip(behind, 0.0, _STEP_CLIP_M)
 
 
 def _metric_features(out: np.ndarray, k: int, ranges: np.ndarray, elevation: np.ndarray, rows: np.ndarray,
@@ -271,18 +356,20 @@ class ReturnTagger:
         """F, the features it takes."""
         return int(self.mean.size)
 
-    def metric(self, scan: LidarScan) -> bool:
-        """Whether it takes the metric features of :func:`return_features` for ``scan``.
+    def feature_set(self, scan: LidarScan) -> tuple[bool, bool]:
+        """``(metric, layer)``: whether it takes the metric and the layer features of
+        :func:`return_features` for ``scan``.
 
         Raises:
-            ValueError: If it takes neither count of features for the scan's rings.
+            ValueError: If it takes none of the counts of features for the scan's rings.
         """
         rings = int(np.asarray(scan.ranges_m).shape[0])
-        full, ring = _n_features(rings), _n_features(rings, metric=False)
-        if self.features not in (full, ring):
+        kinds = ((False, False), (True, False), (True, True))
+        sets = {_n_features(rings, m, lay): (m, lay) for m, lay in kinds}
+        if self.features not in sets:
             raise ValueError(f"ReturnTagger: takes {self.features} features; for a scan of {rings} rings "
-                             f"this code computes {full} (or {ring} without the metric ones)")
-        return self.features == full
+                             f"this code computes {', '.join(map(str, sorted(sets)))} (ring, metric, layer)")
+        return sets[self.features]
 
     def logits(self, features: np.ndarray) -> np.ndarray:
         """``(N,)`` log-odds of non-pliable for ``(N, F)`` features.
@@ -315,10 +402,17 @@ class ReturnTagger:
 
     def marks(self, logits: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
               circular: bool, threshold: float | None = None,
-              min_neighbours: int | None = None) -> np.ndarray:
+              min_neighbours: int | None = None, ranges: np.ndarray | None = None) -> np.ndarray:
         """``(N,)`` bool: the returns at ``(rows, cols)`` of a scan of ``shape`` whose ``logits`` reach
         the threshold and that have ``min_neighbours`` such returns beside them (:attr:`threshold` and
-        :attr:`min_neighbours` unless given)."""
+        :attr:`min_neighbours` unless given).
+
+        Beside them: within :data:`RUN_COLUMNS` columns on the return's ring; with the scan's
+        ``ranges`` (a tagger of the layer features is given them), in the return's layer: within
+        :data:`LAYER_RUN_COLUMNS` columns on its ring and the rings above and below, within
+        ``_LAYER_RUN_M`` of its range. The rays that reach a bush through grass are scattered among
+        those the grass stops, so its returns are seldom side by side.
+        """
         p = self.threshold if threshold is None else float(threshold)
         need = self.min_neighbours if min_neighbours is None else int(min_neighbours)
         marked = np.asarray(logits) >= math.log(p / (1.0 - p))
@@ -327,6 +421,21 @@ class ReturnTagger:
         grid = np.zeros(shape, dtype=bool)
         grid[rows[marked], cols[marked]] = True
         count = np.zeros(rows.size, dtype=np.int64)
+        if ranges is not None:
+            marked_ranges = np.where(grid, np.asarray(ranges, np.float32), np.float32(np.nan))
+            r0 = marked_ranges[rows, cols]
+            for d in (-1, 0, 1):
+                ring = rows + d
+                on = (ring >= 0) & (ring < shape[0])
+                for o in range(-LAYER_RUN_COLUMNS, LAYER_RUN_COLUMNS + 1):
+                    if d == 0 and o == 0:
+                        continue
+                    c = cols + o
+                    ok = on & (np.ones(c.shape, bool) if circular else (c >= 0) & (c < shape[1]))
+                    got = marked_ranges[np.where(ok, ring, 0), np.where(ok, c % shape[1], 0)]
+                    with np.errstate(invalid="ignore"):
+                        count += ok & (np.abs(got - r0) < _LAYER_RUN_M)
+            return marked & (count >= need)
         for o in range(-RUN_COLUMNS, RUN_COLUMNS + 1):
             if o == 0:
                 continue
@@ -373,10 +482,11 @@ class ReturnTagger:
                 and all(np.array_equal(a, b) for a, b in zip(last[2], given, strict=True))):
             out: np.ndarray = last[3]
             return out
-        logits = self.logits(return_features(scan, rows, cols, solid, xy, z, self.metric(scan)))
+        logits = self.logits(return_features(scan, rows, cols, solid, xy, z, *self.feature_set(scan)))
         shape = np.asarray(scan.ranges_m).shape
         grid, circular = (shape[0], shape[1]), scan.azimuth_step()[1]
-        marks = [self.marks(logits, rows, cols, grid, circular, p) for p in (None, *levels)]
+        layered = np.asarray(scan.ranges_m) if self.feature_set(scan)[1] else None
+        marks = [self.marks(logits, rows, cols, grid, circular, p, ranges=layered) for p in (None, *levels)]
         out = np.stack(marks).reshape(len(marks), rows.size)
         out.setflags(write=False)
         self._last[:] = [(scan, levels, tuple(np.array(a) for a in given), out)]
@@ -451,9 +561,10 @@ def load_tagger(path: str | os.PathLike[str]) -> ReturnTagger:
         tagger = ReturnTagger.from_arrays(d, report)
     except (KeyError, ValueError, TypeError) as exc:
         raise TaggerError(path, f"malformed ({exc})") from exc
-    if tagger.features not in (FEATURES, RING_FEATURES):
-        raise TaggerError(path, f"takes {tagger.features} features, this code computes {FEATURES} "
-                                f"({RING_FEATURES} without the metric ones)")
+    if tagger.features not in (LAYERED_FEATURES, FEATURES, RING_FEATURES):
+        raise TaggerError(path, f"takes {tagger.features} features, this code computes {LAYERED_FEATURES} "
+                                f"({FEATURES} without the layer ones, {RING_FEATURES} without the metric "
+                                "ones)")
     return tagger
 
 
@@ -472,6 +583,36 @@ def tagger_targets(tags: np.ndarray, names: tuple[str, ...], pliable: tuple[int,
     return obstacle[safe] & valid, valid & ~robot[safe]
 
 
+BEHIND_WINDOW = 6
+"""Columns to each side on its ring among which :func:`behind_vegetation` looks for vegetation."""
+BEHIND_MIN = 3
+"""Nearer pliable returns among them that put a return behind vegetation."""
+
+
+def behind_vegetation(scan: LidarScan, tags: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                      pliable: tuple[int, ...]) -> np.ndarray:
+    """``(N,)`` bool: whether the returns at ``(rows, cols)`` lie behind pliable vegetation by the
+    ground truth ``tags`` of the scan's cells: at least :data:`BEHIND_MIN` of the
+    :data:`BEHIND_WINDOW` columns to each side on the return's ring hold pliable returns (codes
+    ``pliable``) nearer than it by more than 0.15 m (the rays beside it stopped in grass or leaves,
+    its own passed through)."""
+    ranges = np.asarray(scan.ranges_m, dtype=np.float32)
+    tags = np.asarray(tags)
+    n_cols = ranges.shape[1]
+    rows = np.asarray(rows, dtype=np.int64)
+    cols = np.asarray(cols, dtype=np.int64)
+    offsets = np.array([o for o in range(-BEHIND_WINDOW, BEHIND_WINDOW + 1) if o != 0])
+    c = cols[:, None] + offsets[None, :]
+    inside = np.ones(c.shape, bool) if scan.azimuth_step()[1] else (c >= 0) & (c < n_cols)
+    c = c % n_cols
+    r, t = ranges[rows[:, None], c], tags[rows[:, None], c]
+    with np.errstate(invalid="ignore"):
+        nearer = (inside & np.isin(t, np.asarray(pliable, dtype=t.dtype))
+                  & (r < ranges[rows, cols][:, None] - 0.15))
+    out: np.ndarray = nearer.sum(axis=1) >= BEHIND_MIN
+    return out
+
+
 @dataclass(frozen=True)
 class TaggerConfig:
     """Training of the tagger.
@@ -486,6 +627,12 @@ class TaggerConfig:
         min_neighbours: Marked returns it needs beside it to count (:class:`ReturnTagger`; 2).
         metric: Learn from the metric features too (:func:`return_features`; ``False``: the ring
             features alone, as the first taggers, ``scenarios/models/tagger.npz`` among them).
+        layer: Learn from the layer features too (needs ``metric``; ``False``: as the taggers
+            before them, ``scenarios/models/tagger-metric.npz`` among them).
+        behind_weight: Weight in the loss of the non-pliable returns behind pliable vegetation
+            (:func:`behind_vegetation`; 1: as every other return). They are about one in a hundred
+            non-pliable returns of a collection, and where the robot stands in tall grass they are
+            all it sees of a bush behind it.
     """
 
     epochs: int = 8
@@ -496,8 +643,14 @@ class TaggerConfig:
     threshold: float = 0.9
     min_neighbours: int = 2
     metric: bool = True
+    layer: bool = True
+    behind_weight: float = 1.0
 
     def __post_init__(self) -> None:
+        require_positive("TaggerConfig", "behind_weight", self.behind_weight)
+        if self.layer and not self.metric:
+            raise ParameterError("TaggerConfig", "layer", self.layer,
+                                 "the layer features follow the metric ones; set metric too")
         require_positive_int("TaggerConfig", "epochs", self.epochs)
         require_positive_int("TaggerConfig", "returns_per_scan", self.returns_per_scan)
         require_positive_int("TaggerConfig", "batch", self.batch)
@@ -517,6 +670,7 @@ class _ScanReturns:
     features: np.ndarray
     target: np.ndarray
     usable: np.ndarray
+    behind: np.ndarray
     rows: np.ndarray
     cols: np.ndarray
     shape: tuple[int, int]
@@ -526,12 +680,13 @@ class _ScanReturns:
     trajectories: np.ndarray
     labels: np.ndarray
     condition: int
+    layer_ranges: np.ndarray | None  # the scan's ranges, for a layered tagger's marks
 
 
 def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.random.Generator | None,
-                   progress: bool, metric: bool = True) -> Iterator[_ScanReturns]:
+                   progress: bool, metric: bool = True, layer: bool = False) -> Iterator[_ScanReturns]:
     """The obstacle returns of each observation of ``split`` that has a scan (a random ``per_scan``
-    of them when given), with the metric features when ``metric``."""
+    of them when given), with the metric features when ``metric`` and the layer ones when ``layer``."""
     from tqdm import tqdm
 
     from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record, read_manifest
@@ -560,13 +715,15 @@ def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.ran
                     rows, cols, xy, z = rows[pick], cols[pick], xy[pick], z[pick]
                 solid = solid_returns(scan, rows, cols, config)
                 target, usable = tagger_targets(part.lidar_tags[row][rows, cols], names.names, names.pliable)
-                features = return_features(scan, rows, cols, solid, xy, z, metric)
+                behind = target & behind_vegetation(scan, part.lidar_tags[row], rows, cols, names.pliable)
+                features = return_features(scan, rows, cols, solid, xy, z, metric, layer)
                 r, c = np.asarray(scan.ranges_m).shape
                 cand = part.candidates[row].astype(np.float64)
                 times = np.arange(1, part.labels.shape[2] + 1) * float(part.meta.step_dt_s)
-                yield _ScanReturns(features, target, usable, rows, cols, (r, c), scan.azimuth_step()[1], xy,
-                                   cand, predict_trajectory(cand, times), part.labels[row],
-                                   int(part.condition[row]))
+                yield _ScanReturns(features, target, usable, behind, rows, cols, (r, c),
+                                   scan.azimuth_step()[1], xy, cand, predict_trajectory(cand, times),
+                                   part.labels[row], int(part.condition[row]),
+                                   np.asarray(scan.ranges_m) if layer else None)
 
 
 def _check_rates(scans: list[_ScanReturns], obstacle: list[np.ndarray]) -> dict[str, Any]:
@@ -598,12 +755,22 @@ def _point_rates(predicted: np.ndarray, target: np.ndarray) -> dict[str, Any]:
     }
 
 
+def _behind_recall(tagger: ReturnTagger, scans: list[_ScanReturns],
+                   logits: list[np.ndarray]) -> dict[str, Any]:
+    """How many non-pliable returns of ``scans`` lie behind vegetation, and the share the tagger marks."""
+    behind = np.concatenate([s.behind & s.usable for s in scans])
+    marked = np.concatenate([tagger.marks(lg, s.rows, s.cols, s.shape, s.circular, ranges=s.layer_ranges)
+                             & s.usable for lg, s in zip(logits, scans, strict=True)])
+    n = int(behind.sum())
+    return {"returns": n, "recall": float((marked & behind).sum() / n) if n else None}
+
+
 def _tagger_rates(tagger: ReturnTagger, scans: list[_ScanReturns], logits: list[np.ndarray],
                   target: np.ndarray, threshold: float | None = None,
                   min_neighbours: int | None = None) -> dict[str, Any]:
     """The tagger's point rates against ``target`` (the usable returns' targets of ``scans`` in order)
     and its check's rates on ``scans`` (its own settings unless given)."""
-    marked = [tagger.marks(lg, s.rows, s.cols, s.shape, s.circular, threshold, min_neighbours)
+    marked = [tagger.marks(lg, s.rows, s.cols, s.shape, s.circular, threshold, min_neighbours, s.layer_ranges)
               for lg, s in zip(logits, scans, strict=True)]
     e = _point_rates(np.concatenate([m[s.usable] for m, s in zip(marked, scans, strict=True)]), target)
     e["check"] = _check_rates(scans, marked)
@@ -628,14 +795,16 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
     cfg = config or TaggerConfig()
     data_dir = Path(data_dir)
     rng = np.random.default_rng(cfg.seed)
-    xs, ys = [], []
-    for s in _split_returns(data_dir, "train", cfg.returns_per_scan, rng, progress, cfg.metric):
+    xs, ys, bs = [], [], []
+    for s in _split_returns(data_dir, "train", cfg.returns_per_scan, rng, progress, cfg.metric, cfg.layer):
         xs.append(s.features[s.usable])
         ys.append(s.target[s.usable])
+        bs.append(s.behind[s.usable])
     if not xs or not sum(len(y) for y in ys):
         raise DatasetError(data_dir, "split", "no obstacle returns in the train split")
     x = np.concatenate(xs)
     y = np.concatenate(ys).astype(np.float32)
+    behind = np.concatenate(bs)
     mean = x.mean(axis=0)
     std = np.maximum(x.std(axis=0), 1e-3).astype(np.float32)
     if threads is not None:
@@ -656,6 +825,8 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
     yt = torch.from_numpy(y)
     pos = float(y.mean())
     loss_fn = nn.BCEWithLogitsLoss()
+    weight = None if cfg.behind_weight == 1.0 else torch.from_numpy(
+        np.where(behind, np.float32(cfg.behind_weight), np.float32(1.0)))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     steps = -(-len(yt) // cfg.batch)
     history = []
@@ -671,7 +842,12 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
                 g["lr"] = lr
             idx = order[s * cfg.batch : (s + 1) * cfg.batch]
             opt.zero_grad(set_to_none=True)
-            loss = loss_fn(net(xt[idx])[:, 0], yt[idx])
+            if weight is None:
+                loss = loss_fn(net(xt[idx])[:, 0], yt[idx])
+            else:
+                w = weight[idx]
+                loss = nn.functional.binary_cross_entropy_with_logits(net(xt[idx])[:, 0], yt[idx], weight=w,
+                                                                      reduction="sum") / w.sum()
             loss.backward()
             opt.step()
             total += float(loss.detach()) * len(idx)
@@ -684,10 +860,11 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
         "config": dataclasses.asdict(cfg),
         "train_returns": len(y),
         "train_non_pliable_fraction": pos,
+        "train_behind_vegetation": int(behind.sum()),
         "history": history,
     }
     for split in ("val", "test"):
-        scans = list(_split_returns(data_dir, split, None, None, progress, cfg.metric))
+        scans = list(_split_returns(data_dir, split, None, None, progress, cfg.metric, cfg.layer))
         if not scans:
             continue
         t = np.concatenate([s.target[s.usable] for s in scans])
@@ -697,6 +874,7 @@ def train_tagger(data_dir: str | os.PathLike[str], config: TaggerConfig | None =
         entry["solid_test"]["check"] = _check_rates(scans, [s.features[:, 4] > 0.5 for s in scans])
         entry["every_return_check"] = _check_rates(scans, [np.ones(len(s.xy), bool) for s in scans])
         entry["tagger"] = _tagger_rates(tagger, scans, logits, t)
+        entry["tagger"]["behind_vegetation"] = _behind_recall(tagger, scans, logits)
         if split == "val":  # what other settings would give (a tagger's settings are chosen on val)
             entry["settings"] = {f"threshold {p:g}, min_neighbours {n}": _tagger_rates(tagger, scans, logits,
                                                                                         t, p, n)

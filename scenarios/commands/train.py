@@ -148,7 +148,9 @@ def _cmd_train_tagger(args: argparse.Namespace) -> int:
 
     config = TaggerConfig(epochs=args.epochs, returns_per_scan=args.returns_per_scan, seed=args.seed,
                           threshold=args.threshold, min_neighbours=args.min_neighbours,
-                          metric=not args.ring_features_only)
+                          metric=not args.ring_features_only,
+                          layer=not (args.ring_features_only or args.without_layer_features),
+                          behind_weight=args.behind_weight)
     t0 = time.perf_counter()
     tagger = train_tagger(args.data, config, progress=not args.quiet, threads=args.threads)
     return _print_trained(args, save_tagger(args.out, tagger), t0, tagger.report)
@@ -173,6 +175,12 @@ def _register_train_tagger(sub: Any) -> None:
     p.add_argument("--ring-features-only", action="store_true",
                    help="without the metric features (the neighbourhood at fixed lateral distances): the "
                    "63 ring features of the first taggers, scenarios/models/tagger.npz among them")
+    p.add_argument("--behind-weight", type=float, default=1.0,
+                   help="loss weight of the non-pliable returns behind grass or leaves (default 1: as every "
+                   "other return)")
+    p.add_argument("--without-layer-features", action="store_true",
+                   help="without the layer features (where a return lies in range among those around it: "
+                   "a bush behind tall grass): the 90 features of scenarios/models/tagger-metric.npz")
     _add_run_options(p)
     p.set_defaults(func=_cmd_train_tagger)
 

@@ -11,16 +11,20 @@ import numpy as np
 import pytest
 import torch
 
+from graspe.errors import ParameterError
 from graspe.fusion.prior import TAGGED_CHECKS, GeometryPriorParams, geometry_prior
 from graspe.fusion.synthetic import Cylinder, GrassVolume, synthetic_dataset, synthetic_scan_with_tags
 from graspe.fusion.tagger import (
     FEATURES,
     HIDDEN,
+    LAYER_FEATURES,
+    LAYERED_FEATURES,
     METRIC_FEATURES,
     RING_FEATURES,
     ReturnTagger,
     TaggerConfig,
     TaggerError,
+    behind_vegetation,
     load_tagger,
     return_features,
     save_tagger,
@@ -97,6 +101,40 @@ def test_the_metric_features_tell_a_stem_from_a_trunk_near_the_robot() -> None:
     assert stem[k + 6] == 1.0 and trunk[k + 6] == 0.0  # a ring above passes over the stem's top
 
 
+def test_the_layer_features_find_a_bush_behind_grass() -> None:
+    """A wide trunk 2.5 m ahead behind 2 m of tall grass: the rays that pass through the grass give
+    the trunk's returns, scattered among the grass's. No return lies behind the trunk's and many share
+    its range; behind most grass returns lie others. The layer features follow the metric ones, which
+    are the same either way, and need them."""
+    cfg = DWAConfig()
+    scan, tags = synthetic_scan_with_tags(np.random.default_rng(0), cylinders=(Cylinder(3.0, 0.0, 0.6, 2.0),),
+                                          grass=(GrassVolume(0.3, 2.3, -2.0, 2.0, 0.9, 1.0),))
+    rows, cols, xy, z = obstacle_cells(scan, cfg)
+    solid = solid_returns(scan, rows, cols, cfg)
+    f = return_features(scan, rows, cols, solid, xy, z, layer=True)
+    assert f.shape == (rows.size, LAYERED_FEATURES) == (rows.size, FEATURES + LAYER_FEATURES)
+    assert np.isfinite(f).all()
+    np.testing.assert_array_equal(f[:, :FEATURES], return_features(scan, rows, cols, solid, xy, z))
+    t = tags[rows, cols]
+    trunk, grass = t == 2, t == 3
+    assert trunk.sum() > 20 and grass.sum() > 20
+    far_6, same_24 = f[:, FEATURES], f[:, FEATURES + 4]
+    assert np.quantile(far_6[trunk], 0.9) == 0.0 < 0.2 < np.median(far_6[grass])
+    assert np.median(same_24[trunk]) > np.median(same_24[grass])
+    assert np.median(f[trunk, -1]) < 0.2 < np.median(f[grass, -1])  # the farthest return around lies behind
+    # by the ground truth, most of the trunk's returns lie behind the grass; without the grass none
+    behind = behind_vegetation(scan, tags, rows, cols, (3,))
+    assert behind[trunk].mean() > 0.5
+    trunk_only = (Cylinder(3.0, 0.0, 0.6, 2.0),)
+    alone, alone_tags = synthetic_scan_with_tags(np.random.default_rng(0), cylinders=trunk_only)
+    r2, c2, _, _ = obstacle_cells(alone, cfg)
+    assert r2.size > 20 and not behind_vegetation(alone, alone_tags, r2, c2, (3,)).any()
+    with pytest.raises(ValueError, match="set metric"):
+        return_features(scan, rows, cols, solid, xy, z, metric=False, layer=True)
+    with pytest.raises(ValueError, match="layer"):
+        TaggerConfig(metric=False)
+
+
 def test_targets_are_the_non_pliable_classes() -> None:
     names = ("ground", "rock", "trunk", "grass", "robot")
     target, usable = tagger_targets(np.array([0, 1, 2, 3, 4, -1]), names, (3,))
@@ -145,13 +183,16 @@ def test_the_tagger_file_round_trips_and_bad_files_are_named(tagger_file: Path, 
     # a tagger of the ring features alone (before stop 33) reads back and takes them alone
     ring = load_tagger(save_tagger(tmp_path / "ring.npz", _constant_tagger(True, RING_FEATURES)))
     scan, _ = _scene(np.random.default_rng(1))
-    assert ring.features == RING_FEATURES and not ring.metric(scan) and tagger.metric(scan)  # type: ignore[arg-type]
+    metric = _constant_tagger(True, FEATURES)
+    assert ring.features == RING_FEATURES and ring.feature_set(scan) == (False, False)  # type: ignore[arg-type]
+    assert metric.feature_set(scan) == (True, False) and tagger.feature_set(scan) == (True, True)  # type: ignore[arg-type]
+    assert load_tagger(save_tagger(tmp_path / "metric.npz", metric)).features == FEATURES
     assert ring.tag_scan(scan, DWAConfig())[2].all()  # type: ignore[arg-type]
     odd = save_tagger(tmp_path / "odd.npz", _constant_tagger(True, 40))
     with pytest.raises(TaggerError, match="takes 40 features"):
         load_tagger(odd)
     with pytest.raises(ValueError, match="takes 40 features"):
-        _constant_tagger(True, 40).metric(scan)  # type: ignore[arg-type]
+        _constant_tagger(True, 40).feature_set(scan)  # type: ignore[arg-type]
 
 
 def test_the_tagged_rows_check_the_returns_the_tagger_marks() -> None:
@@ -228,7 +269,7 @@ def test_a_model_trained_with_the_tagger_carries_it(data: Path, tagger_file: Pat
     ckpt = load_checkpoint(out)
     tagger = load_tagger(tagger_file)
     assert ckpt.prior.tagged and ckpt.config["prior_tagger_digest"] == tagger.digest()
-    assert ckpt.prior.tagger_features == FEATURES == tagger.features
+    assert ckpt.prior.tagger_features == LAYERED_FEATURES == tagger.features
     predictor = ckpt.predictor()
     assert predictor.tagger == tagger and predictor.net.traj_net.extra_features == 3 * ckpt.graph.horizon
     split = prepare_split(data, "test", predictor.preprocessor, "", progress=False)
@@ -320,11 +361,21 @@ def test_the_train_tagger_command(data: Path, tmp_path: Path, capsys: pytest.Cap
     tagger = load_tagger(out)
     assert printed["out"] == str(out) and "check" in printed["test"]["tagger"]
     assert tagger.min_neighbours == 1 and abs(tagger.threshold - 0.8) < 1e-6
-    assert tagger.features == FEATURES and printed["config"]["metric"] is True
+    assert tagger.features == LAYERED_FEATURES
+    assert printed["config"]["metric"] is printed["config"]["layer"] is True
     ring = tmp_path / "ring.npz"
     assert main([*args[:4], str(ring), *args[5:], "--ring-features-only"]) == 0
     capsys.readouterr()
     assert load_tagger(ring).features == RING_FEATURES
+    metric = tmp_path / "metric.npz"
+    assert main([*args[:4], str(metric), *args[5:], "--without-layer-features", "--behind-weight", "5"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert load_tagger(metric).features == FEATURES and report["config"]["behind_weight"] == 5.0
+    behind = report["test"]["tagger"]["behind_vegetation"]
+    assert report["train_behind_vegetation"] >= 0 and behind["returns"] >= 0
+    assert behind["recall"] is None or 0.0 <= behind["recall"] <= 1.0
+    with pytest.raises(ParameterError, match="behind_weight"):
+        TaggerConfig(behind_weight=0.0)
     bad = tmp_path / "bad.npz"
     assert main(["train-tagger", "--data", str(data), "--out", str(bad), "--threshold", "1.5"]) == 2
     assert "threshold" in capsys.readouterr().err and not bad.exists()
@@ -355,3 +406,27 @@ def test_the_tags_of_the_last_scan_are_kept_for_the_same_call(tagger_file: Path)
                                   fresh.tag_returns(other, o_rows, o_cols, o_xy, o_z, o_solid))  # type: ignore[arg-type]
     copy_ = pickle.loads(pickle.dumps(trained))
     assert copy_ == trained and copy_._last == []
+
+
+def test_a_layered_taggers_run_counts_the_marks_in_the_returns_layer() -> None:
+    """The rays that reach a bush through grass are scattered: marks every third column of a ring
+    have no marked neighbour within two columns, so the ring's run drops them; in their layer (the
+    same range, six columns to each side, on the ring and the rings beside it) they have four and
+    stay. A lone mark, or marks at other ranges, still go."""
+    tagger = _constant_tagger(True, LAYERED_FEATURES)
+    shape = (16, 120)
+    ranges = np.full(shape, np.nan, np.float32)
+    cols = np.arange(30, 60, 3)
+    rows = np.full(cols.size, 8)
+    ranges[8, cols] = 2.5
+    lone_r, lone_c = np.array([3]), np.array([90])
+    ranges[3, 90] = 4.0
+    far_r, far_c = np.array([8, 8]), np.array([70, 73])
+    ranges[8, [70, 73]] = [1.0, 3.0]  # three columns apart, but 2 m apart in range
+    rows, cols = np.concatenate([rows, lone_r, far_r]), np.concatenate([cols, lone_c, far_c])
+    logits = np.full(rows.size, 10.0)
+    ring = tagger.marks(logits, rows, cols, shape, True, min_neighbours=2)
+    layer = tagger.marks(logits, rows, cols, shape, True, min_neighbours=2, ranges=ranges)
+    assert not ring.any()
+    np.testing.assert_array_equal(layer, [True] * 10 + [False] * 3)
+    assert tagger.marks(logits, rows, cols, shape, True, min_neighbours=0, ranges=ranges).all()
