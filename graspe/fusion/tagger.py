@@ -20,7 +20,16 @@ to 0.03 at the same margin). The tagger learns that split from the collection's 
   The metric features are the range steps to the returns 0.05, 0.1, 0.2, 0.35 and 0.5 m to each side
   (and whether they exist), the width of the run of returns continuous with this one along its ring
   (to either side and in all, in metres), and of the rings in its column that meet the same object, the
-  highest and lowest height, their share, and whether a ring above passes over it.
+  highest and lowest height, their share, and whether a ring above passes over it;
+- with the layer features (the default of ``graspe train-tagger``; a tagger of the 90 features above
+  reads and tags as before): where the return lies in range among the returns around it. A ray into
+  tall grass returns from a random depth of it or passes through to what stands behind, so the returns
+  of a bush behind grass are scattered among the grass's: no return lies behind them and several
+  share their range, while most grass returns have returns behind them (:func:`_layer_features`).
+  Such returns are about one in a hundred non-pliable returns of a collection; ``TaggerConfig``'s
+  ``behind_weight`` weighs them up in the loss (:func:`behind_vegetation` finds them by the ground
+  truth), and a layered tagger's run of marks is counted in the return's layer, not side by side
+  (:meth:`ReturnTagger.marks`).
 
 Its features are numpy arithmetic and its products run in torch on the caller's threads (a few
 thousand returns a scan); it trains in about three minutes on two cores (:func:`train_tagger`). Its
