@@ -211,6 +211,22 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
     return out
 
 
+def _padded(ranges: np.ndarray, w: int, circular: bool) -> np.ndarray:
+    """``ranges`` with ``w`` columns more on each side (the ring's other end where it is circular, NaN
+    where not) and a NaN ring below the first and above the last: ring r, column c at r + 1, c + w."""
+    cols = ((0, 0), (w, w))
+    inner = np.pad(ranges, cols, mode="wrap") if circular else np.pad(ranges, cols, constant_values=np.nan)
+    return np.pad(inner, ((1, 1), (0, 0)), constant_values=np.nan)
+
+
+def _windows(padded: np.ndarray, w: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``(N, 2 w + 1)`` the ranges of the columns ``-w .. w`` about ``(rows, cols)`` (rings of the
+    unpadded scan, -1 and its ring count allowed) in a scan :func:`_padded` by ``w``."""
+    view = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1, axis=1)
+    out: np.ndarray = view[rows + 1, cols]
+    return out
+
+
 def _layer_features(out: np.ndarray, k: int, ranges: np.ndarray, rows: np.ndarray, cols: np.ndarray,
                     r0: np.ndarray, circular: bool) -> None:
     """Write the :data:`LAYER_FEATURES` columns of :func:`return_features` into ``out`` from column ``k``
@@ -222,48 +238,28 @@ def _layer_features(out: np.ndarray, k: int, ranges: np.ndarray, rows: np.ndarra
     shares behind it and at its range among the returns of the rings above and below within
     ``_LAYER_RING_WINDOW`` columns; then how far behind it the farthest return of the widest window
     lies (clipped to 3 m)."""
-    n_rings, n_cols = ranges.shape
-
-    def window(ring: np.ndarray, w: int) -> np.ndarray:
-        offsets = np.array([o for o in range(-w, w + 1) if o != 0])
-        c = cols[:, None] + offsets[None, :]
-        if circular:
-            return ranges[ring[:, None], c % n_cols]
-        inside = (c >= 0) & (c < n_cols) & (ring >= 0)[:, None] & (ring < n_rings)[:, None]
-        got = ranges[np.clip(ring, 0, n_rings - 1)[:, None], np.clip(c, 0, n_cols - 1)]
-        return np.where(inside, got, np.float32(np.nan))
-
-    def shares(win: np.ndarray, slots: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        there = np.isfinite(win)
-        with np.errstate(invalid="ignore"):
-            step = win - r0[:, None]
-            far = (there & (step > _LAYER_FAR_M)).sum(axis=1) / slots
-            same = (there & (np.abs(step) < _LAYER_SAME_M)).sum(axis=1) / slots
-        return far, same, there.sum(axis=1) / slots
-
-    widest = None
-    for w in LAYER_WINDOWS:
-        win = window(rows, w)
-        out[:, k], out[:, k + 1], out[:, k + 2] = shares(win, 2 * w)
-        k += 3
-        widest = win
-    slots = 0
-    wins = []
-    for d in (-1, 1):
-        ring = rows + d
-        if circular:  # the rings above the top and below the bottom one have no returns
-            win = window(np.clip(ring, 0, n_rings - 1), _LAYER_RING_WINDOW)
-            win = np.where(((ring >= 0) & (ring < n_rings))[:, None], win, np.float32(np.nan))
-        else:
-            win = window(ring, _LAYER_RING_WINDOW)
-        wins.append(win)
-        slots += 2 * _LAYER_RING_WINDOW
-    far, same, _ = shares(np.concatenate(wins, axis=1), slots)
-    out[:, k], out[:, k + 1] = far, same
-    assert widest is not None
+    wide = max(LAYER_WINDOWS)
+    padded = _padded(ranges, wide, circular)
+    # NaN where there is no return: neither behind nor at it; column `wide` is the return itself
+    step = _windows(padded, wide, rows, cols) - r0[:, None]
     with np.errstate(invalid="ignore"):
-        behind = np.where(np.isfinite(widest), widest - r0[:, None], 0.0).max(axis=1)
-    out[:, k + 2] = np.clip(behind, 0.0, _STEP_CLIP_M)
+        far, same = step > _LAYER_FAR_M, np.abs(step) < _LAYER_SAME_M
+    there = ~np.isnan(step)
+    for w in LAYER_WINDOWS:
+        inner = slice(wide - w, wide + w + 1)  # the return counts at its range and as there, not beside
+        out[:, k] = np.count_nonzero(far[:, inner], axis=1) / (2 * w)
+        out[:, k + 1] = (np.count_nonzero(same[:, inner], axis=1) - 1) / (2 * w)
+        out[:, k + 2] = (np.count_nonzero(there[:, inner], axis=1) - 1) / (2 * w)
+        k += 3
+    n = _LAYER_RING_WINDOW
+    sides = np.r_[wide - n : wide, wide + 1 : wide + n + 1]  # the return's column itself is left out
+    beside = np.concatenate([_windows(padded, wide, rows + d, cols)[:, sides] for d in (-1, 1)], axis=1)
+    beside -= r0[:, None]
+    with np.errstate(invalid="ignore"):
+        out[:, k] = np.count_nonzero(beside > _LAYER_FAR_M, axis=1) / (4 * n)
+        out[:, k + 1] = np.count_nonzero(np.abs(beside) < _LAYER_SAME_M, axis=1) / (4 * n)
+    # the farthest return of the widest window behind the return (the return itself at 0)
+    out[:, k + 2] = np.minimum(np.fmax.reduce(step, axis=1), _STEP_CLIP_M)
 
 
 def _metric_features(out: np.ndarray, k: int, ranges: np.ndarray, elevation: np.ndarray, rows: np.ndarray,
@@ -432,19 +428,13 @@ class ReturnTagger:
         count = np.zeros(rows.size, dtype=np.int64)
         if ranges is not None:
             marked_ranges = np.where(grid, np.asarray(ranges, np.float32), np.float32(np.nan))
-            r0 = marked_ranges[rows, cols]
-            for d in (-1, 0, 1):
-                ring = rows + d
-                on = (ring >= 0) & (ring < shape[0])
-                for o in range(-LAYER_RUN_COLUMNS, LAYER_RUN_COLUMNS + 1):
-                    if d == 0 and o == 0:
-                        continue
-                    c = cols + o
-                    ok = on & (np.ones(c.shape, bool) if circular else (c >= 0) & (c < shape[1]))
-                    got = marked_ranges[np.where(ok, ring, 0), np.where(ok, c % shape[1], 0)]
-                    with np.errstate(invalid="ignore"):
-                        count += ok & (np.abs(got - r0) < _LAYER_RUN_M)
-            return marked & (count >= need)
+            padded = _padded(marked_ranges, LAYER_RUN_COLUMNS, circular)
+            got = np.concatenate([_windows(padded, LAYER_RUN_COLUMNS, rows + d, cols) for d in (-1, 0, 1)],
+                                 axis=1)
+            with np.errstate(invalid="ignore"):  # unmarked neighbours are NaN
+                near = np.abs(got - marked_ranges[rows, cols][:, None]) < _LAYER_RUN_M
+            # a marked return counts itself once
+            return marked & (np.count_nonzero(near, axis=1) - 1 >= need)
         for o in range(-RUN_COLUMNS, RUN_COLUMNS + 1):
             if o == 0:
                 continue
