@@ -593,8 +593,8 @@ def behind_vegetation(scan: LidarScan, tags: np.ndarray, rows: np.ndarray, cols:
     """``(N,)`` bool: whether the returns at ``(rows, cols)`` lie behind pliable vegetation by the
     ground truth ``tags`` of the scan's cells: at least :data:`BEHIND_MIN` of the
     :data:`BEHIND_WINDOW` columns to each side on the return's ring hold pliable returns (codes
-    ``pliable``) nearer than it by more than 0.15 m (the rays beside it stopped in grass or leaves,
-    its own passed through)."""
+    ``pliable``) nearer than it by more than ``_LAYER_FAR_M`` (0.15 m): the rays beside it stopped in
+    grass or leaves, its own passed through."""
     ranges = np.asarray(scan.ranges_m, dtype=np.float32)
     tags = np.asarray(tags)
     n_cols = ranges.shape[1]
@@ -607,7 +607,7 @@ def behind_vegetation(scan: LidarScan, tags: np.ndarray, rows: np.ndarray, cols:
     r, t = ranges[rows[:, None], c], tags[rows[:, None], c]
     with np.errstate(invalid="ignore"):
         nearer = (inside & np.isin(t, np.asarray(pliable, dtype=t.dtype))
-                  & (r < ranges[rows, cols][:, None] - 0.15))
+                  & (r < ranges[rows, cols][:, None] - _LAYER_FAR_M))
     out: np.ndarray = nearer.sum(axis=1) >= BEHIND_MIN
     return out
 
