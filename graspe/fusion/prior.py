@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from graspe.fusion.tagger import FEATURES, LAYERED_FEATURES, RING_FEATURES
+from graspe.fusion.tagger import FEATURE_COUNTS, RING_FEATURES
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -188,9 +188,9 @@ class GeometryPriorParams:
         if not (isinstance(per, int | float) and not isinstance(per, bool) and 0.0 <= per <= 10.0):
             raise ValueError(f"GeometryPriorParams.memory_period_s: expected a time in [0, 10] s, "
                              f"got {per!r}")
-        if self.tagger_features not in (RING_FEATURES, FEATURES, LAYERED_FEATURES):
-            raise ValueError(f"GeometryPriorParams.tagger_features: expected {RING_FEATURES}, {FEATURES} or "
-                             f"{LAYERED_FEATURES}, got {self.tagger_features!r}")
+        if self.tagger_features not in FEATURE_COUNTS:
+            raise ValueError(f"GeometryPriorParams.tagger_features: expected one of {FEATURE_COUNTS}, "
+                             f"got {self.tagger_features!r}")
         if not (isinstance(self.camera_width, int) and self.camera_width >= 1):
             raise ValueError(f"GeometryPriorParams.camera_width: expected a positive int, "
                              f"got {self.camera_width!r}")

@@ -65,6 +65,7 @@ if TYPE_CHECKING:
 __all__ = [
     "COLUMN_OFFSETS",
     "FEATURES",
+    "FEATURE_COUNTS",
     "HIDDEN",
     "LATERAL_OFFSETS_M",
     "LAYERED_FEATURES",
@@ -134,6 +135,8 @@ RING_FEATURES = _n_features(16, metric=False)
 """Features of a return of a 16-ring scan without the metric ones (the first taggers)."""
 LAYERED_FEATURES = _n_features(16, layer=True)
 """Features of a return of a 16-ring scan with the metric and the layer ones."""
+FEATURE_COUNTS: tuple[int, ...] = (RING_FEATURES, FEATURES, LAYERED_FEATURES)
+"""The feature counts a tagger of a 16-ring scan may take: ring, metric, layer."""
 
 
 def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: np.ndarray,
@@ -481,10 +484,11 @@ class ReturnTagger:
                 and all(np.array_equal(a, b) for a, b in zip(last[2], given, strict=True))):
             out: np.ndarray = last[3]
             return out
-        logits = self.logits(return_features(scan, rows, cols, solid, xy, z, *self.feature_set(scan)))
+        metric, layer = self.feature_set(scan)
+        logits = self.logits(return_features(scan, rows, cols, solid, xy, z, metric, layer))
         shape = np.asarray(scan.ranges_m).shape
         grid, circular = (shape[0], shape[1]), scan.azimuth_step()[1]
-        layered = np.asarray(scan.ranges_m) if self.feature_set(scan)[1] else None
+        layered = np.asarray(scan.ranges_m) if layer else None
         marks = [self.marks(logits, rows, cols, grid, circular, p, ranges=layered) for p in (None, *levels)]
         out = np.stack(marks).reshape(len(marks), rows.size)
         out.setflags(write=False)
@@ -560,7 +564,7 @@ def load_tagger(path: str | os.PathLike[str]) -> ReturnTagger:
         tagger = ReturnTagger.from_arrays(d, report)
     except (KeyError, ValueError, TypeError) as exc:
         raise TaggerError(path, f"malformed ({exc})") from exc
-    if tagger.features not in (LAYERED_FEATURES, FEATURES, RING_FEATURES):
+    if tagger.features not in FEATURE_COUNTS:
         raise TaggerError(path, f"takes {tagger.features} features, this code computes {LAYERED_FEATURES} "
                                 f"({FEATURES} without the layer ones, {RING_FEATURES} without the metric "
                                 "ones)")
@@ -596,19 +600,13 @@ def behind_vegetation(scan: LidarScan, tags: np.ndarray, rows: np.ndarray, cols:
     ``pliable``) nearer than it by more than ``_LAYER_FAR_M`` (0.15 m): the rays beside it stopped in
     grass or leaves, its own passed through."""
     ranges = np.asarray(scan.ranges_m, dtype=np.float32)
-    tags = np.asarray(tags)
-    n_cols = ranges.shape[1]
     rows = np.asarray(rows, dtype=np.int64)
     cols = np.asarray(cols, dtype=np.int64)
-    offsets = np.array([o for o in range(-BEHIND_WINDOW, BEHIND_WINDOW + 1) if o != 0])
-    c = cols[:, None] + offsets[None, :]
-    inside = np.ones(c.shape, bool) if scan.azimuth_step()[1] else (c >= 0) & (c < n_cols)
-    c = c % n_cols
-    r, t = ranges[rows[:, None], c], tags[rows[:, None], c]
-    with np.errstate(invalid="ignore"):
-        nearer = (inside & np.isin(t, np.asarray(pliable, dtype=t.dtype))
-                  & (r < ranges[rows, cols][:, None] - _LAYER_FAR_M))
-    out: np.ndarray = nearer.sum(axis=1) >= BEHIND_MIN
+    vegetation = np.where(np.isin(np.asarray(tags), np.asarray(pliable)), ranges, np.float32(np.nan))
+    win = _windows(_padded(vegetation, BEHIND_WINDOW, scan.azimuth_step()[1]), BEHIND_WINDOW, rows, cols)
+    with np.errstate(invalid="ignore"):  # the return's own column is never nearer than itself
+        nearer = win < ranges[rows, cols][:, None] - _LAYER_FAR_M
+    out: np.ndarray = np.count_nonzero(nearer, axis=1) >= BEHIND_MIN
     return out
 
 
