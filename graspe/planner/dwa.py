@@ -104,7 +104,7 @@ DecisionMode = Literal[
 
 # -- configuration --------------------------------------------------------------------------------
 PLANNER_PRESETS = ("default", "cautious", "solid", "tracked-turn", "tracked-memory", "tracked-memory-tagged",
-                   "tracked-memory-tagged-distance")
+                   "tracked-memory-tagged-distance", "tracked-memory-tagged-distance-success")
 """Names of :meth:`DWAConfig.preset` (``graspe run/reproduce/trace --planner``)."""
 
 
@@ -253,6 +253,15 @@ class DWAConfig:
         solid_creep: Whether the creep of item 9 (``lidar_blocked``) must be admissible against the
             solid returns, as with ``solid_va``, without ``solid_va``'s V_a for an unreliable scan
             (False, the default; not in the paper).
+        success_weight: Weight of a candidate's min(E_hat) in Q (0, the default: Algorithm 1, where
+            E_hat only gates; not in the paper): ``Q + success_weight min(E_hat)`` ranks the
+            candidates, and the e_th gate still applies. Algorithm 1 takes the best-Q candidate that
+            passes e_th however narrowly, so the straight candidate the model is unsure of (0.6) wins
+            over the turn it is sure of (0.9) because it heads for the goal. In Scenario 4 the bush
+            behind the grass is seen late and in part: the model's scores of the candidates that clip
+            it fall to 0.6-0.8 and stay above e_th, and the robot drove into it in 12 of 20 trials.
+            Q's terms each lie in [0, 1], so 5 makes a difference of 0.1 in min(E_hat) weigh as much
+            as about 0.2 of the heading term (preset ``tracked-memory-tagged-distance-success``).
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
         blocked_creep_mps: Creep speed for a cycle in which the LiDAR admits no velocity but GrASPE
             passes some [m/s]: at or below it, V_a and ``dist`` are dropped for the cycle and only
@@ -319,6 +328,7 @@ class DWAConfig:
     backoff_mps: float = 0.0
     backoff_max_m: float = 0.5
     solid_creep: bool = False
+    success_weight: float = 0.0
     weights: PlannerParams = field(default_factory=PlannerParams)
     blocked_creep_mps: float = 0.3
     recovery_w_radps: float = 0.5
@@ -374,6 +384,7 @@ class DWAConfig:
         require_range(name, "turn_memory_s", self.turn_memory_s, 0.0, 60.0)
         require_range(name, "backoff_mps", self.backoff_mps, 0.0, self.v_max_mps)
         require_range(name, "backoff_max_m", self.backoff_max_m, 0.0, 100.0)
+        require_range(name, "success_weight", self.success_weight, 0.0, 100.0)
         if self.recovery_w_radps > self.w_max_radps:
             raise ParameterError(
                 name, "recovery_w_radps", self.recovery_w_radps,
@@ -407,7 +418,9 @@ class DWAConfig:
         0.1 m more margin, ``memory_va``) or ``tracked-memory-tagged`` (``tracked-memory`` whose
         obstacles are the returns the predictor's tagger marks, ``tagged_obstacles``) or
         ``tracked-memory-tagged-distance`` (``tracked-memory`` whose distance term alone sees the
-        tagged returns, ``tagged_distance``).
+        tagged returns, ``tagged_distance``) or ``tracked-memory-tagged-distance-success``
+        (``tracked-memory-tagged-distance`` whose Q counts the candidate's min(E_hat),
+        ``success_weight = 5``).
 
         Raises:
             ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
@@ -427,6 +440,8 @@ class DWAConfig:
             return dataclasses.replace(cls.preset("tracked-memory"), tagged_obstacles=True)
         if name == "tracked-memory-tagged-distance":
             return dataclasses.replace(cls.preset("tracked-memory"), tagged_distance=True)
+        if name == "tracked-memory-tagged-distance-success":
+            return dataclasses.replace(cls.preset("tracked-memory-tagged-distance"), success_weight=5.0)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
@@ -954,7 +969,7 @@ class CandidateScore:
         v_mps, w_radps: The candidate ``(v, w)``.
         heading, velocity, distance: The normalised terms of Q, each in [0, 1] (``distance`` is
             reported even when the term is dropped from Q).
-        q: Q(v, w) as used for the ranking.
+        q: Q(v, w) as used for the ranking (with ``success_weight`` min(E_hat) added).
         free_distance_m: Free path on the arc before the footprint meets an obstacle [m] (``inf``:
             free over the horizon).
         admissible: Whether it is in V_a (against the solid returns alone when an unreliable scan
@@ -1470,7 +1485,8 @@ class DWAPlanner:
         heading = heading_term(traj, goal_fp, c.weights.d_th)
         velocity = velocity_term(cand, c.v_max_mps)
         distance = distance_term(free_d, c.distance_cap_m)
-        q = objective(heading, velocity, distance if lidar_trusted else None, c.weights)
+        q = self._with_success(objective(heading, velocity, distance if lidar_trusted else None, c.weights),
+                               e_min)
         progress = cand[:, 0] >= c.min_speed_mps - 1e-12
         in_vr = progress & (admissible if lidar_trusted or solid_va or memory_va else True)
         chosen, rejected = select_candidate(q, in_vr, e_min, c.weights.e_th)
@@ -1485,7 +1501,7 @@ class DWAPlanner:
                 creep &= self._solid_admissible(cand, half, timings)
             elif c.solid_creep and lidar is not None:
                 creep &= self._admissible(cand, self._solid_obstacles(lidar, half), half.speed)[1]
-            q_creep = objective(heading, velocity, None, c.weights)
+            q_creep = self._with_success(objective(heading, velocity, None, c.weights), e_min)
             chosen, rejected = select_candidate(q_creep, creep, e_min, c.weights.e_th)
             if chosen is not None:
                 blocked, q, in_vr = True, q_creep, creep
@@ -1541,6 +1557,11 @@ class DWAPlanner:
         )
 
     # -- internals ---------------------------------------------------------------------------------
+    def _with_success(self, q: np.ndarray, e_min: np.ndarray | None) -> np.ndarray:
+        """Q with ``success_weight`` min(E_hat) added (Q itself without a predictor or the weight)."""
+        w = self.config.success_weight
+        return q if e_min is None or w == 0.0 else q + w * e_min
+
     def _stop(
         self, mode: DecisionMode, d_goal: float, stale: list[str], timings: dict[str, float], t0: float
     ) -> Decision:

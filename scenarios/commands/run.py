@@ -136,7 +136,8 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
                         "turn, and V_a kept against the remembered obstacles, a low rock in the "
                         "blind zone, while the scan is unreliable), tracked-memory-tagged (its "
                         "obstacles the returns the model's return tagger marks; for the methods whose "
-                        "model has one) or tracked-memory-tagged-distance (only its distance term's); "
+                        "model has one), tracked-memory-tagged-distance (only its distance term's) or "
+                        "tracked-memory-tagged-distance-success (that, with 5 min(E_hat) added to Q); "
                         "all but default are not in the paper, and the tables name the methods "
                         "METHOD+PRESET (METHOD+tracked-memory)")
 

@@ -494,6 +494,42 @@ def test_e_th_gate_rejects_low_e_hat_and_picks_best_passing() -> None:
     assert len(predictor.calls) == 1 and predictor.calls[0][1].shape == (CFG.k, 2)
 
 
+def _sure_of_the_turns(c: np.ndarray) -> np.ndarray:
+    """E_hat of a model unsure of the candidates that head for the goal (0.6, just above e_th) and sure
+    of the left turns (0.9); the right turns fail the gate narrowly (0.55)."""
+    e = np.full((c.shape[0], 10), 0.6, np.float32)
+    e[c[:, 1] > 0.2] = 0.9
+    e[c[:, 1] < -0.2] = 0.55
+    return e
+
+
+def test_success_weight_prefers_the_candidates_the_model_is_sure_of() -> None:
+    """Algorithm 1 takes the best-Q candidate that passes e_th however narrowly; with ``success_weight``
+    Q counts min(E_hat), so a left turn the model is sure of wins over heading straight for the goal,
+    the reported Q is the ranking's, and the gate still keeps out the right turns below e_th."""
+    obs = observation(v=0.5, lidar=empty_scan())
+    plain = DWAPlanner().plan(obs, GOAL_AHEAD, FakePredictor(_sure_of_the_turns))
+    assert plain.mode == "best_q" and abs(plain.w_radps) < 0.2
+    weighted = DWAPlanner(DWAConfig(success_weight=5.0)).plan(obs, GOAL_AHEAD,
+                                                              FakePredictor(_sure_of_the_turns))
+    assert weighted.mode == "best_q" and weighted.w_radps > 0.2
+    chosen = weighted.candidates[weighted.chosen]
+    for a, b in zip(plain.candidates, weighted.candidates, strict=True):
+        assert b.q == pytest.approx(a.q + 5.0 * a.e_min)
+    assert chosen.q == max(c.q for c in weighted.candidates if c.in_search_space)
+    # the weight never lets a candidate below e_th through: with the goal to the right and no left turn
+    # the model is sure of, the right turns (0.55) lead Q even with the weight, and the gate passes them
+    # over...
+    unsure = FakePredictor(lambda c: np.minimum(_sure_of_the_turns(c), 0.6))
+    right = DWAPlanner(DWAConfig(success_weight=5.0)).plan(obs, (2.0, -10.0), unsure)
+    assert right.mode == "e_th_gate" and right.rejected_by_e_th > 0
+    assert right.candidates[right.chosen].passes_e_th
+    # ...and without a predictor (the LiDAR-only DWA) the weight changes nothing
+    lidar_only = DWAPlanner(DWAConfig(success_weight=5.0)).plan(obs, GOAL_AHEAD)
+    unweighted = DWAPlanner().plan(obs, GOAL_AHEAD)
+    assert [c.q for c in lidar_only.candidates] == [c.q for c in unweighted.candidates]
+
+
 def _algorithm1_one_at_a_time(
     decision: object, predictor: FakePredictor, obs: Observation, e_th: float
 ) -> int | None:
@@ -841,7 +877,8 @@ def test_prediction_with_wrong_row_count_is_refused() -> None:
 @pytest.mark.parametrize(
     "field, value",
     [("v_max_mps", 0.0), ("n_w", 0), ("r_th", 1.5), ("a_v_mps2", math.nan), ("v_min_mps", 2.0),
-     ("obstacle_min_height_m", 1.5), ("recovery_w_radps", 3.0), ("min_speed_mps", -0.1)],
+     ("obstacle_min_height_m", 1.5), ("recovery_w_radps", 3.0), ("min_speed_mps", -0.1),
+     ("success_weight", -1.0), ("success_weight", math.nan)],
 )
 def test_config_rejects_bad_fields(field: str, value: float) -> None:
     """A DWAConfig field outside its range raises ParameterError naming that field."""
@@ -889,7 +926,8 @@ def test_presets_name_the_planner_configurations() -> None:
     from graspe.planner.dwa import PLANNER_PRESETS
 
     assert PLANNER_PRESETS == ("default", "cautious", "solid", "tracked-turn", "tracked-memory",
-                               "tracked-memory-tagged", "tracked-memory-tagged-distance")
+                               "tracked-memory-tagged", "tracked-memory-tagged-distance",
+                               "tracked-memory-tagged-distance-success")
     assert DWAConfig.preset("default") == DWAConfig()
     assert DWAConfig.preset("cautious") == DWAConfig.cautious()
     assert DWAConfig.preset("solid") == DWAConfig(solid_obstacles=True)
@@ -902,6 +940,9 @@ def test_presets_name_the_planner_configurations() -> None:
     )
     assert DWAConfig.preset("tracked-memory-tagged-distance") == dataclasses.replace(
         DWAConfig.preset("tracked-memory"), tagged_distance=True
+    )
+    assert DWAConfig.preset("tracked-memory-tagged-distance-success") == dataclasses.replace(
+        DWAConfig.preset("tracked-memory-tagged-distance"), success_weight=5.0
     )
     known = ", ".join(PLANNER_PRESETS)
     with pytest.raises(ParameterError, match=f"expected one of {known}"):
