@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
@@ -59,3 +60,23 @@ def test_scenario2_graspe_keeps_going_while_the_camera_is_occluded() -> None:
     last = cycles.index(occluded[-1])
     xs = [p[0] for p in rec["trajectory"]]
     assert max(xs[last:]) > 6.3  # through the curtain (x = 5.85-6.15)
+
+
+@pytest.mark.slow
+def test_scenario4_the_success_term_passes_the_bush_behind_the_grass() -> None:
+    """In Scenario 4 the bush just beyond the tall grass (r 0.75 m at (15.0, -1.3)) is seen late and in
+    part; under ``tracked-memory-tagged-distance`` the model's scores of the candidates that clip it stay
+    above e_th and Q's heading term takes them: graspe-prior-layer drives into it in trial 0. With Q
+    counting min(E_hat) (``tracked-memory-tagged-distance-success``) the robot turns by it and reaches
+    the goal."""
+    def episode(planner: str) -> dict:  # type: ignore[type-arg]
+        return run_episode(EpisodeTask("s4-lowlight-v1", "graspe-prior-layer", 0, 0, planner=planner))
+
+    gated = episode("tracked-memory-tagged-distance")
+    assert not gated["success"] and gated["failure"] == "collision:bush"
+    weighted = episode("tracked-memory-tagged-distance-success")
+    assert weighted["success"], weighted["failure"]
+    # by it, not through it: the body's centre keeps more than its half width (0.3 m with the legs) off
+    # the bush's outline all the way past it
+    beside = [math.hypot(x - 15.0, y + 1.3) for x, y in weighted["trajectory"] if 14.0 <= x <= 16.0]
+    assert beside and min(beside) > 0.75 + 0.3
