@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import pytest
 
@@ -69,7 +70,7 @@ def test_scenario4_the_success_term_passes_the_bush_behind_the_grass() -> None:
     above e_th and Q's heading term takes them: graspe-prior-layer drives into it in trial 0. With Q
     counting min(E_hat) (``tracked-memory-tagged-distance-success``) the robot turns by it and reaches
     the goal."""
-    def episode(planner: str) -> dict:  # type: ignore[type-arg]
+    def episode(planner: str) -> dict[str, Any]:
         return run_episode(EpisodeTask("s4-lowlight-v1", "graspe-prior-layer", 0, 0, planner=planner))
 
     gated = episode("tracked-memory-tagged-distance")
