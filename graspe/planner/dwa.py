@@ -258,9 +258,9 @@ class DWAConfig:
             candidates, and the e_th gate still applies. Algorithm 1 takes the best-Q candidate that
             passes e_th however narrowly, so the straight candidate the model is unsure of (0.6) wins
             over the turn it is sure of (0.9) because it heads for the goal. In Scenario 4 the bush
-            behind the grass is seen late and in part: the model's scores of the candidates that clip
-            it fall to about 0.6 and stay above e_th, those of the turns by it are 0.85-0.9, and the
-            heading term drove the robot into it in 12 of 20 trials.
+            behind the grass is seen late and in part: in most cycles of the last second the model
+            scores the candidates that clip it below the turns by it, but above e_th, and the heading
+            term drove the robot into it in 12 of 20 trials.
             Q's terms each lie in [0, 1], so 5 makes a difference of 0.1 in min(E_hat) weigh as much
             as about 0.2 of the heading term (preset ``tracked-memory-tagged-distance-success``).
         weights: γ1, γ2, γ3, e_th and d_th (the paper's PlannerParams).
