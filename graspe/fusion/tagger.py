@@ -428,7 +428,6 @@ class ReturnTagger:
             return marked
         grid = np.zeros(shape, dtype=bool)
         grid[rows[marked], cols[marked]] = True
-        count = np.zeros(rows.size, dtype=np.int64)
         if ranges is not None:
             marked_ranges = np.where(grid, np.asarray(ranges, np.float32), np.float32(np.nan))
             padded = _padded(marked_ranges, LAYER_RUN_COLUMNS, circular)
@@ -438,6 +437,7 @@ class ReturnTagger:
                 near = np.abs(got - marked_ranges[rows, cols][:, None]) < _LAYER_RUN_M
             # a marked return counts itself once
             return marked & (np.count_nonzero(near, axis=1) - 1 >= need)
+        count = np.zeros(rows.size, dtype=np.int64)
         for o in range(-RUN_COLUMNS, RUN_COLUMNS + 1):
             if o == 0:
                 continue
