@@ -657,12 +657,24 @@ def solid_returns(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, config: D
 
 
 def footprint_samples(config: DWAConfig) -> np.ndarray:
-    """``(M, 2)`` points [m] covering the footprint (with its margin) at most one grid cell apart."""
+    """``(M, 2)`` points [m] covering the footprint (with its margin) at most one grid cell apart
+    (read-only: one array per footprint, shared by every check)."""
     hx, hy = config.half_extent_m
-    cell = config.grid_cell_m
+    return _footprint(float(hx), float(hy), float(config.grid_cell_m))[0]
+
+
+@functools.lru_cache(maxsize=64)
+def _footprint(hx: float, hy: float, cell: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The samples of :func:`footprint_samples`, their x and y as contiguous rows, and the reach ``r``
+    [cells] of :func:`collision_index`'s prefilter."""
     xs = np.linspace(-hx, hx, max(2, math.ceil(2 * hx / cell) + 1))
     ys = np.linspace(-hy, hy, max(2, math.ceil(2 * hy / cell) + 1))
-    return np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+    fp = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+    r = math.floor(float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) / cell + 1e-6) + 1  # rounding-safe
+    fx, fy = np.ascontiguousarray(fp[:, 0]), np.ascontiguousarray(fp[:, 1])
+    for a in (fp, fx, fy):
+        a.setflags(write=False)
+    return fp, fx, fy, r
 
 
 def collision_index(
@@ -694,35 +706,48 @@ def collision_index(
     if points_xy.shape[0] == 0:
         return first
     cell = config.grid_cell_m
-    fp = footprint_samples(config)  # (M, 2)
+    hx, hy = config.half_extent_m
+    _, fx, fy, r = _footprint(float(hx), float(hy), float(cell))
     lo = points_xy.min(axis=0) - cell
     size = np.floor((points_xy.max(axis=0) + cell - lo) / cell).astype(np.int64) + 1
-    grid = np.zeros((int(size[0]), int(size[1])), dtype=bool)
+    nx, ny = int(size[0]), int(size[1])
+    grid = np.zeros((nx + 2, ny + 2), dtype=bool)  # a free border: every sample outside looks up there
     cells = np.floor((points_xy - lo) / cell).astype(np.int64)
-    grid[cells[:, 0], cells[:, 1]] = True
+    grid[cells[:, 0] + 1, cells[:, 1] + 1] = True
     poses = trajectories.reshape(-1, 3)
-    near = np.ones(poses.shape[0], dtype=bool)
     if prefilter:
-        sat = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1), dtype=np.int64)  # summed-area table
-        sat[1:, 1:] = grid.cumsum(axis=0).cumsum(axis=1)
-        r = math.floor(float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) / cell + 1e-6) + 1  # rounding-safe
+        sat = np.zeros((nx + 1, ny + 1), dtype=np.int32)  # summed-area table
+        np.cumsum(grid[1:-1, 1:-1], axis=0, dtype=np.int32, out=sat[1:, 1:])
+        np.cumsum(sat[1:, 1:], axis=1, out=sat[1:, 1:])
         centre = np.floor((poses[:, :2] - lo) / cell).astype(np.int64)
         x0, y0 = np.clip(centre - r, 0, size).T  # the square, clipped to the grid: [x0, x1) x [y0, y1)
         x1, y1 = np.clip(centre + r + 1, 0, size).T
         occupied = sat[x1, y1] - sat[x0, y1] - sat[x1, y0] + sat[x0, y0]
-        near = (occupied > 0) & (x1 > x0) & (y1 > y0)
+        near = np.flatnonzero((occupied > 0) & (x1 > x0) & (y1 > y0))
+    else:
+        near = np.arange(poses.shape[0])
+    if near.size == 0:
+        return first
+    p = poses[near]
+    cos, sin = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
+    wx = p[:, 0:1] + cos * fx - sin * fy  # (n, M) samples in the footprint frame of the scan
+    wy = p[:, 1:2] + sin * fx + cos * fy
+    # Their cells, in place: floor((w - lo) / cell), clipped to the border (exact: whole numbers),
+    # then one flat index into the bordered grid.
+    wx -= lo[0]
+    wx /= cell
+    np.floor(wx, out=wx)
+    np.clip(wx, -1.0, float(nx), out=wx)
+    wy -= lo[1]
+    wy /= cell
+    np.floor(wy, out=wy)
+    np.clip(wy, -1.0, float(ny), out=wy)
+    wx += 1.0
+    wx *= float(ny + 2)
+    wx += wy
+    wx += 1.0
     hit_pose = np.zeros(poses.shape[0], dtype=bool)
-    if near.any():
-        p = poses[near]
-        cos, sin = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
-        wx = p[:, 0:1] + cos * fp[None, :, 0] - sin * fp[None, :, 1]  # (n, M)
-        wy = p[:, 1:2] + sin * fp[None, :, 0] + cos * fp[None, :, 1]
-        ix = np.floor((wx - lo[0]) / cell).astype(np.int64)
-        iy = np.floor((wy - lo[1]) / cell).astype(np.int64)
-        inside = (ix >= 0) & (ix < size[0]) & (iy >= 0) & (iy < size[1])
-        hit = np.zeros(ix.shape, dtype=bool)
-        hit[inside] = grid[ix[inside], iy[inside]]
-        hit_pose[near] = hit.any(axis=1)
+    hit_pose[near] = grid.ravel()[wx.astype(np.intp)].any(axis=1)
     hits = hit_pose.reshape(k, s)
     any_hit = hits.any(axis=1)
     first[any_hit] = hits[any_hit].argmax(axis=1)

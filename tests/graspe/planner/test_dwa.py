@@ -39,6 +39,7 @@ from graspe.planner.dwa import (
     braking_distance,
     collision_index,
     dynamic_window,
+    footprint_samples,
     heading_term,
     obstacle_distance,
     obstacle_points,
@@ -155,6 +156,54 @@ def test_collision_prefilter_gives_the_brute_force_result(seed: int) -> None:
     brute = collision_index(poses, pts, CFG, prefilter=False)
     np.testing.assert_array_equal(fast, brute)
     assert 0 < int((brute < 40).sum()) < 24  # some trajectories collide, some do not
+
+
+def _reference_collision_index(poses: np.ndarray, pts: np.ndarray, cfg: DWAConfig) -> np.ndarray:
+    """collision_index written plainly: every footprint sample of every pose looked up in the grid
+    (cells floor((p - lo) / cell) with lo one cell below the points' minimum), outside it free."""
+    cell = cfg.grid_cell_m
+    hx, hy = cfg.half_extent_m
+    xs = np.linspace(-hx, hx, max(2, math.ceil(2 * hx / cell) + 1))
+    ys = np.linspace(-hy, hy, max(2, math.ceil(2 * hy / cell) + 1))
+    fp = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+    lo = pts.min(axis=0) - cell
+    size = np.floor((pts.max(axis=0) + cell - lo) / cell).astype(np.int64) + 1
+    occupied = set(map(tuple, np.floor((pts - lo) / cell).astype(np.int64).tolist()))
+    first = np.full(poses.shape[0], poses.shape[1], dtype=np.int64)
+    for i in range(poses.shape[0]):
+        for j in range(poses.shape[1]):
+            c, s = np.cos(poses[i, j, 2:3]), np.sin(poses[i, j, 2:3])
+            wx = poses[i, j, 0:1] + c * fp[:, 0] - s * fp[:, 1]
+            wy = poses[i, j, 1:2] + s * fp[:, 0] + c * fp[:, 1]
+            ix = np.floor((wx - lo[0]) / cell).astype(np.int64)
+            iy = np.floor((wy - lo[1]) / cell).astype(np.int64)
+            inside = (ix >= 0) & (ix < size[0]) & (iy >= 0) & (iy < size[1])
+            if any((a, b) in occupied for a, b in zip(ix[inside].tolist(), iy[inside].tolist(), strict=True)):
+                first[i] = j
+                break
+    return first
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_collision_index_is_the_plain_lookup(seed: int) -> None:
+    """The vectorised check (bordered grid, one flat index, the cached footprint) gives, index for
+    index, what looking every sample up one by one gives, with and without the prefilter, for the
+    default and a wider margin."""
+    rng = np.random.default_rng(100 + seed)
+    pts = np.concatenate([rng.uniform([-1.0, -3.0], [4.0, 3.0], (60, 2)),
+                          rng.normal([2.0, 0.5], 0.2, (40, 2))])
+    poses = np.zeros((10, 12, 3))
+    ramp = np.linspace(0, 2, 12)[None]
+    poses[..., 0] = rng.uniform(-1.0, 4.0, (10, 1)) + ramp * rng.uniform(-1, 1, (10, 1))
+    poses[..., 1] = rng.uniform(-3.0, 3.0, (10, 1))
+    poses[..., 2] = rng.uniform(-math.pi, math.pi, (10, 12))
+    poses[0, :, :2] += 15.0  # beyond the grid on every sample
+    for cfg in (CFG, dataclasses.replace(CFG, safety_margin_m=0.3)):
+        want = _reference_collision_index(poses, pts, cfg)
+        np.testing.assert_array_equal(collision_index(poses, pts, cfg), want)
+        np.testing.assert_array_equal(collision_index(poses, pts, cfg, prefilter=False), want)
+        assert 0 < int((want < 12).sum()) < 10
+    assert not footprint_samples(CFG).flags.writeable
 
 
 def test_admissibility_is_stopping_distance() -> None:
