@@ -48,7 +48,7 @@ from graspe.fusion.preprocess import PreparedObservation, Preprocessor
 from graspe.fusion.prior import GeometryPriorParams, PriorMemory, geometry_prior
 from graspe.fusion.profiles import PROFILES, VARIANTS, ModelProfile, canonical_variant, get_profile
 from graspe.fusion.reliability import ImageReliabilityParams, PointReliabilityParams
-from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, cpu_bf16, keep_heap_pad
+from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, Traced, cpu_bf16, keep_heap_pad
 from graspe.fusion.segmenter import SegmenterModule
 from graspe.fusion.tagger import HIDDEN, RING_FEATURES, ReturnTagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
@@ -408,13 +408,15 @@ class GraspePredictor:
         self.tagger = net.return_tagger.tagger() if net.return_tagger is not None else None
         self.segmenter = (net.obstacle_segmenter.segmenter() if net.obstacle_segmenter is not None
                           else None)
-        if self.segmenter is not None and runtime == "onnxruntime":  # the camera rows' CNN, float32
-            self.segmenter.runner = OrtEncoder(self.segmenter.net, "segmenter")
         # a model with the prior's memory row remembers the drive (reset() forgets it)
         self.prior_memory = PriorMemory(net.prior) if net.prior.memory_s is not None else None
         self.overlap_reliability = overlap_reliability
         # the sessions release the interpreter lock themselves (and a trace would freeze their output)
         self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
+        if self.segmenter is not None and runtime == "onnxruntime":  # the camera rows' CNN, float32
+            self.segmenter.runner = OrtEncoder(self.segmenter.net, "segmenter")
+        elif self.segmenter is not None and trace_encoders:  # a trace too, without the lock
+            self.segmenter.runner = Traced(self.traces, "segmenter", self.segmenter.net)
         self._side = SideThread("graspe-side")  # copies and forked children start their own
 
     def _calibration_images(self, observations: Sequence[Observation] | None) -> list[tuple[Tensor]]:
@@ -540,11 +542,11 @@ class GraspePredictor:
         ``timings_ms``: ``points`` and ``reliability`` are then their own durations on that thread,
         ``wait`` how long the cycle waited for them; ``preprocess`` is the image and velocity input.
         A model that takes the geometric prior has it computed from the scan first on the same
-        thread (``prior``), awaited before TrajNet; with ``runtime="onnxruntime"`` the image's ground
-        contacts for its camera rows are computed on the caller's thread meanwhile (``contacts``,
-        before the encoders). A model with the prior's memory row takes the observation into its
-        memory (:class:`~graspe.fusion.prior.PriorMemory`; the same observation scored again gets the
-        same answer).
+        thread (``prior``), awaited before TrajNet; with ``runtime="onnxruntime"`` or ``trace_encoders``
+        the image's ground contacts for its camera rows are computed on the caller's thread meanwhile
+        (``contacts``, before the encoders). A model with the prior's memory row takes the observation
+        into its memory (:class:`~graspe.fusion.prior.PriorMemory`; the same observation scored again
+        gets the same answer).
         """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
@@ -565,13 +567,14 @@ class GraspePredictor:
             timings["reliability"] = (time.perf_counter() - t) * 1e3
             return r
 
-        # In ONNX Runtime the camera rows' ground contacts (the segmenter, a CNN) run on this thread
-        # while the second one tags the scan: there the prior, the points, the reliabilities and the
-        # planner's geometry queue up and were the cycle's longest path. (In PyTorch the segmenter's
-        # small operations hold the interpreter lock and would stall that thread's numpy: it stays there.)
+        # The camera rows' ground contacts (the segmenter, a CNN) run on this thread while the second
+        # one tags the scan: there the prior, the points, the reliabilities and the planner's geometry
+        # queue up and are the cycle's longest path. That needs a segmenter that runs without the
+        # interpreter lock (an ONNX Runtime session or a frozen trace): run as it is, its small PyTorch
+        # operations would stall that thread's numpy, and it stays there.
         contacts: Future[np.ndarray] | None = None
         if (self.overlap_reliability and self.net.prior.camera and observation.camera is not None
-                and self.runtime == "onnxruntime"):
+                and self.segmenter is not None and self.segmenter.runner is not None):
             contacts = Future()
 
         def timed_prior() -> np.ndarray:

@@ -41,7 +41,9 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-__all__ = ["HEAP_PAD_BYTES", "PRECISIONS", "CastEncoder", "FrozenTraces", "cpu_bf16", "keep_heap_pad"]
+__all__ = [
+    "HEAP_PAD_BYTES", "PRECISIONS", "CastEncoder", "FrozenTraces", "Traced", "cpu_bf16", "keep_heap_pad",
+]
 
 PRECISIONS = ("float32", "bfloat16", "int8")
 """The precisions a predictor's encoders can run in (bfloat16: :class:`CastEncoder`; int8: ImgNet's
@@ -131,7 +133,8 @@ class FrozenTraces:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # TracerWarning, and TorchScript's deprecation notice
-                traced = torch.jit.freeze(torch.jit.trace(module.eval(), inputs, check_trace=False))
+                traced = torch.jit.freeze(torch.jit.trace(module.eval(), inputs, check_trace=False),
+                                          optimize_numerics=False)
                 got = traced(*inputs)
         except Exception as exc:  # any failure leaves the module running as it is
             _log.warning("FrozenTraces: %s runs untraced: tracing failed (%s)", name, exc)
@@ -140,6 +143,26 @@ class FrozenTraces:
             _log.warning("FrozenTraces: %s runs untraced: its trace's output differs", name)
             return module, expected
         return traced, expected
+
+
+class Traced(nn.Module):
+    """``module`` run through ``traces`` under ``name``: a :class:`FrozenTraces` entry as a module,
+    for code that is handed a module to run (the obstacle segmenter's ``runner``).
+
+    Args:
+        traces: The traces (the predictor's, so that its copies make their own).
+        name: The module's name among them.
+        module: The module, in eval mode; its control flow may depend only on the inputs' shapes.
+    """
+
+    def __init__(self, traces: FrozenTraces, name: str, module: nn.Module) -> None:
+        super().__init__()
+        self.traces = traces
+        self.name = name
+        self.module = module.eval()
+
+    def forward(self, *inputs: Tensor) -> Tensor:
+        return self.traces(self.name, self.module, *inputs)
 
 
 class CastEncoder(nn.Module):

@@ -263,7 +263,16 @@ def test_a_model_trained_with_the_segmenter_carries_it(data: Path, segmenter_fil
         p = ort.predict(obs0, shard.candidates[0])
         np.testing.assert_allclose(p.e_hat, online, atol=1e-4)
         assert "contacts" in p.timings_ms
-    assert "contacts" not in predictor.predict(obs0, shard.candidates[0]).timings_ms  # PyTorch: in the prior
+    # in PyTorch a frozen trace of it runs there too; run as it is, it stays in the prior's thread, and
+    # the two give the same E_hat bit for bit
+    traced = [predictor.predict(obs0, shard.candidates[0]) for _ in range(2)][-1]  # the second: the trace's
+    assert "contacts" in traced.timings_ms and "segmenter" in predictor.traces.traced()
+    eager = ckpt.predictor()
+    assert eager.segmenter is not None
+    eager.segmenter.runner = None
+    untraced = eager.predict(obs0, shard.candidates[0])
+    assert "contacts" not in untraced.timings_ms
+    np.testing.assert_array_equal(traced.e_hat, untraced.e_hat)
     assert ort.segmenter.runner is not None and ort.segmenter.runner.sessions() == 1
 
     def broken(frame: object) -> np.ndarray:
