@@ -423,8 +423,16 @@ class DWAConfig:
         (``tracked-memory-tagged-distance`` whose Q counts the candidate's min(E_hat),
         ``success_weight = 5``).
 
+        A name may set fields after its preset: ``PRESET,FIELD=VALUE[,FIELD=VALUE...]``, where a
+        field is a number or flag of the configuration, or ``weights.NAME`` of its
+        :class:`~graspe.params.PlannerParams` (``tracked-memory-tagged-distance-success,success_weight=3``
+        is that preset with w = 3; ``default,weights.e_th=0.6`` Algorithm 1 with e_th = 0.6). The values
+        are checked as the configuration checks them. :func:`planner_name` spells such a name the one
+        way the tables use.
+
         Raises:
-            ParameterError: For a name not in :data:`PLANNER_PRESETS`, listing the known ones.
+            ParameterError: For a preset not in :data:`PLANNER_PRESETS`, listing the known ones, and for
+                a field that is not one, is given twice, or a value that does not fit it.
         """
         if name == "default":
             return cls()
@@ -443,6 +451,15 @@ class DWAConfig:
             return dataclasses.replace(cls.preset("tracked-memory"), tagged_distance=True)
         if name == "tracked-memory-tagged-distance-success":
             return dataclasses.replace(cls.preset("tracked-memory-tagged-distance"), success_weight=5.0)
+        base, overrides = _planner_parts(name)
+        if overrides:
+            config = cls.preset(base)
+            weights: dict[str, Any] = {k[len("weights."):]: v for k, v in overrides.items()
+                                       if k.startswith("weights.")}
+            top: dict[str, Any] = {k: v for k, v in overrides.items() if not k.startswith("weights.")}
+            if weights:
+                top["weights"] = dataclasses.replace(config.weights, **weights)
+            return dataclasses.replace(config, **top)
         raise ParameterError("DWAConfig", "preset", name, f"expected one of {', '.join(PLANNER_PRESETS)}")
 
     @property
@@ -466,6 +483,72 @@ class DWAConfig:
         """Half length and half width of the footprint with the margin [m]."""
         m = self.safety_margin_m
         return (0.5 * self.footprint_length_m + m, 0.5 * self.footprint_width_m + m)
+
+
+def _field_types() -> dict[str, str]:
+    """The fields a planner name may set, with their types' names: DWAConfig's numbers and flags, and
+    ``weights.NAME`` for PlannerParams'."""
+    out = {f.name: str(f.type) for f in dataclasses.fields(DWAConfig)
+           if str(f.type) in ("float", "int", "bool", "float | None")}
+    out.update({f"weights.{f.name}": str(f.type) for f in dataclasses.fields(PlannerParams)
+                if str(f.type) in ("float", "int", "bool")})
+    return out
+
+
+def _parse_value(name: str, key: str, kind: str, text: str) -> float | int | bool | None:
+    """``text`` as a value of the field ``key`` of type ``kind`` (or a ParameterError naming both)."""
+    low = text.strip().lower()
+    try:
+        if kind == "bool":
+            if low not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError(text)
+            return low in ("true", "1", "yes")
+        if kind == "float | None" and low == "none":
+            return None
+        if kind == "int":
+            return int(low)
+        value = float(low)
+        if math.isnan(value):
+            raise ValueError(text)
+        return value
+    except ValueError:
+        wanted = "true or false" if kind == "bool" else kind.replace(" | None", " or none")
+        raise ParameterError("DWAConfig", "preset", name, f"{key} takes {wanted}, not {text!r}") from None
+
+
+def _planner_parts(name: str) -> tuple[str, dict[str, float | int | bool | None]]:
+    """``(preset, {field: value})`` of a planner name ``PRESET[,FIELD=VALUE...]``."""
+    base, *items = str(name).split(",")
+    types = _field_types()
+    out: dict[str, float | int | bool | None] = {}
+    for item in items:
+        key, sep, text = (part.strip() for part in item.partition("="))
+        if not sep or not key or not text:
+            raise ParameterError("DWAConfig", "preset", name,
+                                 f"expected FIELD=VALUE after the preset, not {item!r}")
+        if key not in types:
+            raise ParameterError("DWAConfig", "preset", name, f"{key!r} is not a field a planner name sets; "
+                                 f"those are {', '.join(sorted(types))}")
+        if key in out:
+            raise ParameterError("DWAConfig", "preset", name, f"{key} is set twice")
+        out[key] = _parse_value(name, key, types[key], text)
+    return base.strip(), out
+
+
+def planner_name(name: str) -> str:
+    """The one spelling of a planner name that the tables and sweeps use: the preset, then its fields
+    in alphabetical order, each value as its type prints it (``3`` -> ``3.0`` for a float).
+
+    Raises:
+        ParameterError: If :meth:`DWAConfig.preset` refuses the name (checked here).
+    """
+    base, overrides = _planner_parts(name)
+    DWAConfig.preset(name)  # the preset and the values, checked
+
+    def text(v: float | int | bool | None) -> str:
+        return "none" if v is None else str(v).lower() if isinstance(v, bool) else repr(v)
+
+    return ",".join([base, *(f"{k}={text(overrides[k])}" for k in sorted(overrides))])
 
 
 # -- Algorithm 1, step by step --------------------------------------------------------------------
@@ -1731,6 +1814,7 @@ __all__ = [
     "obstacle_distance",
     "obstacle_points",
     "obstacle_returns",
+    "planner_name",
     "predict_path",
     "predict_trajectory",
     "rank_candidates",

@@ -58,6 +58,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def register(sub: Any, bench: Any) -> None:
     """Add ``compare``."""
+    from scenarios.commands.run import planner_type
+
     p = sub.add_parser("compare", help="two sweeps episode by episode (same trials, same seeds): which "
                                        "scenario and method got better or worse; a CI gate")
     p.add_argument("base", help="result folder of the reference sweep (its episodes.jsonl)")
@@ -67,9 +69,9 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--correction", choices=("holm", "none"), default="holm",
                    help="adjustment of the cells' p-values for testing many cells (default holm: the "
                         "chance of any false 'worse' stays at alpha); the total is one test")
-    p.add_argument("--base-planner", default=None,
+    p.add_argument("--base-planner", type=planner_type, default=None,
                    help="only BASE's episodes of this planner (a --planner name of graspe run)")
-    p.add_argument("--new-planner", default=None,
+    p.add_argument("--new-planner", type=planner_type, default=None,
                    help="only NEW's episodes of this planner (a --planner name of graspe run)")
     p.add_argument("--fail-on-regression", action="store_true",
                    help="exit 1 when a cell, or all cells together, are significantly worse")

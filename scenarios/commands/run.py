@@ -124,11 +124,21 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def planner_type(text: str) -> str:
+    """A ``--planner`` value, checked and spelt as the tables spell it
+    (:func:`graspe.planner.dwa.planner_name`)."""
+    from graspe.errors import ParameterError
+    from graspe.planner.dwa import planner_name
+
+    try:
+        return planner_name(text)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def planner_arg(p: argparse.ArgumentParser) -> None:
     """``--planner``: the planner's configuration (:meth:`graspe.planner.dwa.DWAConfig.preset`)."""
-    from graspe.planner.dwa import PLANNER_PRESETS
-
-    p.add_argument("--planner", choices=PLANNER_PRESETS, default="default",
+    p.add_argument("--planner", type=planner_type, default="default", metavar="PRESET[,FIELD=VALUE...]",
                    help="planner configuration: default (Algorithm 1 with the parameter table), cautious "
                         "(the safety options of the README), solid (only the solid LiDAR returns are "
                         "obstacles), tracked-turn (the fallback's turn checked against the last "
@@ -139,7 +149,9 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
                         "model has one), tracked-memory-tagged-distance (only its distance term's) or "
                         "tracked-memory-tagged-distance-success (that, with 5 min(E_hat) added to Q); "
                         "all but default are not in the paper, and the tables name the methods "
-                        "METHOD+PRESET (METHOD+tracked-memory)")
+                        "METHOD+PRESET (METHOD+tracked-memory). After the preset, FIELD=VALUE pairs set "
+                        "the planner's numbers and flags (DWAConfig's fields, weights.e_th and the "
+                        "other weights): tracked-memory-tagged-distance-success,success_weight=3")
 
 
 def runtime_arg(p: argparse.ArgumentParser) -> None:

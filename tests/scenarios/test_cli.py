@@ -52,6 +52,19 @@ def test_bench_planning_names_its_planner(capsys: pytest.CaptureFixture[str]) ->
         assert json.loads(capsys.readouterr().out)["planner"] == name
 
 
+def test_a_planner_name_with_fields_on_the_command_line(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--planner PRESET,FIELD=VALUE`` times that configuration under the name the tables use; a field
+    that does not exist is an argparse error naming it and the fields there are."""
+    assert main(["bench", "planning", "--method", "dwa", "--repeats", "2", "--warmup", "1", "--json",
+                 "--planner", "default, weights.e_th=0.6,n_v=9"]) == 0
+    assert json.loads(capsys.readouterr().out)["planner"] == "default,n_v=9,weights.e_th=0.6"
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "planning", "--method", "dwa", "--planner", "default,nv=9"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "'nv' is not a field a planner name sets" in err and "n_v" in err
+
+
 def test_bench_sensors_reports_the_issue_fields(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     """bench sensors prints the scan and frame times, the real-time factor, the ray count and where the
     CPU time went (the gait control a part of physics and rest), and writes the same object to --out."""

@@ -68,6 +68,21 @@ def test_run_command_with_the_cautious_planner(tmp_path: Path) -> None:
     assert main([*base, "--mode", "legged"]) == 2
 
 
+def test_run_command_with_a_planner_field_set(tmp_path: Path) -> None:
+    """A planner name with a field set keys its episodes and names its row of Table I as spelt once
+    (the CSV quotes the comma)."""
+    import csv
+
+    assert main(["run", "--scenario", "s1-trees-v1", "--method", "dwa", "--trials", "1", "--timeout", "2",
+                 "--workers", "1", "--out", str(tmp_path), "--json", "--quiet",
+                 "--planner", "default,success_weight=2"]) == 0
+    record = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
+    assert (record["key"], record["planner"]) == ("s1-trees-v1/dwa+default,success_weight=2.0/0",
+                                                  "default,success_weight=2.0")
+    with open(tmp_path / "table1.csv", newline="") as f:
+        assert [row["method"] for row in csv.DictReader(f)] == ["dwa+default,success_weight=2.0"]
+
+
 def test_unknown_method_is_a_clear_error(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     """An unknown method name exits 2 and lists the known methods."""
     code = main(["run", "--scenario", "s1-trees-v1", "--method", "nope", "--out", str(tmp_path)])

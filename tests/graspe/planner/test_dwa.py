@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -996,6 +997,37 @@ def test_presets_name_the_planner_configurations() -> None:
     known = ", ".join(PLANNER_PRESETS)
     with pytest.raises(ParameterError, match=f"expected one of {known}"):
         DWAConfig.preset("bold")
+
+
+def test_a_planner_name_sets_fields_after_its_preset() -> None:
+    """``PRESET,FIELD=VALUE,...`` is the preset with those fields set (the weights as ``weights.NAME``),
+    :func:`planner_name` spells it one way, and a bad field or value is refused by name."""
+    from graspe.planner.dwa import planner_name
+
+    base = DWAConfig.preset("tracked-memory-tagged-distance-success")
+    got = DWAConfig.preset("tracked-memory-tagged-distance-success,success_weight=3")
+    assert got == dataclasses.replace(base, success_weight=3.0)
+    assert DWAConfig.preset("default,weights.e_th=0.6,n_v=9,solid_va=true,contact_margin_m=none") == (
+        DWAConfig(weights=dataclasses.replace(DWAConfig().weights, e_th=0.6), n_v=9, solid_va=True,
+                  contact_margin_m=None))
+    assert planner_name(" default , weights.e_th = 0.6, n_v=9,solid_va=YES") == (
+        "default,n_v=9,solid_va=true,weights.e_th=0.6")
+    assert planner_name("tracked-memory") == "tracked-memory"
+    for bad, message in (
+        ("default,bogus=1", "'bogus' is not a field a planner name sets; those are"),
+        ("default,success_weight", "expected FIELD=VALUE after the preset"),
+        ("default,success_weight=high", "success_weight takes float, not 'high'"),
+        ("default,n_v=2.5", "n_v takes int"),
+        ("default,solid_va=maybe", "solid_va takes true or false"),
+        ("default,success_weight=1,success_weight=2", "success_weight is set twice"),
+        ("default,success_weight=nan", "success_weight takes float"),
+        ("default,weights=1", "'weights' is not a field"),
+        ("bold,success_weight=1", "expected one of default"),
+    ):
+        with pytest.raises(ParameterError, match=re.escape(message)):
+            planner_name(bad)
+    with pytest.raises(ParameterError, match="success_weight"):  # the configuration's own checks
+        DWAConfig.preset("default,success_weight=-1")
 
 
 def test_solid_obstacles_walk_the_lidar_only_dwa_through_grass_not_into_a_trunk() -> None:
