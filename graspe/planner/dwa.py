@@ -83,6 +83,7 @@ import numpy as np
 
 from graspe.errors import InvalidSensorDataError, ParameterError
 from graspe.interfaces import LidarScan, Observation, Prediction, TraversabilityPredictor, Twist
+from graspe.jit import kernel
 from graspe.params import GraphParams, PlannerParams, ReliabilityParams
 from graspe.side_thread import SideThread
 from graspe.validation import require_positive, require_positive_int, require_range
@@ -769,8 +770,9 @@ def collision_index(
     robot (as a costmap) and the footprint is sampled at the same spacing, so a check costs the same
     for any number of points; contact is found to within about 0.7 cell (covered by the margin).
 
-    With ``prefilter`` (the same result, faster) the footprint samples are only looked up for the
-    poses near an obstacle: every sample of a pose lies within ``r = floor(R / cell) + 1`` cells of
+    The loops are compiled (:func:`graspe.jit.kernel`: without the interpreter lock, each trajectory's
+    poses in order until the first contact). With ``prefilter`` (the same result, faster) the footprint
+    samples are only looked up for the poses near an obstacle: every sample of a pose lies within ``r = floor(R / cell) + 1`` cells of
     the pose centre's cell on each axis (R the footprint's circumradius), so a pose whose
     ``(2 r + 1)``-cell square holds no occupied cell, counted in O(1) from the grid's summed-area
     table, cannot cover one.
@@ -786,55 +788,70 @@ def collision_index(
     """
     k, s, _ = trajectories.shape
     first = np.full(k, s, dtype=np.int64)
-    if points_xy.shape[0] == 0:
+    if points_xy.shape[0] == 0 or k * s == 0:
         return first
-    cell = config.grid_cell_m
+    cell = float(config.grid_cell_m)
     hx, hy = config.half_extent_m
-    _, fx, fy, r = _footprint(float(hx), float(hy), float(cell))
-    lo = points_xy.min(axis=0) - cell
-    size = np.floor((points_xy.max(axis=0) + cell - lo) / cell).astype(np.int64) + 1
-    nx, ny = int(size[0]), int(size[1])
-    grid = np.zeros((nx + 2, ny + 2), dtype=bool)  # a free border: every sample outside looks up there
-    cells = np.floor((points_xy - lo) / cell).astype(np.int64)
-    grid[cells[:, 0] + 1, cells[:, 1] + 1] = True
-    poses = trajectories.reshape(-1, 3)
-    if prefilter:
-        sat = np.zeros((nx + 1, ny + 1), dtype=np.int32)  # summed-area table
-        np.cumsum(grid[1:-1, 1:-1], axis=0, dtype=np.int32, out=sat[1:, 1:])
-        np.cumsum(sat[1:, 1:], axis=1, out=sat[1:, 1:])
-        centre = np.floor((poses[:, :2] - lo) / cell).astype(np.int64)
-        x0, y0 = np.clip(centre - r, 0, size).T  # the square, clipped to the grid: [x0, x1) x [y0, y1)
-        x1, y1 = np.clip(centre + r + 1, 0, size).T
-        occupied = sat[x1, y1] - sat[x0, y1] - sat[x1, y0] + sat[x0, y0]
-        near = np.flatnonzero((occupied > 0) & (x1 > x0) & (y1 > y0))
-    else:
-        near = np.arange(poses.shape[0])
-    if near.size == 0:
-        return first
-    p = poses[near]
-    cos, sin = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
-    wx = p[:, 0:1] + cos * fx - sin * fy  # (n, M) samples in the footprint frame of the scan
-    wy = p[:, 1:2] + sin * fx + cos * fy
-    # Their cells, in place: floor((w - lo) / cell), clipped to the border (exact: whole numbers),
-    # then one flat index into the bordered grid.
-    wx -= lo[0]
-    wx /= cell
-    np.floor(wx, out=wx)
-    np.clip(wx, -1.0, float(nx), out=wx)
-    wy -= lo[1]
-    wy /= cell
-    np.floor(wy, out=wy)
-    np.clip(wy, -1.0, float(ny), out=wy)
-    wx += 1.0
-    wx *= float(ny + 2)
-    wx += wy
-    wx += 1.0
-    hit_pose = np.zeros(poses.shape[0], dtype=bool)
-    hit_pose[near] = grid.ravel()[wx.astype(np.intp)].any(axis=1)
-    hits = hit_pose.reshape(k, s)
-    any_hit = hits.any(axis=1)
-    first[any_hit] = hits[any_hit].argmax(axis=1)
+    _, fx, fy, r = _footprint(float(hx), float(hy), cell)
+    poses = np.ascontiguousarray(trajectories, dtype=np.float64).reshape(-1, 3)
+    heading = poses[:, 2]
+    _first_contacts(poses, np.cos(heading), np.sin(heading), s,
+                    np.ascontiguousarray(points_xy, dtype=np.float64), cell, fx, fy, r, prefilter, first)
     return first
+
+
+@kernel
+def _first_contacts(poses: np.ndarray, cos: np.ndarray, sin: np.ndarray, s: int, points: np.ndarray,
+                    cell: float, fx: np.ndarray, fy: np.ndarray, r: int, prefilter: bool,
+                    first: np.ndarray) -> None:
+    """:func:`collision_index`'s loops: ``first[c]`` the first of the ``s`` poses of trajectory ``c``
+    (rows ``c s .. c s + s - 1`` of ``poses``, headings' ``cos`` and ``sin`` given) whose footprint
+    samples ``(fx, fy)`` meet a cell of the grid of ``points``; left as it is where none does. The grid
+    spans the points with one cell to spare on each side, and a free border around it takes every
+    sample that falls outside."""
+    n = points.shape[0]
+    lo0, lo1, hi0, hi1 = points[0, 0], points[0, 1], points[0, 0], points[0, 1]
+    for i in range(1, n):
+        lo0, hi0 = min(lo0, points[i, 0]), max(hi0, points[i, 0])
+        lo1, hi1 = min(lo1, points[i, 1]), max(hi1, points[i, 1])
+    lo0 -= cell
+    lo1 -= cell
+    nx = math.floor((hi0 + cell - lo0) / cell) + 1
+    ny = math.floor((hi1 + cell - lo1) / cell) + 1
+    grid = np.zeros((nx + 2, ny + 2), dtype=np.bool_)
+    for i in range(n):
+        grid[math.floor((points[i, 0] - lo0) / cell) + 1,
+             math.floor((points[i, 1] - lo1) / cell) + 1] = True
+    sat = np.zeros((nx + 1, ny + 1), dtype=np.int32)  # summed-area table of the grid inside the border
+    if prefilter:
+        for x in range(nx):
+            row = 0
+            for y in range(ny):
+                row += grid[x + 1, y + 1]
+                sat[x + 1, y + 1] = sat[x, y + 1] + row
+    for c in range(first.shape[0]):
+        for t in range(s):
+            i = c * s + t
+            px, py = poses[i, 0], poses[i, 1]
+            if prefilter:
+                # the (2 r + 1)-cell square about the pose centre's cell, clipped to the grid
+                cx, cy = math.floor((px - lo0) / cell), math.floor((py - lo1) / cell)
+                x0, x1 = min(max(cx - r, 0), nx), min(max(cx + r + 1, 0), nx)
+                y0, y1 = min(max(cy - r, 0), ny), min(max(cy + r + 1, 0), ny)
+                if x1 <= x0 or y1 <= y0 or sat[x1, y1] - sat[x0, y1] - sat[x1, y0] + sat[x0, y0] <= 0:
+                    continue
+            hit = False
+            for j in range(fx.shape[0]):
+                wx = px + cos[i] * fx[j] - sin[i] * fy[j]
+                wy = py + sin[i] * fx[j] + cos[i] * fy[j]
+                ix = min(max(math.floor((wx - lo0) / cell), -1), nx)
+                iy = min(max(math.floor((wy - lo1) / cell), -1), ny)
+                if grid[ix + 1, iy + 1]:
+                    hit = True
+                    break
+            if hit:
+                first[c] = t
+                break
 
 
 def predict_path(candidates: np.ndarray, lengths_m: np.ndarray) -> np.ndarray:
