@@ -14,7 +14,7 @@ exception. Transcendental functions are left to numpy by the callers (numpy's ve
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numba
 
@@ -26,5 +26,4 @@ F = TypeVar("F", bound=Callable[..., Any])
 def kernel(fn: F) -> F:
     """``fn`` compiled in nopython mode, without the interpreter lock, cached on disk, numpy's error
     model."""
-    compiled: F = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=False)(fn)
-    return compiled
+    return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=False)(fn))

@@ -772,10 +772,10 @@ def collision_index(
 
     The loops are compiled (:func:`graspe.jit.kernel`: without the interpreter lock, each trajectory's
     poses in order until the first contact). With ``prefilter`` (the same result, faster) the footprint
-    samples are only looked up for the poses near an obstacle: every sample of a pose lies within ``r = floor(R / cell) + 1`` cells of
-    the pose centre's cell on each axis (R the footprint's circumradius), so a pose whose
-    ``(2 r + 1)``-cell square holds no occupied cell, counted in O(1) from the grid's summed-area
-    table, cannot cover one.
+    samples are only looked up for the poses near an obstacle: every sample of a pose lies within
+    ``r = floor(R / cell) + 1`` cells of the pose centre's cell on each axis (R the footprint's
+    circumradius), so a pose whose ``(2 r + 1)``-cell square holds no occupied cell, counted in O(1)
+    from the grid's summed-area table, cannot cover one.
 
     Args:
         trajectories: ``(K, S, 3)`` poses.
