@@ -25,17 +25,18 @@ to 0.03 at the same margin). The tagger learns that split from the collection's 
   reads and tags as before): where the return lies in range among the returns around it. A ray into
   tall grass returns from a random depth of it or passes through to what stands behind, so the returns
   of a bush behind grass are scattered among the grass's: no return lies behind them and several
-  share their range, while most grass returns have returns behind them (:func:`_layer_features`).
+  share their range, while most grass returns have returns behind them (:func:`_neighbourhoods`).
   Such returns are about one in a hundred non-pliable returns of a collection; ``TaggerConfig``'s
   ``behind_weight`` weighs them up in the loss (:func:`behind_vegetation` finds them by the ground
   truth), and a layered tagger's run of marks is counted in the return's layer, not side by side
   (:meth:`ReturnTagger.marks`).
 
-Its features are numpy arithmetic and its products run in torch on the caller's threads (a few
-thousand returns a scan); it trains in about three minutes on two cores (:func:`train_tagger`). Its
-verdicts feed the geometric prior's tagged rows (:class:`~graspe.fusion.prior.GeometryPriorParams`
-``tagged``); the weights travel inside the model's checkpoint
-(:class:`~graspe.fusion.model.TaggerBuffers`), so a checkpoint carries the tagger it was trained with.
+Its features are a compiled loop over the returns (numba) and its products run in torch on the
+caller's threads (a few thousand returns a scan); it trains in about three minutes on two cores
+(:func:`train_tagger`). Its verdicts feed the geometric prior's tagged rows
+(:class:`~graspe.fusion.prior.GeometryPriorParams` ``tagged``); the weights travel inside the model's
+checkpoint (:class:`~graspe.fusion.model.TaggerBuffers`), so a checkpoint carries the tagger it was
+trained with.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ import itertools
 import math
 import os
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -56,6 +57,7 @@ import numpy as np
 from graspe.atomic import write_atomic
 from graspe.errors import ParameterError
 from graspe.fusion.errors import TaggerError
+from graspe.jit import kernel
 from graspe.validation import require_positive, require_positive_int
 
 if TYPE_CHECKING:
@@ -143,6 +145,10 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
                     xy: np.ndarray, z: np.ndarray, metric: bool = True, layer: bool = False) -> np.ndarray:
     """``(N, F)`` float32 features of the returns at ``(rows, cols)`` (see the module docstring).
 
+    The neighbourhoods are read by a compiled loop over the returns (:func:`graspe.jit.kernel`, without
+    the interpreter lock), with numpy's arithmetic to the bit: float32 range steps, float64 spreads
+    summed in numpy's pairwise order; the sines and cosines of the rings' elevations come from numpy.
+
     Args:
         scan: The organised scan.
         rows, cols: ``(N,)`` the returns' cells (:func:`~graspe.planner.dwa.obstacle_cells`).
@@ -158,60 +164,219 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
     """
     if layer and not metric:
         raise ValueError("return_features: the layer features follow the metric ones; set metric")
-    ranges = np.asarray(scan.ranges_m, dtype=np.float32)
-    n_rings, n_cols = ranges.shape
-    rows = np.asarray(rows, dtype=np.int64)
-    cols = np.asarray(cols, dtype=np.int64)
+    ranges = np.ascontiguousarray(scan.ranges_m, dtype=np.float32)
+    n_rings = ranges.shape[0]
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    cols = np.ascontiguousarray(cols, dtype=np.int64)
     n = rows.size
     out = np.empty((n, _n_features(n_rings, metric, layer)), dtype=np.float32)
     if n == 0:
         return out
     step, circular = scan.azimuth_step()
-    r0 = ranges[rows, cols]
-    out[:, 0] = r0
+    elevation = np.ascontiguousarray(scan.elevation_rad, dtype=np.float32)
+    out[:, 0] = ranges[rows, cols]
     out[:, 1] = z
     out[:, 2] = np.hypot(xy[:, 0], xy[:, 1])
-    out[:, 3] = np.asarray(scan.elevation_rad, dtype=np.float32)[rows]
+    out[:, 3] = elevation[rows]
     out[:, 4] = solid
-
-    def at(c: np.ndarray) -> np.ndarray:
-        if circular:
-            return ranges[rows, c % n_cols]
-        r = np.full(n, np.nan, dtype=np.float32)
-        inside = (c >= 0) & (c < n_cols)
-        r[inside] = ranges[rows[inside], c[inside]]
-        return r
-
-    def steps(r: np.ndarray, into: int) -> None:
-        there = np.isfinite(r)
-        out[:, into] = np.where(there, np.clip(r - r0, -_STEP_CLIP_M, _STEP_CLIP_M), _STEP_CLIP_M)
-        out[:, into + 1] = there
-
-    k = 5
-    for o in COLUMN_OFFSETS:
-        for sign in (-1, 1):
-            steps(at(cols + sign * o), k)
-            k += 2
-    window = np.stack([at(cols + o) for o in range(-_WINDOW, _WINDOW + 1)], axis=1)
-    there = np.isfinite(window)
-    count = there.sum(axis=1)
-    with np.errstate(invalid="ignore"):
-        mean = np.where(there, window, 0.0).sum(axis=1) / np.maximum(count, 1)
-        var = np.where(there, (window - mean[:, None]) ** 2, 0.0).sum(axis=1) / np.maximum(count, 1)
-    out[:, k] = np.minimum(np.sqrt(var), _STEP_CLIP_M)
-    out[:, k + 1] = count / window.shape[1]
-    k += 2
-    column = ranges[:, cols].T  # (N, rings)
-    there = np.isfinite(column)
-    out[:, k : k + n_rings] = np.where(there, np.clip(column - r0[:, None], -_STEP_CLIP_M, _STEP_CLIP_M),
-                                       _STEP_CLIP_M)
-    out[:, k + n_rings : k + 2 * n_rings] = there
-    if metric:
-        _metric_features(out, k + 2 * n_rings, ranges, np.asarray(scan.elevation_rad, np.float32), rows,
-                         cols, r0, np.asarray(z, np.float32), step, lambda c, into: steps(at(c), into))
-    if layer:
-        _layer_features(out, _n_features(n_rings, metric), ranges, rows, cols, r0, circular)
+    _neighbourhoods(out, ranges, rows, cols, np.cos(elevation), np.sin(elevation),
+                    np.ascontiguousarray(z, dtype=np.float32), np.float32(step), bool(circular), metric,
+                    layer)
     return out
+
+
+_COLUMN_OFFSETS = np.array(COLUMN_OFFSETS, dtype=np.int64)
+_LATERAL_OFFSETS = np.array(LATERAL_OFFSETS_M, dtype=np.float32)  # as numpy divides them: float32
+_LAYER_WINDOWS = np.array(LAYER_WINDOWS, dtype=np.int64)
+
+
+@kernel
+def _pairwise_sum(a: np.ndarray) -> Any:
+    """numpy's ``add.reduce`` of a contiguous row of at most 128 values, in its order and precision
+    (eight partial sums from eight values on)."""
+    n = a.shape[0]
+    if n < 8:
+        res = a[0] if n else a.dtype.type(0)
+        for i in range(1, n):
+            res += a[i]
+        return res
+    r = a[:8].copy()
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@kernel
+def _at(ranges: np.ndarray, row: int, col: int, circular: bool) -> Any:
+    """The range at ``(row, col)``: the column wraps round a circular ring; NaN off a ring's ends and
+    off the first and last rings."""
+    n_rings, n_cols = ranges.shape
+    if row < 0 or row >= n_rings:
+        return np.float32(np.nan)
+    if circular:
+        c = col + n_cols if col < 0 else (col - n_cols if col >= n_cols else col)
+        return ranges[row, c] if 0 <= c < n_cols else ranges[row, col % n_cols]
+    if col < 0 or col >= n_cols:
+        return np.float32(np.nan)
+    return ranges[row, col]
+
+
+@kernel
+def _step_to(out: np.ndarray, i: int, k: int, r: Any, r0: Any) -> None:
+    """Columns ``k, k + 1`` of row ``i``: the range step from ``r0`` to ``r`` (clipped; +clip where
+    there is no return) and whether there is one."""
+    clip = np.float32(_STEP_CLIP_M)
+    if np.isfinite(r):
+        out[i, k] = min(max(r - r0, -clip), clip)
+        out[i, k + 1] = 1.0
+    else:
+        out[i, k] = clip
+        out[i, k + 1] = 0.0
+
+
+@kernel
+def _neighbourhoods(out: np.ndarray, ranges: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                    cos_el: np.ndarray, sin_el: np.ndarray, z: np.ndarray, step: Any, circular: bool,
+                    metric: bool, layer: bool) -> None:
+    """Columns 5 on of :func:`return_features`: the ring, column, metric and layer features.
+
+    The metric features: the range steps at :data:`LATERAL_OFFSETS_M` to each side (the arc a column
+    spans at the return's horizontal distance, at least at 5 cm, gives the columns); the run along the
+    ring (neighbours closer in range than ``_RUN_STEP_M`` continue it, not across the ends of a circular
+    ring: a run that long is wider than any width the features tell apart) to the left, to the right
+    and in all [m]; of the rings of the column within ``_SAME_OBJECT_M`` of the return (the same
+    object), the highest and lowest height (from the return's own, by the elevations), their share, and
+    whether a ring above the highest passes over it.
+
+    The layer features, where the return lies among the returns around it in range: a ray into tall
+    grass returns from a random depth of it, or passes through to what stands behind, so the returns of
+    a bush behind grass are the farthest of their neighbourhood and share one range, and the grass's
+    have returns behind them. For each of :data:`LAYER_WINDOWS`: the shares of the window's columns on
+    the ring whose returns lie behind the return (by ``_LAYER_FAR_M``), at its range (within
+    ``_LAYER_SAME_M``), and that have a return at all (the return itself left out); then the shares
+    behind it and at its range among the returns of the rings above and below within
+    ``_LAYER_RING_WINDOW`` columns (the return's column left out); then how far behind it the farthest
+    return of the widest window lies (clipped to 3 m)."""
+    n_rings, n_cols = ranges.shape
+    n = rows.shape[0]
+    clip = np.float32(_STEP_CLIP_M)
+    run_step = np.float32(_RUN_STEP_M)
+    same_m = np.float32(_SAME_OBJECT_M)
+    far_m, layer_same_m = np.float32(_LAYER_FAR_M), np.float32(_LAYER_SAME_M)
+    # the runs along each ring: a break between columns j and j + 1 where the ranges differ by
+    # run_step or more (or either is missing); first and last column of the run through each column
+    start = np.empty((n_rings, n_cols), dtype=np.int64)
+    end = np.empty((n_rings, n_cols), dtype=np.int64)
+    if metric:
+        for ring in range(n_rings):
+            start[ring, 0] = 0
+            for c in range(1, n_cols):
+                joined = abs(ranges[ring, c] - ranges[ring, c - 1]) < run_step
+                start[ring, c] = start[ring, c - 1] if joined else c
+            end[ring, n_cols - 1] = n_cols - 1
+            for c in range(n_cols - 2, -1, -1):
+                joined = abs(ranges[ring, c + 1] - ranges[ring, c]) < run_step
+                end[ring, c] = end[ring, c + 1] if joined else c
+    window = np.empty(2 * _WINDOW + 1, dtype=np.float32)
+    spread = np.empty(2 * _WINDOW + 1, dtype=np.float64)
+    wide = _LAYER_WINDOWS.max()
+    layer_steps = np.empty(2 * wide + 1, dtype=np.float32)
+    for i in range(n):
+        row, col = rows[i], cols[i]
+        r0 = ranges[row, col]
+        k = 5
+        for o in _COLUMN_OFFSETS:
+            _step_to(out, i, k, _at(ranges, row, col - o, circular), r0)
+            _step_to(out, i, k + 2, _at(ranges, row, col + o, circular), r0)
+            k += 4
+        # the spread and density within _WINDOW columns
+        count = 0
+        for o in range(-_WINDOW, _WINDOW + 1):
+            r = _at(ranges, row, col + o, circular)
+            there = np.isfinite(r)
+            window[o + _WINDOW] = r if there else np.float32(0.0)
+            count += there
+        mean = np.float64(_pairwise_sum(window)) / max(count, 1)
+        for o in range(2 * _WINDOW + 1):
+            r = _at(ranges, row, col + o - _WINDOW, circular)
+            dev = np.float64(r) - mean
+            spread[o] = dev * dev if np.isfinite(r) else 0.0
+        out[i, k] = min(np.sqrt(_pairwise_sum(spread) / max(count, 1)), _STEP_CLIP_M)
+        out[i, k + 1] = count / (2 * _WINDOW + 1)
+        k += 2
+        for ring in range(n_rings):
+            r = ranges[ring, col]
+            if np.isfinite(r):
+                out[i, k + ring] = min(max(r - r0, -clip), clip)
+                out[i, k + n_rings + ring] = 1.0
+            else:
+                out[i, k + ring] = clip
+                out[i, k + n_rings + ring] = 0.0
+        k += 2 * n_rings
+        if not metric:
+            continue
+        arc = max(r0 * cos_el[row], np.float32(0.05)) * step
+        for d in _LATERAL_OFFSETS:
+            offset = np.int64(min(max(np.rint(d / arc), np.float32(1)), np.float32(n_cols // 4)))
+            _step_to(out, i, k, _at(ranges, row, col - offset, circular), r0)
+            _step_to(out, i, k + 2, _at(ranges, row, col + offset, circular), r0)
+            k += 4
+        left, right = col - start[row, col], end[row, col] - col
+        out[i, k] = min(left * np.float64(arc), _STEP_CLIP_M)
+        out[i, k + 1] = min(right * np.float64(arc), _STEP_CLIP_M)
+        out[i, k + 2] = min((left + right + 1) * np.float64(arc), _STEP_CLIP_M)
+        k += 3
+        base = r0 * sin_el[row]
+        top, bottom, same, highest = -np.inf, np.inf, 0, -1
+        for ring in range(n_rings):
+            r = ranges[ring, col]
+            if abs(r - r0) < same_m:
+                height = z[i] + ((r if np.isfinite(r) else np.float32(0.0)) * sin_el[ring] - base)
+                top, bottom = max(top, height), min(bottom, height)
+                same += 1
+                highest = ring
+        out[i, k] = min(max(top, -1.0), 3.0)
+        out[i, k + 1] = min(max(bottom, -1.0), 3.0)
+        out[i, k + 2] = same / n_rings
+        out[i, k + 3] = 1.0 if 0 <= highest < n_rings - 1 else 0.0
+        k += 4
+        if not layer:
+            continue
+        for o in range(-wide, wide + 1):
+            layer_steps[o + wide] = _at(ranges, row, col + o, circular) - r0
+        for w in _LAYER_WINDOWS:
+            far, level, there = 0, 0, 0
+            for o in range(wide - w, wide + w + 1):
+                s = layer_steps[o]
+                far += s > far_m
+                level += abs(s) < layer_same_m
+                there += not np.isnan(s)
+            out[i, k] = far / (2 * w)
+            out[i, k + 1] = (level - 1) / (2 * w)
+            out[i, k + 2] = (there - 1) / (2 * w)
+            k += 3
+        far, level = 0, 0
+        for d in (-1, 1):
+            for o in range(-_LAYER_RING_WINDOW, _LAYER_RING_WINDOW + 1):
+                if o != 0:
+                    s = _at(ranges, row + d, col + o, circular) - r0
+                    far += s > far_m
+                    level += abs(s) < layer_same_m
+        out[i, k] = far / (4 * _LAYER_RING_WINDOW)
+        out[i, k + 1] = level / (4 * _LAYER_RING_WINDOW)
+        farthest = np.float32(np.nan)
+        for o in range(2 * wide + 1):
+            s = layer_steps[o]
+            if not np.isnan(s) and (np.isnan(farthest) or s > farthest):
+                farthest = s
+        out[i, k + 2] = min(farthest, clip)
 
 
 def _padded(ranges: np.ndarray, w: int, circular: bool) -> np.ndarray:
@@ -228,83 +393,6 @@ def _windows(padded: np.ndarray, w: int, rows: np.ndarray, cols: np.ndarray) -> 
     view = np.lib.stride_tricks.sliding_window_view(padded, 2 * w + 1, axis=1)
     out: np.ndarray = view[rows + 1, cols]
     return out
-
-
-def _layer_features(out: np.ndarray, k: int, ranges: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-                    r0: np.ndarray, circular: bool) -> None:
-    """Write the :data:`LAYER_FEATURES` columns of :func:`return_features` into ``out`` from column ``k``
-    on: where the return lies among the returns around it in range. A ray into tall grass returns
-    from a random depth of it, or passes through to what stands behind; the returns of a bush behind
-    the grass are the farthest of their neighbourhood and share one range, the grass's have returns
-    behind them. For each of :data:`LAYER_WINDOWS`: the shares of the window's columns on the ring
-    whose returns lie behind the return, at its range, and that have a return at all; then the
-    shares behind it and at its range among the returns of the rings above and below within
-    ``_LAYER_RING_WINDOW`` columns; then how far behind it the farthest return of the widest window
-    lies (clipped to 3 m)."""
-    wide = max(LAYER_WINDOWS)
-    padded = _padded(ranges, wide, circular)
-    # NaN where there is no return: neither behind nor at it; column `wide` is the return itself
-    step = _windows(padded, wide, rows, cols) - r0[:, None]
-    with np.errstate(invalid="ignore"):
-        far, same = step > _LAYER_FAR_M, np.abs(step) < _LAYER_SAME_M
-    there = ~np.isnan(step)
-    for w in LAYER_WINDOWS:
-        inner = slice(wide - w, wide + w + 1)  # the return counts at its range and as there, not beside
-        out[:, k] = np.count_nonzero(far[:, inner], axis=1) / (2 * w)
-        out[:, k + 1] = (np.count_nonzero(same[:, inner], axis=1) - 1) / (2 * w)
-        out[:, k + 2] = (np.count_nonzero(there[:, inner], axis=1) - 1) / (2 * w)
-        k += 3
-    n = _LAYER_RING_WINDOW
-    sides = np.r_[wide - n : wide, wide + 1 : wide + n + 1]  # the return's column itself is left out
-    beside = np.concatenate([_windows(padded, wide, rows + d, cols)[:, sides] for d in (-1, 1)], axis=1)
-    beside -= r0[:, None]
-    with np.errstate(invalid="ignore"):
-        out[:, k] = np.count_nonzero(beside > _LAYER_FAR_M, axis=1) / (4 * n)
-        out[:, k + 1] = np.count_nonzero(np.abs(beside) < _LAYER_SAME_M, axis=1) / (4 * n)
-    # the farthest return of the widest window behind the return (the return itself at 0)
-    out[:, k + 2] = np.minimum(np.fmax.reduce(step, axis=1), _STEP_CLIP_M)
-
-
-def _metric_features(out: np.ndarray, k: int, ranges: np.ndarray, elevation: np.ndarray, rows: np.ndarray,
-                     cols: np.ndarray, r0: np.ndarray, z: np.ndarray, step: float,
-                     steps_to: Callable[[np.ndarray, int], None]) -> None:
-    """Write the :data:`METRIC_FEATURES` columns of :func:`return_features` into ``out`` from column
-    ``k`` on; ``steps_to(c, j)`` writes the range steps to the returns in columns ``c`` of the returns'
-    rings, and whether they exist, into columns ``j`` and ``j + 1`` (as the ring features do)."""
-    n_rings, n_cols = ranges.shape
-    # the arc a column spans at the return's horizontal distance (at least at 5 cm)
-    arc = np.maximum(r0 * np.cos(elevation[rows]), 0.05) * np.float32(step)
-    for d in LATERAL_OFFSETS_M:
-        offset = np.clip(np.rint(d / arc), 1, n_cols // 4).astype(np.int64)
-        for sign in (-1, 1):
-            steps_to(cols + sign * offset, k)
-            k += 2
-    # the run along the ring: neighbours closer in range than _RUN_STEP_M continue it (not across the
-    # ends of a circular ring: a run that long is wider than any width the features tell apart)
-    with np.errstate(invalid="ignore"):
-        breaks = ~(np.abs(ranges[:, 1:] - ranges[:, :-1]) < _RUN_STEP_M)  # between column j and j + 1
-    j = np.arange(n_cols - 1)
-    after = np.minimum.accumulate(np.where(breaks, j, n_cols - 1)[:, ::-1], axis=1)[:, ::-1]
-    after = np.concatenate([after, np.full((n_rings, 1), n_cols - 1)], axis=1)
-    before = np.maximum.accumulate(np.where(breaks, j, -1), axis=1)
-    before = np.concatenate([np.full((n_rings, 1), -1), before], axis=1)
-    left, right = cols - (before[rows, cols] + 1), after[rows, cols] - cols
-    out[:, k] = np.minimum(left * arc, _STEP_CLIP_M)
-    out[:, k + 1] = np.minimum(right * arc, _STEP_CLIP_M)
-    out[:, k + 2] = np.minimum((left + right + 1) * arc, _STEP_CLIP_M)
-    k += 3
-    # the rings of the column that meet the same object: their heights (from the return's own, by the
-    # elevations), their share, and whether a ring above the highest passes over the object
-    column = ranges[:, cols].T  # (N, rings)
-    with np.errstate(invalid="ignore"):
-        same = np.abs(column - r0[:, None]) < _SAME_OBJECT_M
-    sin = np.sin(elevation)
-    rise = np.where(np.isfinite(column), column, 0.0) * sin[None, :] - (r0 * sin[rows])[:, None]
-    heights = z[:, None] + rise
-    out[:, k] = np.clip(np.where(same, heights, -np.inf).max(axis=1), -1.0, 3.0)
-    out[:, k + 1] = np.clip(np.where(same, heights, np.inf).min(axis=1), -1.0, 3.0)
-    out[:, k + 2] = same.sum(axis=1) / n_rings
-    out[:, k + 3] = (n_rings - 1 - np.argmax(same[:, ::-1], axis=1)) < n_rings - 1
 
 
 @dataclass(frozen=True, eq=False)
