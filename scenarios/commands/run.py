@@ -1,4 +1,5 @@
-"""``graspe run`` (episodes of one scenario and method) and ``graspe reproduce`` (Tables I and II)."""
+"""``graspe run`` (episodes of one scenario and method), ``graspe reproduce`` (Tables I and II) and
+``graspe tables`` (the tables of a result folder's episodes)."""
 
 from __future__ import annotations
 
@@ -124,6 +125,31 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tables(args: argparse.Namespace) -> int:
+    from harness.errors import HarnessError
+    from scenarios.compare import load_sweep
+
+    folder = Path(args.folder)
+    records = load_sweep(folder)
+    if not records:
+        raise HarnessError(f"{folder / 'episodes.jsonl'} holds no complete episode record")
+    result = _write_tables(records, folder)
+    if not args.no_figures:
+        from scenarios.figures import plot_trajectories
+
+        for scenario in sorted({r["scenario"] for r in records}):
+            plot_trajectories(scenario, [r for r in records if r["scenario"] == scenario],
+                              folder / f"trajectories-{scenario}.png")
+    if args.json:
+        print(json.dumps({k: v for k, v in result.items() if k != "markdown"}))
+    else:
+        print(result["markdown"])
+        figures = "" if args.no_figures else ", trajectories-*.png"
+        print(f"tables of {result['episodes']} episodes in {folder}/ (table1.csv, table2.csv, tables.md, "
+              f"summary.json{figures})")
+    return 0
+
+
 def planner_type(text: str) -> str:
     """A ``--planner`` value, checked and spelt as the tables spell it
     (:func:`graspe.planner.dwa.planner_name`)."""
@@ -182,7 +208,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: Any, bench: Any) -> None:
-    """Add ``run`` and ``reproduce``."""
+    """Add ``run``, ``reproduce`` and ``tables``."""
     from scenarios.methods import method_names
 
     paper, every = method_names(paper_only=True), method_names()
@@ -206,4 +232,11 @@ def register(sub: Any, bench: Any) -> None:
     rep.add_argument("--no-figures", action="store_true", help="skip the trajectory figures")
     _common(rep)
     rep.set_defaults(func=_cmd_reproduce)
+
+    tab = sub.add_parser("tables", help="Tables I and II of every episode in a result folder (a sweep run in "
+                         "parts: other methods, planners or scenarios into the same folder)")
+    tab.add_argument("folder", help="result folder of graspe run or graspe reproduce (its episodes.jsonl)")
+    tab.add_argument("--no-figures", action="store_true", help="skip the trajectory figures")
+    tab.add_argument("--json", action="store_true", help="print the summary as JSON")
+    tab.set_defaults(func=_cmd_tables)
 

@@ -114,3 +114,37 @@ def test_bench_sensors_walks_a_heading_clear_of_non_pliable_bodies() -> None:
     assert clear_heading(ring, (0.0, 0.0, 0.0), 6.0) is None
     s4 = get_scenario("s4-lowlight-v1")
     assert clear_heading(s4.build_world(), s4.start, 6.0) != s4.start[2]  # the tree at (2.0, -0.1)
+
+
+def _episode(method: str, planner: str, trial: int, success: bool) -> dict:
+    label = method if planner == "default" else f"{method}+{planner}"
+    return {"key": f"s1-trees-v1/{label}/{trial}", "scenario": "s1-trees-v1", "method": method,
+            "planner": planner, "trial": trial, "success": success,
+            "failure": None if success else "collision",
+            "fpr": 0.1, "fnr": 0.2, "norm_length": 1.0, "cycle_ms": [10.0, 12.0, 14.0],
+            "trajectory": [[0.0, 0.0], [1.0, 0.5], [2.0, 0.4]]}
+
+
+def test_tables_of_a_folder_filled_in_parts(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """graspe tables writes Tables I and II of every complete record in a folder, whichever command
+    and planner wrote them, and the scenario's trajectory figure; a cut-off last line is skipped and
+    left in the file. A folder without episodes is refused by name."""
+    lines = [json.dumps(_episode("graspe-prior-layer", "tracked-memory", t, t != 1)) for t in range(3)]
+    lines += [json.dumps(_episode("dwa", "default", t, False)) for t in range(2)]
+    text = "\n".join(lines) + '\n{"key": "s1-trees-v1/dwa/2", "scen'
+    (tmp_path / "episodes.jsonl").write_text(text)
+    assert main(["tables", str(tmp_path), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["episodes"] == 5
+    rows = {r["method"]: r for r in summary["table1"]}
+    assert set(rows) == {"dwa", "graspe-prior-layer+tracked-memory"}
+    assert rows["graspe-prior-layer+tracked-memory"]["trials"] == 3
+    assert rows["graspe-prior-layer+tracked-memory"]["success_rate"] == pytest.approx(2 / 3, abs=1e-3)
+    assert rows["dwa"]["success_rate"] == 0.0
+    assert set(summary["table2"]) == set(rows)
+    assert summary["table2"]["dwa"] == pytest.approx(1e3 / 12.0, abs=0.01)
+    assert (tmp_path / "trajectories-s1-trees-v1.png").stat().st_size > 0
+    assert "graspe-prior-layer+tracked-memory" in (tmp_path / "table1.csv").read_text()
+    assert (tmp_path / "episodes.jsonl").read_text() == text
+    assert main(["tables", str(tmp_path / "none")]) == 2
+    assert "holds no episodes.jsonl" in capsys.readouterr().err
