@@ -115,14 +115,18 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         for method in methods:
             if get_method(method).uses_predictor:
                 plot_prediction_overlays(scenarios, method, out / f"predictions-{method}.png", args.models)
+    _report(args, result, "tables" if args.no_figures else "tables and figures", out,
+            "" if args.no_figures else ", trajectories-*.png, predictions-*.png")
+    return 0
+
+
+def _report(args: argparse.Namespace, result: dict[str, Any], what: str, out: Path, figures: str) -> None:
+    """Print the summary as JSON (``--json``), or the tables and where they and ``figures`` were written."""
     if args.json:
         print(json.dumps({k: v for k, v in result.items() if k != "markdown"}))
     else:
         print(result["markdown"])
-        figures = "" if args.no_figures else ", trajectories-*.png, predictions-*.png"
-        print(f"tables{'' if args.no_figures else ' and figures'} in {out}/ (table1.csv, table2.csv, "
-              f"tables.md, summary.json{figures})")
-    return 0
+        print(f"{what} in {out}/ (table1.csv, table2.csv, tables.md, summary.json{figures})")
 
 
 def _cmd_tables(args: argparse.Namespace) -> int:
@@ -140,13 +144,8 @@ def _cmd_tables(args: argparse.Namespace) -> int:
         for scenario in sorted({r["scenario"] for r in records}):
             plot_trajectories(scenario, [r for r in records if r["scenario"] == scenario],
                               folder / f"trajectories-{scenario}.png")
-    if args.json:
-        print(json.dumps({k: v for k, v in result.items() if k != "markdown"}))
-    else:
-        print(result["markdown"])
-        figures = "" if args.no_figures else ", trajectories-*.png"
-        print(f"tables of {result['episodes']} episodes in {folder}/ (table1.csv, table2.csv, tables.md, "
-              f"summary.json{figures})")
+    _report(args, result, f"tables of {result['episodes']} episodes", folder,
+            "" if args.no_figures else ", trajectories-*.png")
     return 0
 
 

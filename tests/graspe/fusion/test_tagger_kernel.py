@@ -160,23 +160,6 @@ def _reference_metric(out: np.ndarray, k: int, ranges: np.ndarray, elevation: np
     out[:, k + 3] = (n_rings - 1 - np.argmax(same[:, ::-1], axis=1)) < n_rings - 1
 
 
-class ReturnTagger:
-    """The trained perceptron: standardisation, then ``len(HIDDEN)`` ReLU layers and a logistic output.
-
-    Attributes:
-        mean, std: ``(F,)`` feature standardisation.
-        weights: ``(in, out)`` matrices, one per layer. biases: ``(out,)`` vectors.
-        threshold: Probability from which a return counts as non-pliable.
-        min_neighbours: A return counts only if at least this many of the returns within
-            :data:`RUN_COLUMNS` columns to either side on its ring count too (a trunk, a bush or a
-            rock shows as a run of returns; a lone false mark in grass is enough to block a
-            candidate's footprint, and most false marks are lone).
-        report: What training measured (plain JSON types).
-
-    Two taggers are equal when their arrays are (:meth:`digest`), whatever their reports.
-    """
-
-
 def _scans(seed: int) -> list[LidarScan]:
     """A trunk, a stem and a bush behind tall grass, the whole revolution and its front 900 columns
     (not circular), with holes: a run of NaN, scattered NaN and inf ranges."""
