@@ -160,7 +160,7 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
             needs ``metric``).
 
     Raises:
-        ValueError: If ``layer`` is asked for without ``metric``.
+        ValueError: If ``layer`` is asked for without ``metric``, or a cell lies outside the scan.
     """
     if layer and not metric:
         raise ValueError("return_features: the layer features follow the metric ones; set metric")
@@ -172,6 +172,11 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
     out = np.empty((n, _n_features(n_rings, metric, layer)), dtype=np.float32)
     if n == 0:
         return out
+    if (rows.ndim != 1 or cols.shape != rows.shape or min(rows.min(), cols.min()) < 0
+            or rows.max() >= n_rings or cols.max() >= ranges.shape[1]):  # the compiled loop indexes by them
+        raise ValueError(f"return_features: expected rows and cols of one shape, cells of the "
+                         f"{ranges.shape} scan (got rows {rows.min()}..{rows.max()}, cols "
+                         f"{cols.min()}..{cols.max()}, shapes {rows.shape} and {cols.shape})")
     step, circular = scan.azimuth_step()
     elevation = np.ascontiguousarray(scan.elevation_rad, dtype=np.float32)
     out[:, 0] = ranges[rows, cols]
@@ -180,8 +185,7 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
     out[:, 3] = elevation[rows]
     out[:, 4] = solid
     _neighbourhoods(out, ranges, rows, cols, np.cos(elevation), np.sin(elevation),
-                    np.ascontiguousarray(z, dtype=np.float32), np.float32(step), bool(circular), metric,
-                    layer)
+                    np.ascontiguousarray(out[:, 1]), np.float32(step), bool(circular), metric, layer)
     return out
 
 

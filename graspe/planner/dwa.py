@@ -785,6 +785,9 @@ def collision_index(
 
     Returns:
         ``(K,)`` int: the first colliding sample, or ``S`` (one past the end) when none collides.
+
+    Raises:
+        ValueError: If a pose or an obstacle point is not finite.
     """
     k, s, _ = trajectories.shape
     first = np.full(k, s, dtype=np.int64)
@@ -794,9 +797,11 @@ def collision_index(
     hx, hy = config.half_extent_m
     _, fx, fy, r = _footprint(float(hx), float(hy), cell)
     poses = np.ascontiguousarray(trajectories, dtype=np.float64).reshape(-1, 3)
+    points = np.ascontiguousarray(points_xy, dtype=np.float64)
+    if not (np.isfinite(poses).all() and np.isfinite(points).all()):  # the compiled loop indexes by them
+        raise ValueError("collision_index: expected finite poses and obstacle points")
     heading = poses[:, 2]
-    _first_contacts(poses, np.cos(heading), np.sin(heading), s,
-                    np.ascontiguousarray(points_xy, dtype=np.float64), cell, fx, fy, r, prefilter, first)
+    _first_contacts(poses, np.cos(heading), np.sin(heading), s, points, cell, fx, fy, r, prefilter, first)
     return first
 
 

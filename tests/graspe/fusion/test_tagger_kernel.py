@@ -189,3 +189,20 @@ def test_compiled_features_are_the_numpy_features(seed: int) -> None:
             want = _reference_features(scan, rows, cols, solid, xy, z, metric, layer)
             assert got.dtype == want.dtype == np.float32
             np.testing.assert_array_equal(got, want)
+
+
+def test_cells_outside_the_scan_are_refused() -> None:
+    """The compiled loop reads the scan at the given cells: a cell outside it is refused by name."""
+    scan = _scans(0)[2]
+    cfg = DWAConfig()
+    rows, cols, xy, z = obstacle_cells(scan, cfg)
+    solid = solid_returns(scan, rows, cols, cfg)
+    def moved(a: np.ndarray, value: int) -> np.ndarray:
+        b = a.copy()
+        b[0] = value
+        return b
+
+    for bad_rows, bad_cols in ((rows, moved(cols, 900)), (moved(rows, -1), cols), (moved(rows, 16), cols),
+                               (rows, moved(cols, -3)), (rows, cols[:-1])):
+        with pytest.raises(ValueError, match="cells of the"):
+            return_features(scan, bad_rows, bad_cols, solid, xy, z)

@@ -207,6 +207,16 @@ def test_collision_index_is_the_plain_lookup(seed: int) -> None:
     assert not footprint_samples(CFG).flags.writeable
 
 
+def test_collision_index_refuses_non_finite_input() -> None:
+    """The compiled loop indexes the grid by the poses and points: a NaN or an infinity is refused."""
+    poses = np.zeros((2, 3, 3))
+    pts = np.array([[0.3, 0.0], [2.0, 0.5]])  # one under the body
+    assert collision_index(poses, pts, CFG).tolist() == [0, 0]
+    for bad_poses, bad_pts in ((poses, np.array([[1.0, np.nan]])), (poses + np.inf, pts)):
+        with pytest.raises(ValueError, match="finite"):
+            collision_index(bad_poses, bad_pts, CFG)
+
+
 def test_admissibility_is_stopping_distance() -> None:
     """At infinite jerk V_a admits v exactly when v·t_r + v²/(2a) fits in the free path (and turns in
     their free angle), as Fox et al. write it."""
