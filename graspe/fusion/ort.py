@@ -29,10 +29,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-__all__ = ["INT8_OPERATORS", "INT8_TOLERANCE", "ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder"]
+from graspe.fusion.choices import RUNTIMES
 
-RUNTIMES = ("torch", "onnxruntime")
-"""What runs a predictor's encoders: PyTorch (the default) or ONNX Runtime (:class:`OrtEncoder`)."""
+__all__ = ["INT8_OPERATORS", "INT8_TOLERANCE", "ORT_ENCODERS", "ORT_TOLERANCE", "RUNTIMES", "OrtEncoder"]
 
 ORT_ENCODERS = ("img_net", "point_net")
 """The encoders ``runtime="onnxruntime"`` hands to ONNX Runtime: the two bound by arithmetic. TrajNet

@@ -41,13 +41,11 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from graspe.fusion.choices import PRECISIONS
+
 __all__ = [
     "HEAP_PAD_BYTES", "PRECISIONS", "CastEncoder", "FrozenTraces", "Traced", "cpu_bf16", "keep_heap_pad",
 ]
-
-PRECISIONS = ("float32", "bfloat16", "int8")
-"""The precisions a predictor's encoders can run in (bfloat16: :class:`CastEncoder`; int8: ImgNet's
-convolutions in ONNX Runtime, :class:`~graspe.fusion.ort.OrtEncoder`)."""
 
 _log = logging.getLogger(__name__)
 

@@ -75,9 +75,8 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
 
 def register(sub: Any, bench: Any) -> None:
     """Add ``bench inference`` and ``bench planning``."""
-    from graspe.fusion.ort import RUNTIMES
+    from graspe.fusion.choices import PRECISIONS, RUNTIMES
     from graspe.fusion.profiles import PROFILES, VARIANTS
-    from graspe.fusion.runtime import PRECISIONS
     from scenarios.commands.run import planner_arg
 
     precision_help = ("the encoders' precision (default float32; bfloat16: about twice as fast for the "

@@ -181,7 +181,7 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
 
 def runtime_arg(p: argparse.ArgumentParser) -> None:
     """``--runtime``: what runs the model's encoders (:class:`graspe.fusion.model.GraspePredictor`)."""
-    from graspe.fusion.ort import RUNTIMES
+    from graspe.fusion.choices import RUNTIMES
 
     p.add_argument("--runtime", choices=RUNTIMES, default="torch",
                    help="what runs the model's ImgNet and PointNet (and a camera model's segmenter): torch "

@@ -21,6 +21,15 @@ def test_help_lists_subcommands(capsys: pytest.CaptureFixture[str]) -> None:
     assert "walk" in out and "bench" in out
 
 
+def test_help_does_not_load_torch() -> None:
+    """Building the parser (``graspe --help``, a command's ``--help``, a bad argument) imports no torch:
+    the choices it lists come from torch-free modules."""
+    code = ("import sys\nfrom scenarios.cli import build_parser\nbuild_parser()\n"
+            "sys.exit(1 if 'torch' in sys.modules else 0)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_unknown_robot_lists_known_ones(capsys: pytest.CaptureFixture[str]) -> None:
     """An unknown robot name fails with exit code 2 and a message that lists the registry."""
     code = main(["bench", "locomotion", "--robot", "robby", "--json"])
