@@ -290,6 +290,7 @@ def _neighbourhoods(out: np.ndarray, ranges: np.ndarray, rows: np.ndarray, cols:
                 end[ring, c] = end[ring, c + 1] if joined else c
     window = np.empty(2 * _WINDOW + 1, dtype=np.float32)
     spread = np.empty(2 * _WINDOW + 1, dtype=np.float64)
+    present = np.empty(2 * _WINDOW + 1, dtype=np.bool_)
     wide = _LAYER_WINDOWS.max()
     layer_steps = np.empty(2 * wide + 1, dtype=np.float32)
     for i in range(n):
@@ -306,12 +307,12 @@ def _neighbourhoods(out: np.ndarray, ranges: np.ndarray, rows: np.ndarray, cols:
             r = _at(ranges, row, col + o, circular)
             there = np.isfinite(r)
             window[o + _WINDOW] = r if there else np.float32(0.0)
+            present[o + _WINDOW] = there
             count += there
         mean = np.float64(_pairwise_sum(window)) / max(count, 1)
         for o in range(2 * _WINDOW + 1):
-            r = _at(ranges, row, col + o - _WINDOW, circular)
-            dev = np.float64(r) - mean
-            spread[o] = dev * dev if np.isfinite(r) else 0.0
+            dev = np.float64(window[o]) - mean
+            spread[o] = dev * dev if present[o] else 0.0
         out[i, k] = min(np.sqrt(_pairwise_sum(spread) / max(count, 1)), _STEP_CLIP_M)
         out[i, k + 1] = count / (2 * _WINDOW + 1)
         k += 2
