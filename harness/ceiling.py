@@ -4,14 +4,14 @@ A learned traversability model is scored against privileged labels (:mod:`harnes
 that know every obstacle, seen or not. How far can any reading of the sensors get? This module replays
 a collection (:func:`harness.collect.collect_world`: the same worlds, observations, candidates and
 labels as ``graspe collect`` with the same settings) and scores, on each recorded observation, the
-planner's own collision check (:func:`graspe.planner.dwa.collision_index`, scored as
+planner's own collision check (:func:`graspe.planner.geometry.collision_index`, scored as
 :func:`graspe.fusion.evaluate.lidar_reference` scores it) given five sets of obstacle points:
 
 ``lidar``
     every LiDAR return between the ground and the robot's top, pliable or not (the LiDAR-only DWA;
     the same figures as ``graspe evaluate --lidar-reference``);
 ``lidar-solid``
-    only the returns that lie on locally consistent surfaces (:func:`graspe.planner.dwa.solid_returns`,
+    only the returns that lie on locally consistent surfaces (:func:`graspe.planner.geometry.solid_returns`,
     a reading of the scan alone: the returns scattered through grass are not solid);
 ``lidar-non-pliable``
     only the returns the ground truth tags as trees, bushes or rocks: a perfect classification of the
@@ -48,7 +48,8 @@ from graspe.fusion.dataset import CONDITIONS, SPLITS, split_for_world_seed
 from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions, scan_without
 from graspe.fusion.ground_contact import contact_points
 from graspe.params import GraphParams, PlannerParams
-from graspe.planner.dwa import DWAConfig, obstacle_points, obstacle_returns, predict_trajectory
+from graspe.planner.config import DWAConfig
+from graspe.planner.geometry import obstacle_points, obstacle_returns, predict_trajectory
 from harness.collect import CollectConfig, collect_world, world_seed
 from harness.pool import worker_pool
 from harness.worlds.ground_truth import WorldIndex, auto_substeps, extrapolate

@@ -36,7 +36,7 @@ def drive_scenario_over_sdk(scenario_id: str, method: str, cert_dir: str | os.Pa
                             runtime: str = "torch") -> dict[str, Any]:
     """Drive ``scenario_id`` with ``method`` through the Spot SDK in real time; returns a summary.
 
-    ``planner`` names the planner's configuration (:meth:`~graspe.planner.dwa.DWAConfig.preset`),
+    ``planner`` names the planner's configuration (:meth:`~graspe.planner.config.DWAConfig.preset`),
     ``runtime`` what runs the model's encoders (``torch`` or ``onnxruntime``).
 
     Returns:

@@ -34,7 +34,7 @@ class EpisodeTask:
         mode: Base mode, ``ideal`` or ``legged``.
         timeout_s: Simulated time limit of the episode [s].
         realtime: Whether the episode runs in real-time mode instead of lockstep.
-        planner: The planner's configuration, a :data:`~graspe.planner.dwa.PLANNER_PRESETS` name.
+        planner: The planner's configuration, a :data:`~graspe.planner.config.PLANNER_PRESETS` name.
         runtime: What runs the model's encoders, ``torch`` or ``onnxruntime``
             (:class:`~graspe.fusion.model.GraspePredictor`).
     """

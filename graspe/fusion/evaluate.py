@@ -37,7 +37,7 @@ from graspe.params import PlannerParams
 
 if TYPE_CHECKING:
     from graspe.interfaces import LidarScan, Observation
-    from graspe.planner.dwa import DWAConfig
+    from graspe.planner.config import DWAConfig
 
 __all__ = [
     "Rates",
@@ -338,13 +338,14 @@ def collision_check_scores(trajectories: np.ndarray, points: np.ndarray, config:
     the same at every step (see :func:`lidar_reference`).
 
     Args:
-        trajectories: ``(K, S, 3)`` poses of the candidates (:func:`~graspe.planner.dwa.predict_trajectory`).
+        trajectories: ``(K, S, 3)`` poses of the candidates
+            (:func:`~graspe.planner.geometry.predict_trajectory`).
         points: ``(N, 2)`` obstacle points in the footprint frame [m].
         config: The check's footprint and grid.
         v: ``(K,)`` the candidates' forward speeds [m/s].
         t: T, label steps.
     """
-    from graspe.planner.dwa import collision_index
+    from graspe.planner.geometry import collision_index
 
     first = collision_index(trajectories, points, config)
     score = np.where(first >= t, 1.0, 0.5 * (np.minimum(first, t) / t)) - 1e-3 * v
@@ -367,8 +368,8 @@ def lidar_reference(
     """Rates and ROC areas of the planner's LiDAR collision check on one split, as a reference model.
 
     Each candidate's labelled horizon (T steps of ``step_dt_s``) is checked against the obstacle
-    returns of its observation's scan with the LiDAR-only DWA's rules (:func:`~graspe.planner.dwa.
-    obstacle_points`, :func:`~graspe.planner.dwa.collision_index`: every return between the ground
+    returns of its observation's scan with the LiDAR-only DWA's rules (:func:`~graspe.planner.geometry.
+    obstacle_points`, :func:`~graspe.planner.geometry.collision_index`: every return between the ground
     and the robot's top is an obstacle, pliable or not). Its score is 1 for a collision-free horizon
     and half the free fraction of the horizon otherwise, less ``1e-3 v`` (the slower of two equal
     candidates first), the same at every step; so at ``e_th`` it predicts traversable exactly the
@@ -389,7 +390,8 @@ def lidar_reference(
     from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record
     from graspe.fusion.errors import DatasetError
     from graspe.params import GraphParams
-    from graspe.planner.dwa import DWAConfig, obstacle_points, predict_trajectory
+    from graspe.planner.config import DWAConfig
+    from graspe.planner.geometry import obstacle_points, predict_trajectory
 
     config = DWAConfig()
     dt = GraphParams().step_dt_s if step_dt_s is None else float(step_dt_s)

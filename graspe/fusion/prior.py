@@ -1,10 +1,10 @@
 """The geometric prior: the planner's LiDAR collision check along each candidate, as model input.
 
 Not in the paper. :func:`geometry_prior` runs the check of the LiDAR-only DWA
-(:func:`~graspe.planner.dwa.collision_index` over the footprint and its margin) along a candidate's
+(:func:`~graspe.planner.geometry.collision_index` over the footprint and its margin) along a candidate's
 T labelled poses twice, once against every obstacle return of the scan
-(:func:`~graspe.planner.dwa.obstacle_points`: pliable vegetation counts as a wall) and once against
-the solid returns alone (:func:`~graspe.planner.dwa.solid_returns`: scattered grass and jittering
+(:func:`~graspe.planner.geometry.obstacle_points`: pliable vegetation counts as a wall) and once against
+the solid returns alone (:func:`~graspe.planner.geometry.solid_returns`: scattered grass and jittering
 foliage left out), and gives, per check and step t, 1 where the footprint is still free of the
 check's points through step t and 0 from the first contact on: two label-like vectors of length T.
 
@@ -61,7 +61,7 @@ if TYPE_CHECKING:
     from graspe.fusion.segmenter import ObstacleSegmenter
     from graspe.fusion.tagger import ReturnTagger
     from graspe.interfaces import CameraFrame, LidarScan
-    from graspe.planner.dwa import DWAConfig
+    from graspe.planner.config import DWAConfig
 
 __all__ = ["CAMERA_CHECKS", "MEMORY_CHECK", "MEMORY_MARGIN_CHECK", "NEAR_BODY_CHECK", "PRIOR_CHECKS",
            "TAGGED_CHECKS", "WIDE_CHECK", "GeometryPriorParams", "PriorMemory", "geometry_prior", "off_body"]
@@ -265,7 +265,8 @@ def geometry_prior(
     """
     from dataclasses import replace
 
-    from graspe.planner.dwa import DWAConfig, collision_index, obstacle_returns, predict_trajectory
+    from graspe.planner.config import DWAConfig
+    from graspe.planner.geometry import collision_index, obstacle_returns, predict_trajectory
 
     cfg = DWAConfig() if config is None else config
     p = GeometryPriorParams(enabled=True) if params is None else params
@@ -346,7 +347,7 @@ class PriorMemory:
     """The memory row's state over one drive: the camera rows' points (tagged returns and ground
     contacts) of earlier observations, kept in the odometry frame (``GeometryPriorParams.memory_s``).
 
-    It is :class:`~graspe.planner.dwa.ObstacleMemory` (a point joins once two observations saw its grid
+    It is :class:`~graspe.planner.memory.ObstacleMemory` (a point joins once two observations saw its grid
     cell; forgotten after ``memory_s``, beyond the memory's radius, or when a beam of a later scan
     passes through it) fed one observation per ``memory_period_s``: the collection's observations come
     0.5 s apart, a robot's scans at 10 Hz, and the row should mean online what it meant in training.
@@ -358,7 +359,8 @@ class PriorMemory:
     def __init__(self, params: GeometryPriorParams, config: DWAConfig | None = None) -> None:
         from dataclasses import replace
 
-        from graspe.planner.dwa import DWAConfig, ObstacleMemory
+        from graspe.planner.config import DWAConfig
+        from graspe.planner.memory import ObstacleMemory
 
         if params.memory_s is None:
             raise ValueError("PriorMemory: the prior has no memory row (GeometryPriorParams.memory_s is "

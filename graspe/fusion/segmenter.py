@@ -445,7 +445,8 @@ def _check_report(data_dir: Path, split: str, seg: ObstacleSegmenter, prob: np.n
     from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record
     from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions
     from graspe.params import PlannerParams
-    from graspe.planner.dwa import DWAConfig, predict_trajectory
+    from graspe.planner.config import DWAConfig
+    from graspe.planner.geometry import predict_trajectory
 
     base = DWAConfig()
     margins = {"planner": base, "0.2": replace(base, safety_margin_m=0.2)}

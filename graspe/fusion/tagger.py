@@ -1,8 +1,8 @@
 """The return tagger: which of a scan's obstacle returns lie on trees, bushes and rocks (not in the paper).
 
 The planner's collision check treats every return between the ground and the robot's top as an
-obstacle (:func:`~graspe.planner.dwa.obstacle_returns`), so tall grass and hanging leaves are walls
-to it; the solid-returns test (:func:`~graspe.planner.dwa.solid_returns`) is a hand-made reading of
+obstacle (:func:`~graspe.planner.geometry.obstacle_returns`), so tall grass and hanging leaves are walls
+to it; the solid-returns test (:func:`~graspe.planner.geometry.solid_returns`) is a hand-made reading of
 the scan that drops most scattered returns. ``graspe ceiling`` measures what a perfect split of the
 returns into pliable and non-pliable would give the check (the FNR of the solid check, 0.11, falls
 to 0.03 at the same margin). The tagger learns that split from the collection's ground-truth
@@ -62,7 +62,7 @@ from graspe.validation import require_positive, require_positive_int
 
 if TYPE_CHECKING:
     from graspe.interfaces import LidarScan
-    from graspe.planner.dwa import DWAConfig
+    from graspe.planner.config import DWAConfig
 
 __all__ = [
     "COLUMN_OFFSETS",
@@ -151,7 +151,7 @@ def return_features(scan: LidarScan, rows: np.ndarray, cols: np.ndarray, solid: 
 
     Args:
         scan: The organised scan.
-        rows, cols: ``(N,)`` the returns' cells (:func:`~graspe.planner.dwa.obstacle_cells`).
+        rows, cols: ``(N,)`` the returns' cells (:func:`~graspe.planner.geometry.obstacle_cells`).
         solid: ``(N,)`` the solid test's verdicts.
         xy, z: ``(N, 2)`` and ``(N,)`` the returns in the footprint frame [m].
         metric: Append the metric features (:data:`METRIC_FEATURES` columns after the ring ones,
@@ -544,7 +544,7 @@ class ReturnTagger:
 
     def tag_scan(self, scan: LidarScan, config: DWAConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(xy (N, 2), solid (N,), non_pliable (N,))`` of the scan's obstacle returns
-        (:func:`~graspe.planner.dwa.obstacle_returns`' points and solid verdicts, and the tags)."""
+        (:func:`~graspe.planner.geometry.obstacle_returns`' points and solid verdicts, and the tags)."""
         xy, solid, marks = self.tag_scan_levels(scan, config)
         return xy, solid, marks[0]
 
@@ -558,7 +558,7 @@ class ReturnTagger:
     def tag_scan_heights(self, scan: LidarScan, config: DWAConfig, levels: tuple[float, ...] = ()
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """As :meth:`tag_scan_levels`, with the returns' heights [m] ``(N,)`` after their xy."""
-        from graspe.planner.dwa import obstacle_cells, solid_returns
+        from graspe.planner.geometry import obstacle_cells, solid_returns
 
         rows, cols, xy, z = obstacle_cells(scan, config)
         solid = solid_returns(scan, rows, cols, config)
@@ -567,7 +567,7 @@ class ReturnTagger:
     def tag_returns(self, scan: LidarScan, rows: np.ndarray, cols: np.ndarray, xy: np.ndarray,
                     z: np.ndarray, solid: np.ndarray, levels: tuple[float, ...] = ()) -> np.ndarray:
         """``(1 + L, N)`` bool tags of the obstacle returns at ``(rows, cols)`` of ``scan``
-        (:func:`~graspe.planner.dwa.obstacle_cells`' cells, ``xy`` and heights ``z``, and their solid
+        (:func:`~graspe.planner.geometry.obstacle_cells`' cells, ``xy`` and heights ``z``, and their solid
         verdicts), at the tagger's threshold and then at each of ``levels``. The same call again for
         the same scan object gives the same (read-only) array without recomputing it."""
         levels = tuple(float(v) for v in levels)
@@ -781,7 +781,8 @@ def _split_returns(data_dir: Path, split: str, per_scan: int | None, rng: np.ran
 
     from graspe.fusion.dataset import LidarTagNames, iter_shards, observation_from_record, read_manifest
     from graspe.fusion.errors import DatasetError
-    from graspe.planner.dwa import DWAConfig, obstacle_cells, predict_trajectory, solid_returns
+    from graspe.planner.config import DWAConfig
+    from graspe.planner.geometry import obstacle_cells, predict_trajectory, solid_returns
 
     config = DWAConfig()
     shards = read_manifest(data_dir).shards
@@ -821,7 +822,7 @@ def _check_rates(scans: list[_ScanReturns], obstacle: list[np.ndarray]) -> dict[
     that ``obstacle`` marks (scored as :func:`~graspe.fusion.evaluate.lidar_reference` scores it)."""
     from graspe.fusion.evaluate import collision_check_scores, evaluate_predictions
     from graspe.params import PlannerParams
-    from graspe.planner.dwa import DWAConfig
+    from graspe.planner.config import DWAConfig
 
     config = DWAConfig()
     scores = [collision_check_scores(s.trajectories, s.xy[keep], config, s.candidates[:, 0],

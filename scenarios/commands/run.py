@@ -151,9 +151,9 @@ def _cmd_tables(args: argparse.Namespace) -> int:
 
 def planner_type(text: str) -> str:
     """A ``--planner`` value, checked and spelt as the tables spell it
-    (:func:`graspe.planner.dwa.planner_name`)."""
+    (:func:`graspe.planner.config.planner_name`)."""
     from graspe.errors import ParameterError
-    from graspe.planner.dwa import planner_name
+    from graspe.planner.config import planner_name
 
     try:
         return planner_name(text)
@@ -162,7 +162,7 @@ def planner_type(text: str) -> str:
 
 
 def planner_arg(p: argparse.ArgumentParser) -> None:
-    """``--planner``: the planner's configuration (:meth:`graspe.planner.dwa.DWAConfig.preset`)."""
+    """``--planner``: the planner's configuration (:meth:`graspe.planner.config.DWAConfig.preset`)."""
     p.add_argument("--planner", type=planner_type, default="default", metavar="PRESET[,FIELD=VALUE...]",
                    help="planner configuration: default (Algorithm 1 with the parameter table), cautious "
                         "(the safety options of the README), solid (only the solid LiDAR returns are "
