@@ -320,13 +320,13 @@ class GraspePredictor:
             four encoders of ``inference_net`` run in bfloat16
             (:class:`~graspe.fusion.runtime.CastEncoder`; their outputs, the graph and the head stay
             in float32). About twice as fast for the ``paper`` profile on a CPU with bfloat16
-            instructions; E_hat moves by up to a few hundredths (README, "Model"). On a CPU without
+            instructions; E_hat moves by up to a few hundredths (docs/measured.md, "Model"). On a CPU without
             them the kernels are emulated, about ten times slower, and a ``RuntimeWarning`` says so.
             ``"int8"`` (with ``runtime="onnxruntime"``, its default): ImgNet's convolutions in int8,
             weights per channel and activations calibrated on ``calibration``
             (:class:`~graspe.fusion.ort.OrtEncoder`); the rest as with ``runtime="onnxruntime"``.
             For the ``paper`` profile on an AVX2 CPU ImgNet takes about 0.6 of its float32 time in
-            ONNX Runtime; E_hat moves a little (README, "Model").
+            ONNX Runtime; E_hat moves a little (docs/measured.md, "Model").
         runtime: ``"torch"`` (the default but for int8) or ``"onnxruntime"``: ImgNet and PointNet, the
             encoders bound by arithmetic, run in ONNX Runtime sessions
             (:class:`~graspe.fusion.ort.OrtEncoder`, opened on the first prediction of each input
@@ -334,7 +334,7 @@ class GraspePredictor:
             segmenter of a model with camera rows (then run on the caller's thread beside the
             scan's prior, :meth:`predict`); TrajNet, VelNet, the graph and the head stay in
             PyTorch. In float32 the ``paper`` profile's two encoders take about two thirds of
-            PyTorch's time on an AVX2 CPU (README, "Model"). Not with ``precision="bfloat16"``.
+            PyTorch's time on an AVX2 CPU (docs/measured.md, "Model"). Not with ``precision="bfloat16"``.
         calibration: Observations whose images calibrate the int8 activations (the
             data set's ``val`` split, say); default: :data:`CALIBRATION_OBSERVATIONS` seeded
             synthetic observations.
@@ -382,8 +382,8 @@ class GraspePredictor:
                 warnings.warn(
                     f"GraspePredictor: precision={precision!r} on a CPU without bfloat16 instructions "
                     "(no avx512_bf16 or amx_bf16 in /proc/cpuinfo): the encoders' kernels are emulated "
-                    "and slower than float32 (the paper profile's inference about ten times, README "
-                    "\"Model\"); use precision='float32' on this CPU",
+                    "and slower than float32 (the paper profile's inference about ten times, "
+                    "docs/measured.md, \"Model\"); use precision='float32' on this CPU",
                     RuntimeWarning,
                     stacklevel=2,
                 )

@@ -4,7 +4,7 @@ model with camera rows, the obstacle segmenter).
 The ``paper`` profile's cycle is the encoders' arithmetic: ResNet18 at full width on 320 x 240 and
 PointNet's shared layers over N_p = 10,000 points. On a CPU without bfloat16 instructions (AVX2, no
 AVX-512) ONNX Runtime's kernels do the same float32 arithmetic in less time than PyTorch's
-(measured on the 2-core AMD EPYC of the README's tables, two threads: ImgNet 51 -> 36 ms, PointNet
+(measured on the 2-core AMD EPYC of docs/measured.md's tables, two threads: ImgNet 51 -> 36 ms, PointNet
 20 -> 6 ms against PyTorch's frozen traces). :class:`OrtEncoder` wraps one encoder: on its first call
 for a given input layout it exports the module to ONNX (in memory, the batch dimension dynamic),
 opens a session, and checks the session's output against the module's own on that call; a module

@@ -313,7 +313,7 @@ class DWAConfig:
         """The safety options (not in the paper, off by default): V_a against the solid returns of an
         unreliable scan (``solid_va``), the obstacle memory of the LiDAR's blind zone
         (``memory_s = 5``), the legs in the footprint (0.6 m wide), the contact margin for returns
-        already inside the safety margin and returns inside the body left out. See the README's
+        already inside the safety margin and returns inside the body left out. See docs/measured.md,
         "Safety options" for what they change in the scenarios."""
         fields: dict[str, Any] = dict(
             solid_va=True, memory_s=5.0, footprint_width_m=0.6, contact_margin_m=0.05,

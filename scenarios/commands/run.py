@@ -165,7 +165,7 @@ def planner_arg(p: argparse.ArgumentParser) -> None:
     """``--planner``: the planner's configuration (:meth:`graspe.planner.config.DWAConfig.preset`)."""
     p.add_argument("--planner", type=planner_type, default="default", metavar="PRESET[,FIELD=VALUE...]",
                    help="planner configuration: default (Algorithm 1 with the parameter table), cautious "
-                        "(the safety options of the README), solid (only the solid LiDAR returns are "
+                        "(the safety options, docs/measured.md), solid (only the solid LiDAR returns are "
                         "obstacles), tracked-turn (the fallback's turn checked against the last "
                         "second's solid returns and the scan's age), tracked-memory (the tracked "
                         "turn, and V_a kept against the remembered obstacles, a low rock in the "
