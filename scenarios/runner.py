@@ -17,6 +17,7 @@ The episode record (one JSON line of ``graspe run`` / ``graspe reproduce``) hold
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
     from graspe.planner.dwa import Decision
     from harness.worlds.world import World
 
-__all__ = ["cycle_trace", "load_predictor", "run_episode"]
+__all__ = ["cycle_trace", "describe_prior", "load_predictor", "prior_difference", "run_episode"]
 
 
 @lru_cache(maxsize=8)
@@ -49,6 +50,35 @@ def _cached_predictor(path: str, mtime: float, threads: int, runtime: str = "tor
 
     torch.set_num_threads(threads)
     return load_checkpoint(path).predictor(runtime=runtime)
+
+
+def describe_prior(prior: GeometryPriorParams) -> str:
+    """The rows a model's geometric prior holds, in words (`` with the geometric prior of two rows``)."""
+    if not prior.enabled:
+        return " without the geometric prior"
+    wide = prior.wide_margin_m
+    rows = " of two rows" if wide is None else f" and a {wide:g} m wide row"
+    tagged = f" and tagged rows (a tagger of {prior.tagger_features} features)"
+    return (" with the geometric prior" + rows + (tagged if prior.tagged else "")
+            + (" and camera rows" if prior.camera else "")
+            + (" and level rows at " + ", ".join(f"{v:g}" for v in prior.tagged_levels)
+               if prior.tagged_levels else "")
+            + (f" and a near-body row at {prior.near_body_m:g} m" if prior.near_body_m is not None else "")
+            + (f" and a memory row of {prior.memory_s:g} s" if prior.memory_s is not None else "")
+            + (f" and the memory row's points at a {prior.memory_margin_m:g} m margin"
+               if prior.memory_margin_m is not None else "")
+            + (" and r_img and r_point beside the rows" if prior.reliabilities else ""))
+
+
+def prior_difference(wanted: GeometryPriorParams, held: GeometryPriorParams) -> str:
+    """The fields in which two priors differ, as `` (GeometryPriorParams.F: A wanted, B held)``, for
+    those the words of :func:`describe_prior` do not tell apart ("" when they do, or when the priors
+    are equal)."""
+    if wanted == held or describe_prior(wanted) != describe_prior(held):
+        return ""
+    fields = [f"{f.name}: {getattr(wanted, f.name)!r} wanted, {getattr(held, f.name)!r} held"
+              for f in dataclasses.fields(wanted) if getattr(wanted, f.name) != getattr(held, f.name)]
+    return " (GeometryPriorParams." + "; ".join(fields) + ")"
 
 
 def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None = None,
@@ -72,26 +102,11 @@ def load_predictor(method_name: str, models_dir: str | os.PathLike[str] | None =
     predictor = _cached_predictor(str(path), path.stat().st_mtime, threads, runtime)
     net = predictor.net
 
-    def described(prior: GeometryPriorParams) -> str:
-        if not prior.enabled:
-            return " without the geometric prior"
-        wide = prior.wide_margin_m
-        rows = " of two rows" if wide is None else f" and a {wide:g} m wide row"
-        tagged = f" and tagged rows (a tagger of {prior.tagger_features} features)"
-        return (" with the geometric prior" + rows + (tagged if prior.tagged else "")
-                + (" and camera rows" if prior.camera else "")
-                + (" and level rows at " + ", ".join(f"{v:g}" for v in prior.tagged_levels)
-                   if prior.tagged_levels else "")
-                + (f" and a near-body row at {prior.near_body_m:g} m"
-                   if prior.near_body_m is not None else "")
-                + (f" and a memory row of {prior.memory_s:g} s" if prior.memory_s is not None else "")
-                + (f" and the memory row's points at a {prior.memory_margin_m:g} m margin"
-                   if prior.memory_margin_m is not None else ""))
-
     if (net.variant, net.prior) != (method.variant, method.prior):
+        wanted, held = describe_prior(method.prior), describe_prior(net.prior)
         raise HarnessError(
-            f"method {method_name!r} needs a {method.variant} model{described(method.prior)}, but {path} "
-            f"holds a {net.variant} model{described(net.prior)}; train one with "
+            f"method {method_name!r} needs a {method.variant} model{wanted}, but {path} holds a "
+            f"{net.variant} model{held}{prior_difference(method.prior, net.prior)}; train one with "
             f"`graspe train {method.train_flags} --out {path}`")
     return predictor
 

@@ -215,3 +215,21 @@ def test_every_method_with_a_predictor_ships_a_model_that_fits_it() -> None:
         method = get_method(name)
         predictor = load_predictor(name)
         assert (predictor is None) == (method.variant is None), name
+
+
+def test_a_refused_checkpoint_names_how_its_prior_differs() -> None:
+    """The refusal's words tell the method's prior from the checkpoint's: r_img and r_point beside the
+    rows are named, and a difference the words do not show is named by its field."""
+    import dataclasses
+
+    from scenarios.methods import get_method
+    from scenarios.runner import describe_prior, prior_difference
+
+    wanted = get_method("graspe-prior-layer").prior
+    with_r = dataclasses.replace(wanted, reliabilities=True)
+    assert describe_prior(with_r) == describe_prior(wanted) + " and r_img and r_point beside the rows"
+    assert prior_difference(wanted, with_r) == ""  # the words differ already
+    assert prior_difference(wanted, wanted) == ""
+    slower = dataclasses.replace(wanted, memory_period_s=1.0)
+    assert describe_prior(slower) == describe_prior(wanted)
+    assert prior_difference(wanted, slower) == " (GeometryPriorParams.memory_period_s: 0.5 wanted, 1.0 held)"
