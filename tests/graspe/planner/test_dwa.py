@@ -1114,3 +1114,18 @@ def test_va_brakes_from_the_current_speed_when_faster() -> None:
     assert admissible_velocities(cand, free, no_turn, on, current_v_mps=0.5).tolist() == [True, False]
     roomy = np.array([0.8, 0.8])
     assert admissible_velocities(cand, roomy, no_turn, on, current_v_mps=1.0).tolist() == [True, True]
+
+
+def test_dwa_re_exports_the_planner_modules_public_names() -> None:
+    """``graspe.planner.dwa`` still offers what its configuration, geometry and memory modules define
+    (the names it held before they moved), as the same objects."""
+    import graspe.planner.config as config
+    import graspe.planner.dwa as dwa
+    import graspe.planner.geometry as geometry
+    import graspe.planner.memory as memory
+
+    frames = {"nearest_column", "to_footprint", "to_odometry"}  # helpers, new with the geometry module
+    for module in (config, geometry, memory):
+        for name in set(module.__all__) - frames:
+            assert name in dwa.__all__, name
+            assert getattr(dwa, name) is getattr(module, name), name
