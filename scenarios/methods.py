@@ -54,6 +54,8 @@ class Method:
             remembers the drive, :class:`~graspe.fusion.prior.PriorMemory`).
         prior_memory_margin_m: The margin of the row that checks the memory row's points once more [m]
             (``None``: no such row).
+        prior_tagged_levels: The tagger thresholds of the prior's level rows (``GeometryPriorParams``
+            ``tagged_levels``; empty: none).
     """
 
     name: str
@@ -68,6 +70,7 @@ class Method:
     prior_tagger_features: int = RING_FEATURES
     prior_memory_s: float | None = None
     prior_memory_margin_m: float | None = None
+    prior_tagged_levels: tuple[float, ...] = ()
 
     @property
     def train_flags(self) -> str:
@@ -83,6 +86,8 @@ class Method:
             flags += f" --prior-memory {self.prior_memory_s:g}"
         if self.prior_memory_margin_m is not None:
             flags += f" --prior-memory-margin {self.prior_memory_margin_m:g}"
+        if self.prior_tagged_levels:
+            flags += " --prior-tagged-levels " + ",".join(f"{v:g}" for v in self.prior_tagged_levels)
         return flags
 
     @property
@@ -91,7 +96,8 @@ class Method:
         return GeometryPriorParams(enabled=self.geometry_prior, wide_margin_m=self.prior_wide_m,
                                    tagged=self.prior_tagged, camera=self.prior_camera,
                                    tagger_features=self.prior_tagger_features, memory_s=self.prior_memory_s,
-                                   memory_margin_m=self.prior_memory_margin_m)
+                                   memory_margin_m=self.prior_memory_margin_m,
+                                   tagged_levels=self.prior_tagged_levels)
 
     @property
     def uses_predictor(self) -> bool:

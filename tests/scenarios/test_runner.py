@@ -201,6 +201,11 @@ def test_the_prior_method_is_extra_and_checks_its_checkpoint(tmp_path: Path) -> 
     # and the memory row: a model without it does not serve a method with it
     assert get_method("graspe-prior-memory").prior.memory_s == 5.0
     assert "--prior-memory 5" in get_method("graspe-prior-memory").train_flags
+    # a method's level rows reach its prior and its training options
+    from dataclasses import replace
+    levelled = replace(get_method("graspe-prior-layer"), prior_tagged_levels=(0.5,))
+    assert levelled.prior.tagged_levels == (0.5,) and levelled.prior != get_method("graspe-prior-layer").prior
+    assert levelled.train_flags.endswith("--prior-memory 5 --prior-tagged-levels 0.5")
     shutil.copy(MODELS_DIR / "graspe-prior-metric.pt", tmp_path / "graspe-prior-memory.pt")
     with pytest.raises(HarnessError, match=r"camera rows and a memory row of 5 s, but .* camera rows; "):
         load_predictor("graspe-prior-memory", tmp_path)
