@@ -1129,3 +1129,25 @@ def test_dwa_re_exports_the_planner_modules_public_names() -> None:
         for name in set(module.__all__) - frames:
             assert name in dwa.__all__, name
             assert getattr(dwa, name) is getattr(module, name), name
+
+
+def test_the_planner_package_loads_its_names_on_first_use() -> None:
+    """Importing the geometry alone leaves the planner, the navigator and ruckig unloaded (a fresh
+    interpreter); the package's names still resolve to their modules' objects."""
+    import subprocess
+    import sys
+
+    probe = ("import sys, graspe.planner.geometry; "
+             "print(sorted(m for m in ('graspe.planner.dwa', 'graspe.planner.navigator', 'ruckig') "
+             "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+    import graspe.planner as planner
+    import graspe.planner.navigator as navigator
+    import graspe.planner.shaping as shaping
+
+    assert planner.Navigator is navigator.Navigator and planner.SPOT_LIMITS is shaping.SPOT_LIMITS
+    assert set(planner.__all__) <= set(dir(planner))
+    with pytest.raises(AttributeError, match="no attribute 'Planner'"):
+        _ = planner.Planner  # type: ignore[attr-defined]
