@@ -202,7 +202,11 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                 entry["true"] = "".join("1" if b else "0" for b in truth)
             cycles.append(entry)
             if trace is not None:
-                trace(cycle_trace(rec.time_s, pose, d, labels, world))
+                rows = getattr(predictor, "last_prior", None)
+                prior = None
+                if rows is not None and rows.shape[0] == len(d.candidates):
+                    prior = prior_free_steps(rows, predictor.net.prior.checks)  # type: ignore[union-attr]
+                trace(cycle_trace(rec.time_s, pose, d, labels, world, prior))
 
         planner = DWAPlanner(DWAConfig.preset(task.planner))
         if task.realtime:
@@ -253,11 +257,23 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
     return record
 
 
+def prior_free_steps(rows: np.ndarray, checks: tuple[str, ...]) -> dict[str, list[int]]:
+    """Per check of a geometric prior, per candidate, how many of its T steps the check leaves free
+    before the first contact (T: free through the horizon), from the prior's ``(K, C T)`` rows
+    (:func:`~graspe.fusion.prior.geometry_prior`; C = ``len(checks)``)."""
+    r = np.asarray(rows).reshape(rows.shape[0], len(checks), -1) < 1.0  # True from the first contact on
+    steps = np.where(r.any(axis=2), r.argmax(axis=2), r.shape[2])
+    return {name: steps[:, i].tolist() for i, name in enumerate(checks)}
+
+
 def cycle_trace(time_s: float, pose: tuple[float, float, float], decision: Decision,
-                labels: np.ndarray | None, world: World) -> dict[str, Any]:
+                labels: np.ndarray | None, world: World,
+                prior: dict[str, list[int]] | None = None) -> dict[str, Any]:
     """One planner cycle in full: the true pose, the decision with every candidate's terms, E_hat and
     timings (:meth:`~graspe.planner.dwa.Decision.to_dict`), each candidate's privileged label vector
-    ``labels`` at the true pose (``(K, T)``, ``None`` without candidates), and the nearest obstacles.
+    ``labels`` at the true pose (``(K, T)``, ``None`` without candidates), the nearest obstacles, and
+    for a model with the geometric prior each check's free steps per candidate (``prior_free_steps``,
+    :func:`prior_free_steps`).
 
     ``nearest`` lists the three non-pliable objects whose centres lie nearest the robot: tag, centre
     ``(x, y)``, shape, size and the distance between the centres [m].
@@ -276,6 +292,8 @@ def cycle_trace(time_s: float, pose: tuple[float, float, float], decision: Decis
          "shape": o.shape, "size": [round(v, 3) for v in o.size], "distance_m": round(d, 3)}
         for d, o in near
     ]
+    if prior is not None:
+        entry["prior_free_steps"] = prior
     return entry
 
 

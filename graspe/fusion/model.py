@@ -410,6 +410,8 @@ class GraspePredictor:
                           else None)
         # a model with the prior's memory row remembers the drive (reset() forgets it)
         self.prior_memory = PriorMemory(net.prior) if net.prior.memory_s is not None else None
+        # the last predict's geometric prior, (K, C T) float32 (C = len(net.prior.checks)), for a trace
+        self.last_prior: np.ndarray | None = None
         self.overlap_reliability = overlap_reliability
         # the sessions release the interpreter lock themselves (and a trace would freeze their output)
         self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
@@ -546,7 +548,8 @@ class GraspePredictor:
         the image's ground contacts for its camera rows are computed on the caller's thread meanwhile
         (``contacts``, before the encoders). A model with the prior's memory row takes the observation
         into its memory (:class:`~graspe.fusion.prior.PriorMemory`; the same observation scored again
-        gets the same answer).
+        gets the same answer). The prior stays in :attr:`last_prior` until the next call (``None``
+        for a model without it), for a reader of the cycle (``graspe trace``).
         """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
@@ -554,6 +557,7 @@ class GraspePredictor:
         t0 = time.perf_counter()
         timings: dict[str, float] = {}
         pre = self.preprocessor
+        self.last_prior = None
 
         def timed_points() -> np.ndarray:
             t = time.perf_counter()
@@ -587,6 +591,7 @@ class GraspePredictor:
                                  memory=self.prior_memory, stamp_s=observation.stamp_s,
                                  pose=(o.x, o.y, o.yaw))
             timings["prior"] = (time.perf_counter() - t) * 1e3
+            self.last_prior = out
             return out
 
         points: Callable[[], np.ndarray]

@@ -4,14 +4,18 @@ The JSON lines file holds one object per cycle (:func:`scenarios.runner.cycle_tr
 the decision (mode, command, reliabilities, whether the LiDAR was trusted, each candidate's heading,
 velocity and distance terms, Q, free path, admissibility, min(E_hat) and gate result, the whole E_hat,
 the timings), each candidate's privileged label vector at the true pose, and the nearest non-pliable
-objects. The last line is the episode record, as ``graspe run`` writes it, under ``"episode"``.
-The terminal shows the outcome and the last cycles as a table.
+objects, and for a method whose model takes the geometric prior each check's free steps per candidate.
+The last line is the episode record, as ``graspe run`` writes it, under ``"episode"``.
+The terminal shows the outcome and the last cycles as a table, and for such a method how each of the
+prior's checks and the model itself agree with the labels over the episode (or over the cycles with the
+robot in ``--region``): the share of the free candidates each blocks and of the blocked ones it passes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +60,75 @@ def summary_rows(cycles: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def prior_row_summary(cycles: list[dict[str, Any]],
+                      region: tuple[float, float, float, float] | None = None) -> list[dict[str, Any]]:
+    """How each check of the geometric prior, and the model at e_th, agree with the privileged labels
+    over the traced ``cycles`` that hold the prior (those with the true pose inside ``region``,
+    ``(x_min, x_max, y_min, y_max)`` [m], if given).
+
+    One dict per check in the prior's order, then ``"model at e_th"``: ``row``, the counts of ``free``
+    and ``blocked`` candidates (labels free through the horizon or not), ``blocks_free`` (the share of
+    the free ones the row blocks somewhere on the horizon, or that fail the model's gate: its FNR) and
+    ``passes_blocked`` (the share of the blocked ones it leaves free, or that pass the gate: its FPR);
+    ``None`` for a share of no candidates. Empty when no cycle holds the prior.
+    """
+    counts: dict[str, list[int]] = {}  # row: free, blocked, blocks free, passes blocked
+    model = [0, 0, 0, 0]
+    for c in cycles:
+        steps, labels = c.get("prior_free_steps"), c.get("labels")
+        if not steps or not labels:
+            continue
+        if region is not None:
+            x, y = c["true_pose"][0], c["true_pose"][1]
+            if not (region[0] <= x <= region[1] and region[2] <= y <= region[3]):
+                continue
+        free = [min(lab) >= 1.0 for lab in labels]
+        horizon = len(labels[0])
+        for name, free_steps in steps.items():
+            tally = counts.setdefault(name, [0, 0, 0, 0])
+            for f, s in zip(free, free_steps, strict=True):
+                tally[0 if f else 1] += 1
+                tally[2 if f else 3] += (s < horizon) if f else (s >= horizon)
+        for f, cand in zip(free, c["decision"].get("candidates") or [], strict=False):
+            if cand["passes_e_th"] is None:
+                continue
+            model[0 if f else 1] += 1
+            model[2 if f else 3] += (not cand["passes_e_th"]) if f else bool(cand["passes_e_th"])
+    if not counts:
+        return []
+
+    def shares(name: str, t: list[int]) -> dict[str, Any]:
+        return {"row": name, "free": t[0], "blocked": t[1],
+                "blocks_free": t[2] / t[0] if t[0] else None,
+                "passes_blocked": t[3] / t[1] if t[1] else None}
+
+    return [*(shares(n, t) for n, t in counts.items()), shares("model at e_th", model)]
+
+
+def prior_summary_lines(summary: list[dict[str, Any]]) -> list[str]:
+    """:func:`prior_row_summary` as a text table."""
+    width = max([len(r["row"]) for r in summary] + [5])
+    lines = [f"{'check':<{width}} {'free':>6} {'blocked':>7}  blocks free  passes blocked"]
+    for r in summary:
+        lines.append(f"{r['row']:<{width}} {r['free']:>6} {r['blocked']:>7}  "
+                     f"{_number(r['blocks_free'], 11)}  {_number(r['passes_blocked'], 14)}")
+    return lines
+
+
+def _region_arg(text: str | None) -> tuple[float, float, float, float] | None:
+    from harness.errors import HarnessError
+
+    if text is None:
+        return None
+    try:
+        x0, x1, y0, y1 = (float(v) for v in text.split(","))
+    except ValueError:
+        raise HarnessError(f"--region: expected X_MIN,X_MAX,Y_MIN,Y_MAX in metres (got {text!r})") from None
+    if not (x0 < x1 and y0 < y1) or not all(math.isfinite(v) for v in (x0, x1, y0, y1)):
+        raise HarnessError(f"--region: expected finite X_MIN < X_MAX and Y_MIN < Y_MAX (got {text!r})")
+    return (x0, x1, y0, y1)
+
+
 def _cmd_trace(args: argparse.Namespace) -> int:
     from scenarios.commands.run import _methods_arg, _scenarios_arg
     from scenarios.runner import run_episode
@@ -63,6 +136,7 @@ def _cmd_trace(args: argparse.Namespace) -> int:
 
     scenario = _scenarios_arg(args.scenario)[0]
     method = _methods_arg(args.method)[0]
+    region = _region_arg(args.region)
     if args.trial < 0:
         from harness.errors import HarnessError
 
@@ -79,6 +153,13 @@ def _cmd_trace(args: argparse.Namespace) -> int:
           f"{record['time_s']:.1f} s, {len(cycles)} cycles -> {out}")
     if args.last > 0:
         print("\n".join(summary_rows(cycles[-args.last:])))
+    summary = prior_row_summary(cycles, region)
+    if summary:
+        where = "" if region is None else " with the robot in x {:g}..{:g}, y {:g}..{:g} m".format(*region)
+        print(f"\nthe prior's checks and the model against the labels, over the cycles{where}:")
+        print("\n".join(prior_summary_lines(summary)))
+    elif region is not None:
+        print(f"no cycle with the prior's rows had the robot in the region {args.region}")
     return 0
 
 
@@ -102,4 +183,7 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--models", default=None, help="folder of <method>.pt checkpoints (default: shipped)")
     p.add_argument("--out", required=True, help="JSON lines file to write")
     p.add_argument("--last", type=int, default=20, help="cycles to show at the end (default 20; 0: none)")
+    p.add_argument("--region", default=None, metavar="X_MIN,X_MAX,Y_MIN,Y_MAX",
+                   help="for a method with the geometric prior: count only the cycles with the robot in "
+                        "this box of the world [m] in the summary of the prior's checks against the labels")
     p.set_defaults(func=_cmd_trace)

@@ -115,6 +115,7 @@ def test_trace_writes_every_cycle_in_full(tmp_path: Path, capsys) -> None:  # ty
         dist = [n["distance_m"] for n in c["nearest"]]
         assert len(dist) == 3 and dist == sorted(dist)
         assert all(n["tag"] not in ("grass", "plant", "leaves") for n in c["nearest"])
+        assert "prior_free_steps" not in c  # no model, no prior
     shown = capsys.readouterr().out
     assert "s3-grass-v1 dwa trial 1 (seed 4)" in shown and len(shown.strip().splitlines()) == 1 + 1 + 3
 
@@ -153,6 +154,72 @@ def test_trace_runs_the_episode_of_the_planner_asked_for(tmp_path: Path, capsys)
     again = run_episode(EpisodeTask("s1-trees-v1", "dwa", 0, 0, timeout_s=2.0, planner="cautious"))
     assert record["trajectory"] == again["trajectory"]
     assert "s1-trees-v1 dwa+cautious trial 0" in capsys.readouterr().out
+
+
+def test_trace_of_a_prior_method_records_each_check_and_sums_them_up(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """For a method whose model takes the geometric prior, each traced cycle holds every check's free
+    steps per candidate (the method's checks, in order, 0 to T), and the terminal shows each check and
+    the model against the labels; the record is still the one ``graspe run`` writes."""
+    from scenarios.commands.trace import prior_row_summary
+    from scenarios.methods import get_method
+
+    out = tmp_path / "trace.jsonl"
+    assert main(["trace", "--scenario", "s4-lowlight-v1", "--method", "graspe-prior-layer", "--trial", "0",
+                 "--timeout", "1.5", "--out", str(out), "--last", "0"]) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    cycles, record = lines[:-1], lines[-1]["episode"]
+    checks = get_method("graspe-prior-layer").prior.checks
+    assert cycles and all(list(c["prior_free_steps"]) == list(checks) for c in cycles)
+    for c in cycles:
+        k = len(c["decision"]["candidates"])
+        assert all(len(v) == k and all(0 <= s <= 10 for s in v) for v in c["prior_free_steps"].values())
+    summary = prior_row_summary(cycles)
+    assert [r["row"] for r in summary] == [*checks, "model at e_th"]
+    assert {r["free"] + r["blocked"] for r in summary} == {sum(len(c["labels"]) for c in cycles)}
+    again = run_episode(EpisodeTask("s4-lowlight-v1", "graspe-prior-layer", 0, 0, timeout_s=1.5))
+    assert record["trajectory"] == again["trajectory"] and record["fp"] == again["fp"]
+    shown = capsys.readouterr().out
+    assert "the prior's checks and the model against the labels" in shown
+    assert all(name in shown for name in checks) and "model at e_th" in shown
+
+
+def test_the_prior_summary_counts_each_check_and_the_model_against_the_labels() -> None:
+    """Per check, the free candidates it blocks within the horizon and the blocked ones it leaves free;
+    the model's row is its gate's FNR and FPR; a region keeps only the cycles with the robot in it."""
+    from scenarios.commands.trace import prior_row_summary, prior_summary_lines
+
+    def cycle(x: float, steps: list[int], passes: list[bool]) -> dict[str, Any]:
+        labels = [[1.0] * 10, [1.0] * 9 + [0.0], [0.0] * 10]  # free, blocked at the last step, blocked
+        cand = [{"passes_e_th": p} for p in passes]
+        return {"true_pose": [x, 0.0, 0.0], "labels": labels, "decision": {"candidates": cand},
+                "prior_free_steps": {"a": steps, "b": [10, 10, 10]}}
+
+    cycles = [cycle(1.0, [10, 9, 0], [True, True, False]), cycle(5.0, [3, 10, 0], [False, False, False]),
+              {"true_pose": [1.0, 0.0, 0.0], "labels": [[1.0]], "decision": {"candidates": []}}]
+    a, b, model = prior_row_summary(cycles)
+    assert a == {"row": "a", "free": 2, "blocked": 4, "blocks_free": 0.5, "passes_blocked": 0.25}
+    assert b["blocks_free"] == 0.0 and b["passes_blocked"] == 1.0
+    assert model == {"row": "model at e_th", "free": 2, "blocked": 4, "blocks_free": 0.5,
+                     "passes_blocked": 0.25}
+    near, _, near_model = prior_row_summary(cycles, region=(0.0, 2.0, -1.0, 1.0))
+    assert near["free"] == 1 and near["blocks_free"] == 0.0 and near["passes_blocked"] == 0.0
+    assert near_model["passes_blocked"] == 0.5
+    assert prior_row_summary(cycles, region=(10.0, 11.0, -1.0, 1.0)) == []
+    unscored = [dict(cycles[0], decision={"candidates": [{"passes_e_th": None}] * 3})]
+    assert prior_row_summary(unscored)[-1]["blocks_free"] is None
+    header, *rows = prior_summary_lines(prior_row_summary(cycles))
+    assert header.split()[:3] == ["check", "free", "blocked"] and rows[0].split() == ["a", "2", "4", "0.500",
+                                                                                      "0.250"]
+
+
+def test_trace_refuses_a_bad_region(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``--region`` takes four finite numbers, minimum before maximum; anything else exits 2 naming it."""
+    out = tmp_path / "trace.jsonl"
+    for bad in ("1,2,3", "1,2,x,4", "2,1,0,1", "0,1,0,nan"):
+        args = ["trace", "--scenario", "s3-grass-v1", "--method", "dwa", "--region", bad, "--out", str(out)]
+        assert main(args) == 2
+        assert "--region" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_trace_refuses_a_negative_trial(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
