@@ -91,6 +91,11 @@ class CollectConfig:
             world is the one of before; False: at the default 0.6 rad, ahead of the robot's way east,
             as in every data set whose manifest predates this field. A camera trained on those alone
             has only seen dusk against the light.
+        backed_grass_fraction: The share of the worlds' bands of tall grass that get a row of trees,
+            bushes or rocks just beyond their far edge (0.3-1.5 m behind the grass; drawn from a stream
+            of its own, so every other draw of the world is the one without them). The LiDAR sees such
+            a row only through the grass, among the grass's own returns; 0, the default, as every data
+            set whose manifest predates this field.
     """
 
     worlds: int = 160
@@ -108,6 +113,7 @@ class CollectConfig:
     grass_lookahead_m: float = 3.0
     camera_renderer: str = "embree"
     random_low_light_azimuth: bool = True
+    backed_grass_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -118,7 +124,8 @@ class CollectConfig:
         for f in ("sample_period_s", "grass_lookahead_m"):
             if not getattr(self, f) > 0:
                 raise WorldConfigError(name, f, getattr(self, f), "expected > 0")
-        for f in ("p_safe", "low_light_fraction", "occlusion_threshold", "low_light_threshold"):
+        for f in ("p_safe", "low_light_fraction", "occlusion_threshold", "low_light_threshold",
+                  "backed_grass_fraction"):
             if not 0.0 <= getattr(self, f) <= 1.0:
                 raise WorldConfigError(name, f, getattr(self, f), "expected in [0, 1]")
         if self.mode not in ("ideal", "legged"):
@@ -140,6 +147,21 @@ def _predates(out: Path, field: str) -> bool:
 def world_seed(seed: int, index: int) -> int:
     """Seed of world episode ``index`` of a collection seeded ``seed``."""
     return _WORLD_SEED_BASE + 100_000 * seed + index
+
+
+def backing_row(grass: Band, rng: np.random.Generator) -> Band:
+    """A row of trees, bushes or rocks (half of them bushes) along a grass band, 0.3-1.5 m beyond its far
+    edge: the side away from the robot, which starts west of the band and walks east."""
+    sx, sy = grass.start
+    ex, ey = grass.end
+    heading = math.atan2(ey - sy, ex - sx)
+    nx, ny = -math.sin(heading), math.cos(heading)  # the band's normal; beyond is the side of -n
+    if nx > 0.0:  # a band drawn the other way round: beyond is then the side of +n
+        nx, ny = -nx, -ny
+    d = grass.width_m / 2.0 + float(rng.uniform(0.3, 1.5))
+    kind = str(rng.choice(["bushes", "trees", "rocks"], p=[0.5, 0.25, 0.25]))
+    return Band(kind=kind, start=(sx - nx * d, sy - ny * d), end=(ex - nx * d, ey - ny * d), width_m=0.6,
+                spacing_m=float(rng.uniform(1.0, 2.5)), jitter_m=0.1)
 
 
 def random_world_config(rng: np.random.Generator, seed: int, cfg: CollectConfig) -> WorldConfig:
@@ -176,6 +198,11 @@ def random_world_config(rng: np.random.Generator, seed: int, cfg: CollectConfig)
                           width_m=float(width),
                           spacing_m=float(u(0.35, 0.6) if kind == "plants" else u(0.8, 2.5)),
                           jitter_m=0.1))
+    if cfg.backed_grass_fraction > 0.0:  # its own stream: the world's other draws stay as they were
+        extra = np.random.default_rng([seed, 23])
+        for band in [b for b in bands if b.kind == "grass"]:
+            if extra.random() < cfg.backed_grass_fraction:
+                bands.append(backing_row(band, extra))
     return WorldConfig(
         seed=seed,
         bounds=(-3.0, 16.0, -7.0, 7.0),
@@ -353,6 +380,8 @@ def collect(cfg: CollectConfig, out_dir: str | Path, workers: int = 2,
         settings.pop("camera_renderer")  # a data set from before the field: TinyRenderer drew it
     if not cfg.random_low_light_azimuth and _predates(out, "random_low_light_azimuth"):
         settings.pop("random_low_light_azimuth")  # from before the field: the sun at 0.6 rad
+    if cfg.backed_grass_fraction == 0.0 and _predates(out, "backed_grass_fraction"):
+        settings.pop("backed_grass_fraction")  # from before the field: no rows behind the grass
     init_dataset(out, {"collect": settings}, cfg.seed)
     todo = _pending_indices(cfg, out)
 

@@ -19,7 +19,8 @@ def collect_config(args: argparse.Namespace) -> Any:
     return CollectConfig(worlds=args.worlds, observations_per_world=args.observations,
                          candidates=args.candidates, mode=args.mode, seed=args.seed,
                          camera_renderer=args.camera_renderer,
-                         random_low_light_azimuth=not args.fixed_low_light_azimuth)
+                         random_low_light_azimuth=not args.fixed_low_light_azimuth,
+                         backed_grass_fraction=args.backed_grass)
 
 
 def add_collection_args(p: argparse.ArgumentParser) -> None:
@@ -36,6 +37,10 @@ def add_collection_args(p: argparse.ArgumentParser) -> None:
                    help="every low-light world's sun at the default azimuth, 0.6 rad, ahead of the way "
                         "(the data sets collected before the azimuth was drawn; default: drawn over the "
                         "whole circle)")
+    p.add_argument("--backed-grass", type=float, default=0.0, metavar="FRACTION",
+                   help="share of the worlds' bands of tall grass with a row of trees, bushes or rocks just "
+                        "beyond them, seen by the LiDAR only through the grass (default 0, as the data sets "
+                        "before the option)")
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:

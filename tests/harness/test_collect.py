@@ -7,9 +7,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from graspe.fusion.dataset import list_complete_shards, load_dataset
 from harness.collect import CollectConfig, collect, random_world_config, world_seed
+from harness.worlds.config import Band
 
 
 def test_random_world_configs_are_seeded() -> None:
@@ -113,3 +115,45 @@ def test_a_data_set_from_before_the_drawn_azimuth_resumes_with_the_fixed_one(tmp
         collect(cfg, tmp_path, workers=1)
     old = replace(cfg, random_low_light_azimuth=False)
     assert len(collect(old, tmp_path, workers=1)["shards"]) == 1
+
+
+def test_backed_grass_puts_a_row_beyond_each_grass_band_and_changes_nothing_else() -> None:
+    """With ``backed_grass_fraction=1`` every band of tall grass gets a row of trees, bushes or rocks
+    beyond its far edge (east of it: the robot walks east), appended after the world's own bands; the
+    world's other draws are those without the option, and the default adds nothing."""
+    from harness.collect import backing_row
+    from harness.errors import WorldConfigError
+
+    backed = CollectConfig(backed_grass_fraction=1.0)
+    rows = 0
+    for s in range(40):
+        plain = random_world_config(np.random.default_rng(s), s, CollectConfig())
+        a = random_world_config(np.random.default_rng(s), s, backed)
+        grass = [b for b in plain.bands if b.kind == "grass"]
+        assert a.bands[:len(plain.bands)] == plain.bands and replace(a, bands=plain.bands) == plain
+        extra = a.bands[len(plain.bands):]
+        assert len(extra) == len(grass)
+        for g, row in zip(grass, extra, strict=True):
+            assert row.kind in ("bushes", "trees", "rocks")
+            for (gx, _), (rx, _) in ((g.start, row.start), (g.end, row.end)):
+                assert g.width_m / 2 + 0.3 - 1e-9 <= rx - gx <= g.width_m / 2 + 1.5 + 0.2  # the band's slant
+            rows += 1
+    assert rows >= 5
+    # a band drawn the other way round is backed on the same side
+    flipped = Band(kind="grass", start=(5.0, 3.0), end=(5.0, -3.0), width_m=2.0)
+    row = backing_row(flipped, np.random.default_rng(0))
+    assert 6.3 <= row.start[0] <= 7.5 and 6.3 <= row.end[0] <= 7.5
+    with pytest.raises(WorldConfigError, match="backed_grass_fraction"):
+        CollectConfig(backed_grass_fraction=1.5)
+
+
+def test_a_data_set_from_before_backed_grass_resumes_without_it(tmp_path: Path) -> None:
+    """A manifest without ``backed_grass_fraction`` is one collected without rows behind the grass: it
+    resumes with the default, and the field is recorded from then on."""
+    cfg = CollectConfig(worlds=1, observations_per_world=1, candidates=2, seed=4)
+    collect(cfg, tmp_path, workers=1)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["config"]["collect"]["backed_grass_fraction"] == 0.0
+    del manifest["config"]["collect"]["backed_grass_fraction"]
+    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
+    assert len(collect(replace(cfg, worlds=2), tmp_path, workers=1)["shards"]) == 2
