@@ -150,7 +150,7 @@ def world_seed(seed: int, index: int) -> int:
 
 
 def backing_row(grass: Band, rng: np.random.Generator) -> Band:
-    """A row of trees, bushes or rocks (half of them bushes) along a grass band, 0.3-1.5 m beyond its far
+    """A row of trees, bushes or rocks (bushes one time in two) along a grass band, 0.3-1.5 m beyond its far
     edge: the side away from the robot, which starts west of the band and walks east."""
     sx, sy = grass.start
     ex, ey = grass.end
