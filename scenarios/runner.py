@@ -202,11 +202,11 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                 entry["true"] = "".join("1" if b else "0" for b in truth)
             cycles.append(entry)
             if trace is not None:
-                rows = getattr(predictor, "last_prior", None)  # this cycle's, if it scored the candidates
+                # the predictor's prior of this cycle: it resets it on each call, and E_hat says it was called
+                rows = getattr(predictor, "last_prior", None)
                 prior = None
                 if rows is not None and d.e_hat is not None and rows.shape[0] == len(d.candidates):
                     prior = prior_free_steps(rows, predictor.net.prior.checks)  # type: ignore[union-attr]
-                    predictor.last_prior = None  # type: ignore[union-attr]  # never read twice
                 trace(cycle_trace(rec.time_s, pose, d, labels, world, prior))
 
         planner = DWAPlanner(DWAConfig.preset(task.planner))
