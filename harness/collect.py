@@ -96,6 +96,12 @@ class CollectConfig:
             of its own, so every other draw of the world is the one without them). The LiDAR sees such
             a row only through the grass, among the grass's own returns; 0, the default, as every data
             set whose manifest predates this field.
+        grass_crossing_fraction: The share of the worlds that get one more band of tall grass across the
+            robot's way east (x 3-8 m, 1.5-3 m wide), with a row of trees, bushes or rocks just beyond
+            it (:func:`backing_row`), drawn from a stream of its own as ``backed_grass_fraction``'s rows
+            are: the drive walks into the grass, and from inside it the LiDAR sees the row only through
+            the grass. A band drawn at random lies across the way in only some worlds, and a backed one
+            in fewer. 0, the default, as every data set whose manifest predates this field.
     """
 
     worlds: int = 160
@@ -114,6 +120,7 @@ class CollectConfig:
     camera_renderer: str = "embree"
     random_low_light_azimuth: bool = True
     backed_grass_fraction: float = 0.0
+    grass_crossing_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -125,7 +132,7 @@ class CollectConfig:
             if not getattr(self, f) > 0:
                 raise WorldConfigError(name, f, getattr(self, f), "expected > 0")
         for f in ("p_safe", "low_light_fraction", "occlusion_threshold", "low_light_threshold",
-                  "backed_grass_fraction"):
+                  "backed_grass_fraction", "grass_crossing_fraction"):
             if not 0.0 <= getattr(self, f) <= 1.0:
                 raise WorldConfigError(name, f, getattr(self, f), "expected in [0, 1]")
         if self.mode not in ("ideal", "legged"):
@@ -162,6 +169,17 @@ def backing_row(grass: Band, rng: np.random.Generator) -> Band:
     kind = str(rng.choice(["bushes", "trees", "rocks"], p=[0.5, 0.25, 0.25]))
     return Band(kind=kind, start=(sx - nx * d, sy - ny * d), end=(ex - nx * d, ey - ny * d), width_m=0.6,
                 spacing_m=float(rng.uniform(1.0, 2.5)), jitter_m=0.1)
+
+
+def crossing_band(rng: np.random.Generator) -> tuple[Band, Band]:
+    """A band of tall grass across the robot's way east (centre x 3-8 m, 1.5-3 m wide, 4-10 m long about a
+    centre y within 1.5 m of the start's) and the row of trees, bushes or rocks just beyond it."""
+    x = float(rng.uniform(3.0, 8.0))
+    yc = float(rng.uniform(-1.5, 1.5))
+    half = float(rng.uniform(2.0, 5.0))
+    grass = Band(kind="grass", start=(x, yc - half), end=(x + float(rng.uniform(-0.5, 0.5)), yc + half),
+                 width_m=float(rng.uniform(1.5, 3.0)), jitter_m=0.1)
+    return grass, backing_row(grass, rng)
 
 
 def random_world_config(rng: np.random.Generator, seed: int, cfg: CollectConfig) -> WorldConfig:
@@ -203,6 +221,10 @@ def random_world_config(rng: np.random.Generator, seed: int, cfg: CollectConfig)
         for band in [b for b in bands if b.kind == "grass"]:
             if extra.random() < cfg.backed_grass_fraction:
                 bands.append(backing_row(band, extra))
+    if cfg.grass_crossing_fraction > 0.0:  # its own stream too
+        cross = np.random.default_rng([seed, 29])
+        if cross.random() < cfg.grass_crossing_fraction:
+            bands.extend(crossing_band(cross))
     return WorldConfig(
         seed=seed,
         bounds=(-3.0, 16.0, -7.0, 7.0),
@@ -382,6 +404,8 @@ def collect(cfg: CollectConfig, out_dir: str | Path, workers: int = 2,
         settings.pop("random_low_light_azimuth")  # from before the field: the sun at 0.6 rad
     if cfg.backed_grass_fraction == 0.0 and _predates(out, "backed_grass_fraction"):
         settings.pop("backed_grass_fraction")  # from before the field: no rows behind the grass
+    if cfg.grass_crossing_fraction == 0.0 and _predates(out, "grass_crossing_fraction"):
+        settings.pop("grass_crossing_fraction")  # from before the field: no band across the way
     init_dataset(out, {"collect": settings}, cfg.seed)
     todo = _pending_indices(cfg, out)
 

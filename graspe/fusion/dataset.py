@@ -750,6 +750,19 @@ def read_manifest(directory: str | os.PathLike[str]) -> DatasetManifest:
     return DatasetManifest.from_dict(d, path)
 
 
+def _differing_settings(held: Mapping[str, Any], asked: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """The dotted names of the settings where two configs differ, each with both values (``missing``
+    where one lacks it)."""
+    out = []
+    for key in sorted(set(held) | set(asked), key=str):
+        a, b = held.get(key, "missing"), asked.get(key, "missing")
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out.extend(_differing_settings(a, b, f"{prefix}{key}."))
+        elif a != b:
+            out.append(f"{prefix}{key} ({a}, asked {b})")
+    return out
+
+
 def init_dataset(directory: str | os.PathLike[str], config: Mapping[str, Any], seed: int) -> DatasetManifest:
     """Create a data set directory with an empty manifest, or reopen one made with the same settings.
 
@@ -762,11 +775,14 @@ def init_dataset(directory: str | os.PathLike[str], config: Mapping[str, Any], s
         if (directory / MANIFEST_NAME).exists():
             manifest = read_manifest(directory)
             if dict(manifest.config) != config or manifest.seed != int(seed):
+                differ = _differing_settings(dict(manifest.config), config)
+                if manifest.seed != int(seed):
+                    differ.append(f"seed ({manifest.seed}, asked {int(seed)})")
                 raise DatasetError(
                     directory / MANIFEST_NAME,
                     "config",
-                    "the data set was made with another config or seed; resume with the same "
-                    "settings or use a new directory",
+                    "the data set was made with another config or seed (" + "; ".join(differ)
+                    + "); resume with the same settings or use a new directory",
                 )
             return manifest
         manifest = DatasetManifest(config, int(seed))

@@ -20,7 +20,8 @@ def collect_config(args: argparse.Namespace) -> Any:
                          candidates=args.candidates, mode=args.mode, seed=args.seed,
                          camera_renderer=args.camera_renderer,
                          random_low_light_azimuth=not args.fixed_low_light_azimuth,
-                         backed_grass_fraction=args.backed_grass)
+                         backed_grass_fraction=args.backed_grass,
+                         grass_crossing_fraction=args.grass_crossing)
 
 
 def add_collection_args(p: argparse.ArgumentParser) -> None:
@@ -41,6 +42,10 @@ def add_collection_args(p: argparse.ArgumentParser) -> None:
                    help="share of the worlds' bands of tall grass with a row of trees, bushes or rocks just "
                         "beyond them, seen by the LiDAR only through the grass (default 0, as the data sets "
                         "before the option)")
+    p.add_argument("--grass-crossing", type=float, default=0.0, metavar="FRACTION",
+                   help="share of the worlds with one more band of tall grass across the way and a row of "
+                        "trees, bushes or rocks just beyond it: the drive walks into the grass and the "
+                        "LiDAR sees the row through it (default 0, as the data sets before the option)")
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:

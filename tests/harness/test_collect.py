@@ -147,6 +147,59 @@ def test_backed_grass_puts_a_row_beyond_each_grass_band_and_changes_nothing_else
         CollectConfig(backed_grass_fraction=1.5)
 
 
+def test_grass_crossing_lays_a_backed_band_across_the_way_and_changes_nothing_else() -> None:
+    """With ``grass_crossing_fraction`` that share of the worlds gets a band of tall grass across the
+    robot's way east, followed by a row just beyond it, appended after the world's own bands (and the
+    backed-grass rows); every other draw of the world is the one without the option."""
+    from harness.collect import crossing_band
+    from harness.errors import WorldConfigError
+
+    half = CollectConfig(grass_crossing_fraction=0.5)
+    crossed = 0
+    for s in range(60):
+        plain = random_world_config(np.random.default_rng(s), s, CollectConfig())
+        a = random_world_config(np.random.default_rng(s), s, half)
+        assert a.bands[:len(plain.bands)] == plain.bands and replace(a, bands=plain.bands) == plain
+        extra = a.bands[len(plain.bands):]
+        assert len(extra) in (0, 2)
+        if extra:
+            crossed += 1
+            grass, row = extra
+            assert grass.kind == "grass" and row.kind in ("bushes", "trees", "rocks")
+            assert 3.0 <= grass.start[0] <= 8.0 and min(grass.start[1], grass.end[1]) < 0.0 < max(
+                grass.start[1], grass.end[1])  # across the start's line y = 0, whatever the draw
+            assert row.start[0] > grass.start[0] + grass.width_m / 2  # beyond it, east
+    assert 15 <= crossed <= 45
+    every = CollectConfig(grass_crossing_fraction=1.0)
+    assert all(len(random_world_config(np.random.default_rng(s), s, every).bands)
+               == len(random_world_config(np.random.default_rng(s), s, CollectConfig()).bands) + 2
+               for s in range(10))
+    g1, r1 = crossing_band(np.random.default_rng(3))
+    g2, r2 = crossing_band(np.random.default_rng(3))
+    assert (g1, r1) == (g2, r2)
+    with pytest.raises(WorldConfigError, match="grass_crossing_fraction"):
+        CollectConfig(grass_crossing_fraction=-0.1)
+
+
+def test_a_world_with_a_grass_crossing_is_built_and_collected(tmp_path: Path) -> None:
+    """A world with the crossing is built and collected (its band clears the start's keep-out disc), a
+    data set of another share is refused by the field's name, and one from before the field resumes
+    without it."""
+    cfg = CollectConfig(worlds=1, observations_per_world=2, candidates=2, seed=4, grass_crossing_fraction=1.0)
+    collect(cfg, tmp_path, workers=1)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["config"]["collect"]["grass_crossing_fraction"] == 1.0
+    with pytest.raises(Exception, match="grass_crossing_fraction"):
+        collect(replace(cfg, worlds=2, grass_crossing_fraction=0.0), tmp_path, workers=1)
+    plain = tmp_path / "plain"
+    base = replace(cfg, grass_crossing_fraction=0.0)
+    collect(base, plain, workers=1)
+    manifest = json.loads((plain / "manifest.json").read_text())
+    del manifest["config"]["collect"]["grass_crossing_fraction"]
+    (plain / "manifest.json").write_text(json.dumps(manifest))
+    assert len(collect(replace(base, worlds=2), plain, workers=1)["shards"]) == 2
+
+
 def test_a_data_set_from_before_backed_grass_resumes_without_it(tmp_path: Path) -> None:
     """A manifest without ``backed_grass_fraction`` is one collected without rows behind the grass: it
     resumes with the default, and the field is recorded from then on."""

@@ -97,13 +97,17 @@ def test_manifest_counts_and_resume_listing(tmp_path: Path) -> None:
 
 
 def test_init_refuses_other_config(tmp_path: Path) -> None:
-    """Reopening a data set with another config or seed is refused; the same settings are accepted."""
-    init_dataset(tmp_path, {"a": 1}, 0)
-    init_dataset(tmp_path, {"a": 1}, 0)
-    with pytest.raises(DatasetError, match="another config"):
-        init_dataset(tmp_path, {"a": 2}, 0)
-    with pytest.raises(DatasetError, match="another config"):
-        init_dataset(tmp_path, {"a": 1}, 1)
+    """Reopening a data set with another config or seed is refused, naming each setting that differs
+    with both values; the same settings are accepted."""
+    init_dataset(tmp_path, {"a": 1, "collect": {"b": 0.0, "c": "x"}}, 0)
+    init_dataset(tmp_path, {"a": 1, "collect": {"b": 0.0, "c": "x"}}, 0)
+    with pytest.raises(DatasetError, match=r"another config.*\(a \(1, asked 2\)\)"):
+        init_dataset(tmp_path, {"a": 2, "collect": {"b": 0.0, "c": "x"}}, 0)
+    both = r"collect\.b \(0\.0, asked 0\.5\); collect\.d \(missing, asked 1\)"
+    with pytest.raises(DatasetError, match=both):
+        init_dataset(tmp_path, {"a": 1, "collect": {"b": 0.5, "c": "x", "d": 1}}, 0)
+    with pytest.raises(DatasetError, match=r"\(seed \(0, asked 1\)\)"):
+        init_dataset(tmp_path, {"a": 1, "collect": {"b": 0.0, "c": "x"}}, 1)
 
 
 def _observations() -> tuple[Observation, Observation]:
