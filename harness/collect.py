@@ -97,11 +97,12 @@ class CollectConfig:
             a row only through the grass, among the grass's own returns; 0, the default, as every data
             set whose manifest predates this field.
         grass_crossing_fraction: The share of the worlds that get one more band of tall grass across the
-            robot's way east (x 3-8 m, 1.5-3 m wide), with a row of trees, bushes or rocks just beyond
-            it (:func:`backing_row`), drawn from a stream of its own as ``backed_grass_fraction``'s rows
-            are: the drive walks into the grass, and from inside it the LiDAR sees the row only through
-            the grass. A band drawn at random lies across the way in only some worlds, and a backed one
-            in fewer. 0, the default, as every data set whose manifest predates this field.
+            robot's way east (its near edge 1.6-3.5 m ahead, 1.5-3 m wide), with a row of trees, bushes
+            or rocks just beyond it (:func:`backing_row`), drawn from a stream of its own as
+            ``backed_grass_fraction``'s rows are: the drive walks into the grass, and from inside it the
+            LiDAR sees the row only through the grass. A band drawn at random lies across the way in
+            only some worlds, and a backed one in fewer. 0, the default, as every data set whose manifest
+            predates this field.
     """
 
     worlds: int = 160
@@ -172,13 +173,15 @@ def backing_row(grass: Band, rng: np.random.Generator) -> Band:
 
 
 def crossing_band(rng: np.random.Generator) -> tuple[Band, Band]:
-    """A band of tall grass across the robot's way east (centre x 3-8 m, 1.5-3 m wide, 4-10 m long about a
-    centre y within 1.5 m of the start's) and the row of trees, bushes or rocks just beyond it."""
-    x = float(rng.uniform(3.0, 8.0))
+    """A band of tall grass across the robot's way east (its near edge at x 1.6-3.5 m, just past the start's
+    keep-out disc, so that the drive spends its observations in and beyond the grass; 1.5-3 m wide, 4-10 m
+    long about a centre y within 1.5 m of the start's) and the row of trees, bushes or rocks just beyond
+    it."""
+    width = float(rng.uniform(1.5, 3.0))
+    x = float(rng.uniform(1.6, 3.5)) + width / 2.0
     yc = float(rng.uniform(-1.5, 1.5))
     half = float(rng.uniform(2.0, 5.0))
-    grass = Band(kind="grass", start=(x, yc - half), end=(x + float(rng.uniform(-0.5, 0.5)), yc + half),
-                 width_m=float(rng.uniform(1.5, 3.0)), jitter_m=0.1)
+    grass = Band(kind="grass", start=(x, yc - half), end=(x, yc + half), width_m=width, jitter_m=0.1)
     return grass, backing_row(grass, rng)
 
 

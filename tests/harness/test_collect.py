@@ -166,8 +166,8 @@ def test_grass_crossing_lays_a_backed_band_across_the_way_and_changes_nothing_el
             crossed += 1
             grass, row = extra
             assert grass.kind == "grass" and row.kind in ("bushes", "trees", "rocks")
-            assert 3.0 <= grass.start[0] <= 8.0 and min(grass.start[1], grass.end[1]) < 0.0 < max(
-                grass.start[1], grass.end[1])  # across the start's line y = 0, whatever the draw
+            assert 1.6 <= grass.start[0] - grass.width_m / 2 <= 3.5
+            assert min(grass.start[1], grass.end[1]) < 0.0 < max(grass.start[1], grass.end[1])  # across y = 0
             assert row.start[0] > grass.start[0] + grass.width_m / 2  # beyond it, east
     assert 15 <= crossed <= 45
     every = CollectConfig(grass_crossing_fraction=1.0)
