@@ -21,7 +21,7 @@ import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,10 +36,13 @@ from scenarios.sweep import EpisodeTask, task_fields
 if TYPE_CHECKING:
     from graspe.fusion.model import GraspePredictor
     from graspe.fusion.prior import GeometryPriorParams
+    from graspe.fusion.tagger import ReturnTagger
+    from graspe.interfaces import LidarScan
     from graspe.planner.dwa import Decision
     from harness.worlds.world import World
 
-__all__ = ["cycle_trace", "describe_prior", "load_predictor", "prior_difference", "run_episode"]
+__all__ = ["TRUE_TAGS_ROW", "cycle_trace", "describe_prior", "load_predictor", "prior_difference",
+           "run_episode", "tagger_free_steps"]
 
 
 @lru_cache(maxsize=8)
@@ -123,11 +126,20 @@ def _start_pose(task: EpisodeTask, start: tuple[float, float, float]) -> tuple[f
 
 
 def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int = 1,
-                trace: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+                trace: Callable[[dict[str, Any]], None] | None = None,
+                taggers: Mapping[str, ReturnTagger] | None = None, true_tags: bool = False) -> dict[str, Any]:
     """Run one episode and return its record (see the module docstring).
 
     ``trace``, when given, receives one dict per planner cycle with everything behind the decision
-    (:func:`cycle_trace`), for ``graspe trace``.
+    (:func:`cycle_trace`), for ``graspe trace``. With ``taggers`` (name: tagger) or ``true_tags``, each
+    traced cycle the model scored also holds ``tagger_free_steps``: the tagged check of the prior (the
+    planner's margin, the returns marked at the tagger's threshold) run on the cycle's scan with each
+    of those taggers, and with ``true_tags`` with the returns the simulator tags as trees, bushes or
+    rocks (:func:`tagger_free_steps`). Neither changes what the robot does.
+
+    Raises:
+        ValueError: If ``taggers`` or ``true_tags`` is given without ``trace``, or for a method without
+            a model.
     """
     from graspe.planner.dwa import DWAConfig, DWAPlanner
     from graspe.planner.navigator import CycleRecord, Navigator
@@ -142,6 +154,10 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
     world = scenario.build_world()
     index = WorldIndex(world)
     predictor = load_predictor(task.method, models_dir, threads, task.runtime)
+    checked = dict(taggers or {})
+    if (checked or true_tags) and (trace is None or predictor is None):
+        raise ValueError(f"run_episode: other taggers' rows need a trace and a method with a model "
+                         f"(method {task.method})")
     graph, gate = GraphParams(), PlannerParams().e_th
     start = _start_pose(task, scenario.start)
     sim = SimConfig(robot="spot", mode=task.mode, start_xy_yaw=start, seed=task.seed)  # type: ignore[arg-type]
@@ -207,7 +223,15 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                 prior = None
                 if rows is not None and d.e_hat is not None and rows.shape[0] == len(d.candidates):
                     prior = prior_free_steps(rows, predictor.net.prior.checks)  # type: ignore[union-attr]
-                trace(cycle_trace(rec.time_s, pose, d, labels, world, prior))
+                entry = cycle_trace(rec.time_s, pose, d, labels, world, prior)
+                scan = getattr(predictor, "last_scan", None)
+                if (checked or true_tags) and d.e_hat is not None and scan is not None and labels is not None:
+                    lid = env.latest_lidar  # the scan's own capture, unless a newer one came meanwhile
+                    tags = lid.tags if true_tags and lid is not None and lid.scan is scan else None
+                    cand = np.array([[c.v_mps, c.w_radps] for c in d.candidates], dtype=np.float64)
+                    entry["tagger_free_steps"] = tagger_free_steps(scan, cand, checked, tags, graph.horizon,
+                                                                   graph.step_dt_s)
+                trace(entry)
 
         planner = DWAPlanner(DWAConfig.preset(task.planner))
         if task.realtime:
@@ -265,6 +289,37 @@ def prior_free_steps(rows: np.ndarray, checks: tuple[str, ...]) -> dict[str, lis
     r = np.asarray(rows).reshape(rows.shape[0], len(checks), -1) < 1.0  # True from the first contact on
     steps = np.where(r.any(axis=2), r.argmax(axis=2), r.shape[2])
     return {name: steps[:, i].tolist() for i, name in enumerate(checks)}
+
+
+TRUE_TAGS_ROW = "true tags"
+"""The name of :func:`tagger_free_steps`' row of the simulator's own tags."""
+
+
+def tagger_free_steps(scan: LidarScan, candidates: np.ndarray, taggers: Mapping[str, ReturnTagger],
+                      tags: np.ndarray | None, horizon: int, step_dt_s: float) -> dict[str, list[int]]:
+    """Per tagger (and, with the scan's ground-truth ``tags`` ``(R, C)``, for :data:`TRUE_TAGS_ROW`), per
+    candidate ``(K, 2)``, the free steps of the geometric prior's tagged check on ``scan``: the
+    planner's default footprint and margin against the obstacle returns the tagger marks at its
+    threshold (or that lie on trees, bushes and rocks by ``tags``), as :func:`prior_free_steps` counts
+    them. A model's own tagger gives its ``tagged_returns`` row."""
+    from graspe.planner.config import DWAConfig
+    from graspe.planner.geometry import collision_index, obstacle_cells, predict_trajectory, solid_returns
+    from harness.worlds.objects import NON_PLIABLE
+
+    cfg = DWAConfig()
+    rows, cols, xy, z = obstacle_cells(scan, cfg)
+    trajectories = predict_trajectory(np.asarray(candidates, np.float64).reshape(-1, 2),
+                                      np.arange(1, horizon + 1) * float(step_dt_s))
+    marked: dict[str, np.ndarray] = {}
+    if taggers:
+        solid = solid_returns(scan, rows, cols, cfg)
+        for name, tagger in taggers.items():
+            marked[name] = xy[tagger.tag_returns(scan, rows, cols, xy, z, solid)[0]]
+    if tags is not None:
+        hard = np.isin(np.asarray(tags)[rows, cols], np.array([int(t) for t in NON_PLIABLE]))
+        marked[TRUE_TAGS_ROW] = xy[hard]
+    return {name: np.minimum(collision_index(trajectories, pts, cfg), horizon).astype(int).tolist()
+            for name, pts in marked.items()}
 
 
 def cycle_trace(time_s: float, pose: tuple[float, float, float], decision: Decision,

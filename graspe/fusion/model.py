@@ -52,7 +52,7 @@ from graspe.fusion.runtime import PRECISIONS, CastEncoder, FrozenTraces, Traced,
 from graspe.fusion.segmenter import SegmenterModule
 from graspe.fusion.tagger import HIDDEN, RING_FEATURES, ReturnTagger
 from graspe.fusion.trajectory_image import TrajectoryImageParams, TrajectoryRasteriser
-from graspe.interfaces import CameraIntrinsics, MountPose, Observation, Prediction
+from graspe.interfaces import CameraIntrinsics, LidarScan, MountPose, Observation, Prediction
 from graspe.params import GraphParams, ReliabilityParams
 from graspe.side_thread import SideThread
 
@@ -412,6 +412,8 @@ class GraspePredictor:
         self.prior_memory = PriorMemory(net.prior) if net.prior.memory_s is not None else None
         # the last predict's geometric prior, (K, C T) float32 (C = len(net.prior.checks)), for a trace
         self.last_prior: np.ndarray | None = None
+        # the last predict's scan (None: the observation had none), for a trace that checks it otherwise
+        self.last_scan: LidarScan | None = None
         self.overlap_reliability = overlap_reliability
         # the sessions release the interpreter lock themselves (and a trace would freeze their output)
         self.traces = FrozenTraces(trace_encoders, skip=ORT_ENCODERS if runtime == "onnxruntime" else ())
@@ -549,7 +551,8 @@ class GraspePredictor:
         (``contacts``, before the encoders). A model with the prior's memory row takes the observation
         into its memory (:class:`~graspe.fusion.prior.PriorMemory`; the same observation scored again
         gets the same answer). The prior stays in :attr:`last_prior` until the next call (``None``
-        for a model without it), for a reader of the cycle (``graspe trace``).
+        for a model without it), and the observation's scan in :attr:`last_scan`, for a reader of the
+        cycle (``graspe trace``).
         """
         c = np.asarray(candidates, np.float32)
         if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 1:
@@ -558,6 +561,7 @@ class GraspePredictor:
         timings: dict[str, float] = {}
         pre = self.preprocessor
         self.last_prior = None
+        self.last_scan = observation.lidar
 
         def timed_points() -> np.ndarray:
             t = time.perf_counter()

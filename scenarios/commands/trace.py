@@ -9,6 +9,8 @@ The last line is the episode record, as ``graspe run`` writes it, under ``"episo
 The terminal shows the outcome and the last cycles as a table, and for such a method how each of the
 prior's checks and the model itself agree with the labels over the episode (or over the cycles with the
 robot in ``--region``): the share of the free candidates each blocks and of the blocked ones it passes.
+``--tagger`` and ``--true-tags`` add rows to that summary: the prior's tagged check with another return
+tagger, or with the simulator's own tags, on the same scans (``tagger_free_steps`` in each cycle).
 """
 
 from __future__ import annotations
@@ -66,7 +68,8 @@ def prior_row_summary(cycles: list[dict[str, Any]],
     over the traced ``cycles`` that hold the prior (those with the true pose inside ``region``,
     ``(x_min, x_max, y_min, y_max)`` [m], if given).
 
-    One dict per check in the prior's order, then ``"model at e_th"``: ``row``, the counts of ``free``
+    One dict per check in the prior's order (then the rows of other taggers, ``tagger_free_steps``,
+    :func:`scenarios.runner.tagger_free_steps`), then ``"model at e_th"``: ``row``, the counts of ``free``
     and ``blocked`` candidates (labels free through the horizon or not), ``blocks_free`` (the share of
     the free ones the row blocks somewhere on the horizon, or that fail the model's gate: its FNR) and
     ``passes_blocked`` (the share of the blocked ones it leaves free, or that pass the gate: its FPR);
@@ -75,7 +78,7 @@ def prior_row_summary(cycles: list[dict[str, Any]],
     counts: dict[str, list[int]] = {}  # row: free, blocked, blocks free, passes blocked
     model = [0, 0, 0, 0]
     for c in cycles:
-        steps, labels = c.get("prior_free_steps"), c.get("labels")
+        steps, labels = {**c.get("prior_free_steps", {}), **c.get("tagger_free_steps", {})}, c.get("labels")
         if not steps or not labels:
             continue
         if region is not None:
@@ -129,8 +132,24 @@ def _region_arg(text: str | None) -> tuple[float, float, float, float] | None:
     return (x0, x1, y0, y1)
 
 
+def _taggers_arg(values: list[str]) -> dict[str, Any]:
+    """``--tagger [NAME=]PATH`` options as ``{name: tagger}`` (the name defaults to the file's stem)."""
+    from graspe.fusion.tagger import load_tagger
+    from harness.errors import HarnessError
+
+    out: dict[str, Any] = {}
+    for v in values:
+        name, _, path = v.rpartition("=")
+        name = name or Path(path).stem
+        if name in out:
+            raise HarnessError(f"--tagger: the name {name!r} is given twice; name them NAME=PATH")
+        out[name] = load_tagger(path)
+    return out
+
+
 def _cmd_trace(args: argparse.Namespace) -> int:
     from scenarios.commands.run import _methods_arg, _scenarios_arg
+    from scenarios.methods import get_method
     from scenarios.runner import run_episode
     from scenarios.sweep import EpisodeTask
 
@@ -144,7 +163,13 @@ def _cmd_trace(args: argparse.Namespace) -> int:
     task = EpisodeTask(scenario, method, args.trial, args.seed + args.trial, mode=args.mode,
                        timeout_s=args.timeout, planner=args.planner, runtime=args.runtime)
     cycles: list[dict[str, Any]] = []
-    record = run_episode(task, models_dir=args.models, trace=cycles.append)
+    taggers = _taggers_arg(args.tagger or [])
+    if (taggers or args.true_tags) and get_method(method).variant is None:
+        from harness.errors import HarnessError
+
+        raise HarnessError(f"--tagger and --true-tags score rows beside a model's; method {method} has none")
+    record = run_episode(task, models_dir=args.models, trace=cycles.append, taggers=taggers,
+                         true_tags=args.true_tags)
     lines = [json.dumps(c, allow_nan=False) for c in cycles]
     lines.append(json.dumps({"episode": record}, allow_nan=False))
     out = write_bytes_atomic(Path(args.out), ("\n".join(lines) + "\n").encode())
@@ -186,4 +211,12 @@ def register(sub: Any, bench: Any) -> None:
     p.add_argument("--region", default=None, metavar="X_MIN,X_MAX,Y_MIN,Y_MAX",
                    help="for a method with the geometric prior: count only the cycles with the robot in "
                         "this box of the world [m] in the summary of the prior's checks against the labels")
+    p.add_argument("--tagger", action="append", metavar="[NAME=]PATH",
+                   help="for a method with a model: also run the prior's tagged check (the planner's margin, "
+                        "the returns marked at the tagger's threshold) with this return tagger on each "
+                        "scored cycle's scan, as a row of the summary named NAME (default: the file's "
+                        "stem); repeatable; the robot's drive is unchanged")
+    p.add_argument("--true-tags", action="store_true",
+                   help="for a method with a model: also that check with the returns the simulator tags as "
+                        "trees, bushes or rocks (a perfect tagger), as the row 'true tags'")
     p.set_defaults(func=_cmd_trace)

@@ -183,6 +183,34 @@ def test_trace_of_a_prior_method_records_each_check_and_sums_them_up(tmp_path: P
     assert all(name in shown for name in checks) and "model at e_th" in shown
 
 
+def test_trace_scores_other_taggers_and_the_true_tags_beside_the_model(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``--tagger`` runs the prior's tagged check with another tagger on each scored cycle's scan: with the
+    model's own tagger that is its ``tagged_returns`` row, step for step; ``--true-tags`` adds the check
+    with the simulator's tags; the drive is the one without them, and the summary shows both rows."""
+    from scenarios.commands.trace import prior_row_summary
+
+    out = tmp_path / "trace.jsonl"
+    assert main(["trace", "--scenario", "s4-lowlight-v1", "--method", "graspe-prior-layer", "--timeout",
+                 "1.5", "--tagger", "own=scenarios/models/tagger-layer.npz", "--true-tags", "--out", str(out),
+                 "--last", "0"]) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    cycles, record = lines[:-1], lines[-1]["episode"]
+    assert cycles and all(list(c["tagger_free_steps"]) == ["own", "true tags"] for c in cycles)
+    for c in cycles:
+        assert c["tagger_free_steps"]["own"] == c["prior_free_steps"]["tagged_returns"]
+        assert len(c["tagger_free_steps"]["true tags"]) == len(c["labels"])
+    rows = [r["row"] for r in prior_row_summary(cycles)]
+    assert rows[-3:] == ["own", "true tags", "model at e_th"]
+    again = run_episode(EpisodeTask("s4-lowlight-v1", "graspe-prior-layer", 0, 0, timeout_s=1.5))
+    assert record["trajectory"] == again["trajectory"]
+    assert "true tags" in capsys.readouterr().out
+    assert main(["trace", "--scenario", "s1-trees-v1", "--method", "dwa", "--true-tags", "--out",
+                 str(tmp_path / "dwa.jsonl")]) == 2
+    assert "method dwa has none" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="need a trace"):
+        run_episode(EpisodeTask("s4-lowlight-v1", "graspe-prior-layer", 0, 0, timeout_s=0.5), true_tags=True)
+
+
 def test_the_prior_summary_counts_each_check_and_the_model_against_the_labels() -> None:
     """Per check, the free candidates it blocks within the horizon and the blocked ones it leaves free;
     the model's row is its gate's FNR and FPR; a region keeps only the cycles with the robot in it."""
