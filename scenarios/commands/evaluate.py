@@ -33,7 +33,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             args.split,
             args.e_th,
             cache_dir="" if args.no_cache else args.cache_dir,
-            progress=not args.json,
+            progress=not (args.json or args.quiet),
             precision=args.precision,
         )
     if args.lidar_reference:
@@ -46,17 +46,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(results))
         return 0
-    print(f"{'method':<24} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'AUC-o':>5} {'FPR*':>5} "
+    w = max([len(name) for name in results] + [len("slower is safer (-v)")])
+    print(f"{'method':<{w}} {'condition':<10} {'FPR':>5} {'FNR':>5} {'AUC':>5} {'AUC-o':>5} {'FPR*':>5} "
           f"{'FNR*':>5} {'samples':>8}")
     for name, r in results.items():
         rows = [("all", r), *r["by_condition"].items()]
         for i, (cond, c) in enumerate(rows):
             op = c.get("operating_points") or {}
-            print(f"{name if i == 0 else '':<24} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} "
+            print(f"{name if i == 0 else '':<{w}} {cond:<10} {_fmt(c['fpr'])} {_fmt(c['fnr'])} "
                   f"{_fmt(c['auc'])} {_fmt(c['auc_within_observation'])} {_fmt(op.get('fpr_at_fnr'))} "
                   f"{_fmt(op.get('fnr_at_fpr'))} {c['samples']:>8}")
     ref = results[args.checkpoint[0][0]]["slower_is_safer"]
-    print(f"{'slower is safer (-v)':<24} {'all':<10} {'':>5} {'':>5} {_fmt(ref['auc'])} "
+    print(f"{'slower is safer (-v)':<{w}} {'all':<10} {'':>5} {'':>5} {_fmt(ref['auc'])} "
           f"{_fmt(ref['auc_within_observation'])}")
     print("AUC-o: ROC area over pairs of candidates of one observation (which of the candidates in front of "
           "the robot are safe)")
@@ -100,4 +101,5 @@ def register(sub: Any, bench: Any) -> None:
     )
     p.add_argument("--out", default=None, help="also write the JSON to this file")
     p.add_argument("--json", action="store_true", help="print JSON keyed by method name")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_evaluate)

@@ -522,6 +522,13 @@ def test_commands_train_evaluate_bench(
     assert set(result) == {"ablation", "lidar-collision-check", "lidar-check-non-pliable"}
     for entry in result.values():
         assert {"fpr", "fnr", "samples", "auc", "auc_within_observation", "by_condition"} <= set(entry)
+    name = "an-ablation-with-a-name-longer-than-the-column"
+    assert main(["evaluate", "--data", str(data), "--split", "test", "--checkpoint", f"{name}={out}",
+                 "--threads", "1", "--quiet"]) == 0
+    shown = capsys.readouterr()
+    header, first = shown.out.splitlines()[:2]
+    assert first.startswith(name + " all") and header.index("condition") == len(name) + 1
+    assert "%|" not in shown.err  # --quiet: no progress bar
     assert (
         main(
             [
