@@ -164,10 +164,18 @@ def _cmd_trace(args: argparse.Namespace) -> int:
                        timeout_s=args.timeout, planner=args.planner, runtime=args.runtime)
     cycles: list[dict[str, Any]] = []
     taggers = _taggers_arg(args.tagger or [])
-    if (taggers or args.true_tags) and get_method(method).variant is None:
+    if taggers or args.true_tags:
         from harness.errors import HarnessError
+        from scenarios.runner import TRUE_TAGS_ROW
 
-        raise HarnessError(f"--tagger and --true-tags score rows beside a model's; method {method} has none")
+        m = get_method(method)
+        if m.variant is None:
+            raise HarnessError(f"--tagger and --true-tags score rows beside a model's; method {method} has "
+                               "none")
+        taken = sorted(set(taggers) & {TRUE_TAGS_ROW, "model at e_th", *m.prior.checks})
+        if taken:
+            raise HarnessError(f"--tagger: the name {taken[0]!r} is a row of the summary already; name it "
+                               "NAME=PATH")
     record = run_episode(task, models_dir=args.models, trace=cycles.append, taggers=taggers,
                          true_tags=args.true_tags)
     lines = [json.dumps(c, allow_nan=False) for c in cycles]

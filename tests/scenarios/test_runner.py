@@ -207,6 +207,9 @@ def test_trace_scores_other_taggers_and_the_true_tags_beside_the_model(tmp_path:
     assert main(["trace", "--scenario", "s1-trees-v1", "--method", "dwa", "--true-tags", "--out",
                  str(tmp_path / "dwa.jsonl")]) == 2
     assert "method dwa has none" in capsys.readouterr().err
+    assert main(["trace", "--scenario", "s4-lowlight-v1", "--method", "graspe-prior-layer", "--tagger",
+                 "tagged_returns=scenarios/models/tagger-layer.npz", "--out", str(tmp_path / "x.jsonl")]) == 2
+    assert "'tagged_returns' is a row of the summary already" in capsys.readouterr().err
     with pytest.raises(ValueError, match="need a trace"):
         run_episode(EpisodeTask("s4-lowlight-v1", "graspe-prior-layer", 0, 0, timeout_s=0.5), true_tags=True)
 
