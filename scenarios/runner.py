@@ -204,8 +204,8 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                                      "r_point": _round(d.r_point), "v": round(d.v_mps, 3),
                                      "w": round(d.w_radps, 3), "mode": d.mode}
             labels = None  # the privileged E_t of every candidate, when the counts or the trace need it
+            cand = np.array([[c.v_mps, c.w_radps] for c in d.candidates], dtype=np.float64).reshape(-1, 2)
             if len(d.candidates) and (d.e_hat is not None or trace is not None):
-                cand = np.array([[c.v_mps, c.w_radps] for c in d.candidates], dtype=np.float64)
                 labels = label_candidates(index, pose, cand, graph.horizon, graph.step_dt_s)
             if d.e_hat is not None and labels is not None:
                 truth = labels.min(axis=1) >= 1.0
@@ -228,7 +228,6 @@ def run_episode(task: EpisodeTask, models_dir: str | None = None, threads: int =
                 if (checked or true_tags) and d.e_hat is not None and scan is not None and labels is not None:
                     lid = env.latest_lidar  # the scan's own capture, unless a newer one came meanwhile
                     tags = lid.tags if true_tags and lid is not None and lid.scan is scan else None
-                    cand = np.array([[c.v_mps, c.w_radps] for c in d.candidates], dtype=np.float64)
                     entry["tagger_free_steps"] = tagger_free_steps(scan, cand, checked, tags, graph.horizon,
                                                                    graph.step_dt_s)
                 trace(entry)
