@@ -35,8 +35,9 @@ def untrained_predictor(
     runtime: str | None = None,
 ) -> GraspePredictor:
     """A predictor with random weights (same cost as a trained one) and the default camera geometry."""
-    torch.manual_seed(seed)
-    net = GraspeNet(get_profile(profile), variant)
+    with torch.random.fork_rng(devices=[]):  # seeded weights; the caller's global RNG untouched
+        torch.manual_seed(seed)
+        net = GraspeNet(get_profile(profile), variant)
     return GraspePredictor(
         net, SensorGeometry(DEFAULT_CAMERA_INTRINSICS, DEFAULT_CAMERA_MOUNT), precision=precision,
         runtime=runtime,

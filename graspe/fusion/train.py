@@ -550,6 +550,20 @@ def train(
         DatasetError: If the training split is empty.
         CheckpointError: If ``resume`` finds a checkpoint of another run.
     """
+    with torch.random.fork_rng(devices=[]):  # dropout uses the global RNG: seeded inside, the caller's kept
+        return _train(data_dir, out, config, resume=resume, progress=progress, cache_dir=cache_dir, log=log)
+
+
+def _train(
+    data_dir: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    config: TrainConfig,
+    *,
+    resume: bool,
+    progress: bool,
+    cache_dir: str | os.PathLike[str] | None,
+    log: Callable[[str], None] | None,
+) -> Checkpoint:
     from tqdm import tqdm
 
     data_dir, out = Path(data_dir), Path(out)

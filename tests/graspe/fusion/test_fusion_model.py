@@ -176,7 +176,9 @@ def _training_forward(
 def test_predictor_equals_the_training_forward(variant: str) -> None:
     """The online predictor's shortcuts (one graph block shared by the candidates, the inference form
     of the encoders) give the probabilities of GraspeNet.forward, the path that training uses."""
+    before = torch.get_rng_state()
     predictor = untrained_predictor("tiny", variant, seed=7)
+    assert torch.equal(torch.get_rng_state(), before)  # seeded on its own, the global RNG untouched
     torch.manual_seed(7)  # the same weights, built as untrained_predictor builds them
     reference = GraspeNet(PROFILES["tiny"], variant).eval()
     obs = synthetic_observation(np.random.default_rng(8))

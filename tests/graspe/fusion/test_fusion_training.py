@@ -274,9 +274,13 @@ def test_mismatched_checkpoints_are_refused(trained: Path, tmp_path: Path) -> No
 
 
 def test_resume_continues_to_the_same_weights(data: Path, trained: Path, tmp_path: Path) -> None:
-    """Training 2 epochs and resuming to 4 gives the same weights as training 4 epochs at once."""
+    """Training 2 epochs and resuming to 4 gives the same weights as training 4 epochs at once; training
+    leaves the caller's global torch RNG as it found it."""
     out = tmp_path / "resumed.pt"
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
     train(data, out, TrainConfig(profile="tiny", epochs=2, seed=0), progress=False)
+    assert torch.equal(torch.get_rng_state(), before)
     train(data, out, TrainConfig(profile="tiny", epochs=4, seed=0), resume=True, progress=False)
     a, b = load_checkpoint(out), load_checkpoint(trained)
     assert a.epoch == 4 and [h["epoch"] for h in a.history] == [1, 2, 3, 4]
