@@ -1,5 +1,6 @@
 """``graspe bench inference`` (the prediction model for K candidates) and ``graspe bench planning``
-(a whole planning cycle of Algorithm 1, sensor data to velocity command)."""
+(a whole planning cycle of Algorithm 1, sensor data to velocity command). Both report the host's
+speed before and after their cycles (``host``, :mod:`graspe.hostprobe`)."""
 
 from __future__ import annotations
 
@@ -12,11 +13,14 @@ def _cmd_bench_inference(args: argparse.Namespace) -> int:
     import torch
 
     from graspe.fusion.bench import bench_inference
+    from graspe.hostprobe import host_probe, host_report
 
     predictor = _predictor_from_args(args)
     threads = args.threads if args.threads is not None else INFERENCE_THREADS.get(predictor.profile.name, 1)
     torch.set_num_threads(threads)
+    before = host_probe()
     result = bench_inference(predictor, args.candidates, args.repeats, args.warmup, args.seed)
+    result["host"] = host_report(before, host_probe())
     result["checkpoint"] = args.checkpoint
     if predictor.precision != "float32" or predictor.runtime != "torch":
         from graspe.fusion.bench import compare_predictors
@@ -54,6 +58,7 @@ def _predictor_from_args(
 def _cmd_bench_planning(args: argparse.Namespace) -> int:
     import torch
 
+    from graspe.hostprobe import host_probe, host_report
     from graspe.planner.bench import bench_planning
     from graspe.planner.dwa import DWAConfig, DWAPlanner
 
@@ -68,7 +73,9 @@ def _cmd_bench_planning(args: argparse.Namespace) -> int:
     result["threads"] = torch.get_num_threads()
     result["planner"] = "cautious" if args.cautious else args.planner
     config = DWAConfig.preset(result["planner"])
+    before = host_probe()
     result.update(bench_planning(DWAPlanner(config), predictor, args.repeats, args.warmup, args.seed))
+    result["host"] = host_report(before, host_probe())
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 

@@ -53,12 +53,18 @@ def test_walk_writes_plot_and_json(tmp_path: Path) -> None:
 
 
 def test_bench_planning_names_its_planner(capsys: pytest.CaptureFixture[str]) -> None:
-    """bench planning reports which planner configuration it timed; --cautious is --planner cautious."""
+    """bench planning reports which planner configuration it timed (--cautious is --planner cautious)
+    and the host's speed before and after its cycles."""
     cases = (([], "default"), (["--planner", "cautious"], "cautious"), (["--cautious"], "cautious"))
     for flags, name in cases:
         assert main(["bench", "planning", "--method", "dwa", "--repeats", "2", "--warmup", "1", "--json",
                      *flags]) == 0
-        assert json.loads(capsys.readouterr().out)["planner"] == name
+        result = json.loads(capsys.readouterr().out)
+        assert result["planner"] == name
+        host = result["host"]
+        assert host["logical_cpus"] >= 1 and host["cpu"]
+        for probe in (host["probe_before"], host["probe_after"]):
+            assert probe["python_ms"] > 0 and probe["conv_ms"] > 0
 
 
 def test_a_planner_name_with_fields_on_the_command_line(capsys: pytest.CaptureFixture[str]) -> None:
